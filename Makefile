@@ -1,0 +1,34 @@
+# sophy: set-up, tests, benchmarks and the demo. Every target builds .venv itself.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install test test-all bench demo clean
+
+install: $(STAMP)
+
+# torch is pinned first: 2.13.0 is the CPU wheel on this machine's disk; a bare
+# `torch` requirement would pull a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q -x
+
+test-all: install
+	$(BIN)/python -m pytest -q -m '' 
+
+bench: install
+	$(BIN)/python -m pip install -q -e '.[test,bench]'
+	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+demo: install
+	$(BIN)/sophy tracks show maggiore
+
+clean:
+	rm -rf $(VENV) runs/cache

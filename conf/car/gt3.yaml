@@ -1,0 +1,31 @@
+# An FIA GT3-class race car (the Lago Maggiore car of the exhibition).
+description: FIA GT3-class race car, ~290 km/h, moderate downforce, slicks
+mass_kg: 1300.0
+yaw_inertia_kgm2: 1850.0
+wheelbase_m: 2.65
+cg_to_front_m: 1.40
+cg_height_m: 0.45
+track_width_m: 1.62
+length_m: 4.6
+width_m: 2.0
+power_w: 370000.0
+max_drive_force_n: 9500.0
+drive_front_share: 0.0
+max_brake_force_n: 26000.0
+brake_front_share: 0.6
+drag_area_m2: 1.1
+lift_area_m2: 2.6
+aero_front_share: 0.45
+rolling_resistance: 0.015
+tyre_mu: 1.6
+tyre_load_sensitivity: 0.1
+lat_shape_c: 1.5
+lat_peak_slip_deg: 6.0
+long_shape_c: 1.65
+long_peak_slip_ratio: 0.1
+roll_front_share: 0.55
+max_steer_deg: 20.0
+steer_rate_deg_s: 240.0
+traction_control: true
+abs: true
+aid_level: 0.95

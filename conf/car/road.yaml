@@ -1,0 +1,31 @@
+# A high-performance road car (the Dragon Trail Seaside car of the exhibition).
+description: high-performance road car on road tyres, ~320 km/h, little downforce
+mass_kg: 1450.0
+yaw_inertia_kgm2: 2100.0
+wheelbase_m: 2.45
+cg_to_front_m: 1.35
+cg_height_m: 0.48
+track_width_m: 1.58
+length_m: 4.5
+width_m: 1.9
+power_w: 380000.0
+max_drive_force_n: 10000.0
+drive_front_share: 0.0
+max_brake_force_n: 24000.0
+brake_front_share: 0.62
+drag_area_m2: 0.85
+lift_area_m2: 0.5
+aero_front_share: 0.4
+rolling_resistance: 0.015
+tyre_mu: 1.25
+tyre_load_sensitivity: 0.1
+lat_shape_c: 1.45
+lat_peak_slip_deg: 7.0
+long_shape_c: 1.65
+long_peak_slip_ratio: 0.12
+roll_front_share: 0.55
+max_steer_deg: 22.0
+steer_rate_deg_s: 240.0
+traction_control: true
+abs: true
+aid_level: 0.95

@@ -1,0 +1,31 @@
+# A Red Bull X2019-like prototype: huge downforce, over 300 km/h (the Sarthe car).
+description: prototype with large downforce, ~390 km/h
+mass_kg: 750.0
+yaw_inertia_kgm2: 900.0
+wheelbase_m: 3.0
+cg_to_front_m: 1.70
+cg_height_m: 0.30
+track_width_m: 1.70
+length_m: 4.9
+width_m: 2.0
+power_w: 780000.0
+max_drive_force_n: 12000.0
+drive_front_share: 0.0
+max_brake_force_n: 30000.0
+brake_front_share: 0.58
+drag_area_m2: 1.0
+lift_area_m2: 4.5
+aero_front_share: 0.45
+rolling_resistance: 0.012
+tyre_mu: 1.8
+tyre_load_sensitivity: 0.12
+lat_shape_c: 1.5
+lat_peak_slip_deg: 5.0
+long_shape_c: 1.65
+long_peak_slip_ratio: 0.09
+roll_front_share: 0.55
+max_steer_deg: 18.0
+steer_rate_deg_s: 240.0
+traction_control: true
+abs: true
+aid_level: 0.95

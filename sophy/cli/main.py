@@ -1,0 +1,41 @@
+"""The ``sophy`` command: a dispatcher over subcommands.
+
+``sophy SUBCOMMAND ...`` pops the subcommand and hands the rest of the arguments to it. Commands
+configured by Hydra (``train``, ``select``) keep Hydra's own parser, so ``-m``, ``--cfg`` and
+``--help`` work; the dispatcher only translates a few friendly flags into overrides.
+Bad input is reported as ``error: ...`` on one line with exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from sophy.core.errors import SophyInputError
+
+USAGE = """usage: sophy COMMAND [args]
+
+commands:
+  tracks list              each track's name, length, default car and reference lap
+  tracks show NAME|CSV     sections, reference laps per car, and a PNG map under runs/
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0
+    command, rest = argv[0], argv[1:]
+    try:
+        if command == "tracks":
+            from sophy.cli.tracks import run
+
+            return run(rest)
+        raise SophyInputError(f"unknown command {command!r}; see 'sophy --help'")
+    except SophyInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""``sophy tracks list|show``: track layouts, sections, reference laps and maps."""
+
+from __future__ import annotations
+
+import argparse
+
+from rich.console import Console
+from rich.table import Table
+
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import runs_dir
+from sophy.sim.car import car_names, get_car
+from sophy.sim.limit import reference_lap
+from sophy.sim.track import get_track, track_names
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2
+        raise SophyInputError(message)
+
+
+def run(argv: list[str]) -> int:
+    parser = _Parser(prog="sophy tracks")
+    sub = parser.add_subparsers(dest="action", required=True)
+    sub.add_parser("list", help="list the tracks")
+    show = sub.add_parser("show", help="show one track")
+    show.add_argument("track", help="a track name or a .csv/.yaml file")
+    show.add_argument("--car", action="append", help="cars to time (default: all)")
+    args = parser.parse_args(argv)
+    console = Console(width=max(100, Console().width))
+    if args.action == "list":
+        table = Table(title="tracks")
+        for col in ("track", "length (km)", "sections", "default car", "reference lap (s)"):
+            table.add_column(col)
+        for name in track_names():
+            track = get_track(name)
+            ref = reference_lap(track, get_car(track.default_car))
+            table.add_row(
+                name, f"{track.length_m / 1000:.3f}", str(len(track.sections)),
+                track.default_car, f"{ref.lap_time_s:.2f}",
+            )
+        console.print(table)
+        return 0
+    track = get_track(args.track)
+    cars = args.car or car_names()
+    default = track.default_car if track.default_car in cars else cars[0]
+    sec = Table(title=f"{track.name}: {track.length_m:.0f} m, elevation range {track.elevation_range_m():.0f} m")
+    for col in ("section", "kind", "start (m)", "end (m)", f"{default} ref time (s)"):
+        sec.add_column(col)
+    ref_default = reference_lap(track, get_car(default))
+    times = dict(ref_default.section_times(track))
+    for s in track.sections:
+        sec.add_row(s.name, s.kind, f"{s.s_start:.0f}", f"{s.s_end:.0f}", f"{times[s.name]:.2f}")
+    console.print(sec)
+    laps = Table(title="reference laps (minimum-curvature line, quasi-steady-state speed)")
+    for col in ("car", "flying lap (s)", "standing lap (s)", "top (km/h)", "slowest (km/h)"):
+        laps.add_column(col)
+    for name in cars:
+        ref = reference_lap(track, get_car(name))
+        mark = " (default)" if name == track.default_car else ""
+        laps.add_row(
+            name + mark, f"{ref.lap_time_s:.2f}", f"{ref.standing_lap_time_s:.2f}",
+            f"{ref.top_speed_kph:.0f}", f"{ref.min_speed_kph:.0f}",
+        )
+    console.print(laps)
+    from sophy.reports.track_map import plot_track_map
+
+    path = plot_track_map(track, ref_default, runs_dir() / "tracks" / f"{track.name}.png")
+    print(f"map: {path}")
+    return 0

@@ -1,0 +1,171 @@
+"""Scripted drivers, batched over every car of a :class:`~sophy.sim.world.World`.
+
+Both emit actions in the agent's own action space, ``[worlds, cars, 2]`` of (steering,
+throttle/brake) in [-1, 1], so any car can be handed between a driver and a policy.
+
+- :class:`BuiltinAI` follows the reference racing line at a fraction of the reference speed
+  profile (0.9 by default: clearly slower than the limit), with per-car skill noise. It brakes
+  for a slower car ahead and moves off the line to pass it.
+- :class:`PIDDriver` holds a target lateral offset (left, centre or right of the centre line)
+  and a target speed, as the paper's slipstream-training opponents did.
+
+Both steer with the same path-following law: a curvature feed-forward, a heading term, and a
+lateral-error term ``atan(k e / v)`` (a Stanley-type controller), plus yaw-rate damping.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sophy.sim.limit import ReferenceLap, reference_lap
+from sophy.sim.world import World
+
+LATERAL_GAIN = 1.2
+HEADING_GAIN = 1.0
+YAW_DAMPING = 0.08
+SPEED_GAIN = 0.6  # pedal per m/s of speed error
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def follow_path(
+    world: World,
+    target_offset: np.ndarray,
+    path_heading: np.ndarray,
+    path_curvature: np.ndarray,
+    target_speed: np.ndarray,
+) -> np.ndarray:
+    """Actions [n, 2] that steer every car onto a path and hold a speed (flat arrays)."""
+    st = world.state
+    v = np.maximum(st.speed(), 1.0)
+    dyn = world.dyn
+    err = target_offset - world.lateral
+    heading_err = _wrap(path_heading - st.yaw)
+    # Feed-forward: the kinematic angle for the path curvature, plus an understeer allowance.
+    ff = np.arctan(dyn.L * path_curvature) * (1.0 + 0.002 * v * v / 10.0)
+    delta = ff + HEADING_GAIN * heading_err + np.arctan(LATERAL_GAIN * err / (v + 2.0))
+    delta -= YAW_DAMPING * (st.yaw_rate - v * path_curvature)
+    steer = np.clip(delta / dyn.max_steer, -1.0, 1.0)
+    pedal = np.clip(SPEED_GAIN * (target_speed - st.speed()), -1.0, 1.0)
+    return np.stack([steer, pedal], axis=1)
+
+
+class BuiltinAI:
+    """The game's built-in AI: a line follower that is clearly slower than the limit.
+
+    Args:
+        world: the world whose cars it may drive.
+        pace: fraction of the reference speed profile (default 0.9).
+        skill_std: per-car standard deviation of the pace (sampled at :meth:`resample`).
+        line_std_m: per-car standard deviation of a lateral bias off the racing line.
+        seed: RNG seed of the skill noise.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        pace: float = 0.9,
+        skill_std: float = 0.015,
+        line_std_m: float = 0.3,
+        seed: int = 0,
+        ref: ReferenceLap | None = None,
+    ):
+        if not 0.1 <= pace <= 1.05:
+            raise ValueError(f"pace must be in [0.1, 1.05], got {pace}")
+        self.world = world
+        self.ref = ref or reference_lap(world.track, world.car)
+        self.base_pace = pace
+        self.skill_std = skill_std
+        self.line_std_m = line_std_m
+        self.rng = np.random.default_rng(seed)
+        self.pace = np.full(world.n, pace)
+        self.line_bias = np.zeros(world.n)
+        self.resample()
+
+    def resample(self, mask: np.ndarray | None = None, pace: float | None = None) -> None:
+        """Draw new skill noise for the masked cars (all by default), around ``pace``."""
+        sel = np.ones(self.world.n, bool) if mask is None else np.asarray(mask, bool).reshape(-1)
+        k = int(sel.sum())
+        base = self.base_pace if pace is None else float(pace)
+        self.pace[sel] = np.clip(base + self.skill_std * self.rng.standard_normal(k), 0.1, 1.05)
+        self.line_bias[sel] = self.line_std_m * self.rng.standard_normal(k)
+
+    def actions(self) -> np.ndarray:
+        w = self.world
+        tr = w.track
+        st = w.state
+        v = st.speed()
+        ref = self.ref
+        # Look ahead along the line so the speed target leads the braking points.
+        s_look = w.s + np.maximum(v, 5.0) * 0.4
+        target_v = self.pace * tr.interp(ref.speed, s_look)
+        target_n = tr.interp(ref.offset, w.s + 2.0) + self.line_bias
+        limit = np.minimum(tr.interp(tr.width_left, w.s), tr.interp(tr.width_right, w.s)) - w.car.width_m / 2
+        target_n = np.clip(target_n, -limit, limit)
+        heading = tr.interp_angle(ref.heading, w.s + 1.0)
+        curvature = tr.interp(ref.curvature, w.s + np.maximum(v, 5.0) * 0.15)
+        target_n, target_v = self._traffic(target_n, target_v)
+        return w.grid(follow_path(w, target_n, heading, curvature, target_v))
+
+    def _traffic(self, target_n: np.ndarray, target_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Brake for a slower car ahead, or pull out to pass it when there is room."""
+        w = self.world
+        if w.n_cars < 2:
+            return target_n, target_v
+        L = w.track.length_m
+        s, n, v = w.grid(w.s), w.grid(w.lateral), w.grid(w.speed())
+        gap = np.mod(s[:, None, :] - s[:, :, None], L)  # [w, i, j]: how far j is ahead of i
+        gap = np.where(gap > L / 2, gap - L, gap) - w.car.length_m
+        side = n[:, None, :] - n[:, :, None]
+        act = w.grid(w.active)
+        ahead = (gap > -1.0) & (gap < 40.0) & (np.abs(side) < w.car.width_m + 0.6)
+        ahead &= act[:, None, :] & w._pair_mask
+        if not ahead.any():
+            return target_n, target_v
+        gap_m = np.where(ahead, gap, np.inf)
+        j = np.argmin(gap_m, axis=2)  # nearest blocking car
+        has = np.isfinite(np.take_along_axis(gap_m, j[..., None], 2)[..., 0])
+        g = np.take_along_axis(gap, j[..., None], 2)[..., 0]
+        vj = np.take_along_axis(v[:, None, :].repeat(w.n_cars, 1), j[..., None], 2)[..., 0]
+        nj = np.take_along_axis(n[:, None, :].repeat(w.n_cars, 1), j[..., None], 2)[..., 0]
+        tv = w.grid(target_v.copy())
+        tn = w.grid(target_n.copy())
+        safe = 4.0 + 0.25 * v
+        follow = vj + 0.6 * (g - safe)
+        tv = np.where(has, np.minimum(tv, follow), tv)
+        # Pull out to the side with more room when the car ahead is slower than our target.
+        tr = w.track
+        wl = tr.interp(tr.width_left, s) - w.car.width_m / 2 - 0.3
+        wr = tr.interp(tr.width_right, s) - w.car.width_m / 2 - 0.3
+        go_left = (wl - nj) > (nj + wr)
+        pass_n = np.where(go_left, np.minimum(nj + w.car.width_m + 1.0, wl), np.maximum(nj - w.car.width_m - 1.0, -wr))
+        passing = has & (vj < w.grid(target_v) - 1.0) & (g > 3.0)
+        tn = np.where(passing, pass_n, tn)
+        return tn.reshape(-1), tv.reshape(-1)
+
+
+class PIDDriver:
+    """Holds a lateral offset and a speed: the paper's PID opponents on a set line.
+
+    ``offset_m`` is + left of the centre line; ``speed_mps`` is the target speed. Both can be
+    per car (``[worlds, cars]``) or scalars.
+    """
+
+    def __init__(self, world: World, offset_m: float | np.ndarray = 0.0, speed_mps: float | np.ndarray = 30.0):
+        self.world = world
+        self.set_targets(offset_m, speed_mps)
+
+    def set_targets(self, offset_m: float | np.ndarray, speed_mps: float | np.ndarray) -> None:
+        shape = (self.world.n_worlds, self.world.n_cars)
+        self.offset = np.broadcast_to(np.asarray(offset_m, float), shape).reshape(-1).copy()
+        self.speed = np.broadcast_to(np.asarray(speed_mps, float), shape).reshape(-1).copy()
+
+    def actions(self) -> np.ndarray:
+        w = self.world
+        tr = w.track
+        v = w.speed()
+        curv = tr.interp(tr.curvature, w.s + np.maximum(v, 5.0) * 0.15)
+        curv = curv / np.clip(1.0 - curv * self.offset, 0.3, None)
+        return w.grid(follow_path(w, self.offset, w.track_heading, curv, self.speed))

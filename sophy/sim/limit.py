@@ -1,0 +1,227 @@
+"""The reference limit lap of a (track, car): a racing line and its quasi-steady-state speed.
+
+1. **Racing line**: the minimum-curvature line. Lateral offsets ``n_i`` on a coarse grid minimise
+   ``sum |P_{i-1} - 2 P_i + P_{i+1}|^2`` for ``P_i = C_i + n_i N_i`` (centre point plus offset
+   along the normal), inside the track widths less a car-width margin. The box-constrained
+   quadratic programme is solved by ADMM with one sparse factorisation.
+2. **Speed profile**: from the car's g-g-v envelope (tyre grip with downforce and load
+   sensitivity, engine power, drag, rolling resistance, slope): the cornering limit per point,
+   then a forward pass (acceleration) and a backward pass (braking) on the friction ellipse.
+3. **Lap time**: the flying lap ``sum ds / v``, and a standing-start lap from s = 0.
+
+Results are cached in memory and on disk (``runs/cache/reference/``) per track and car.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from sophy.core.paths import runs_dir
+from sophy.sim.car import GRAVITY, CarParams
+from sophy.sim.dynamics import Dynamics
+from sophy.sim.track import Track
+
+LINE_SPACING_M = 4.0
+GRIP_USE = 0.97  # the reference uses this share of the steady-state envelope
+
+
+@dataclasses.dataclass
+class ReferenceLap:
+    track: str
+    car: str
+    offset: np.ndarray  # racing-line lateral offset per track point (m, + left)
+    heading: np.ndarray  # racing-line heading per track point (rad)
+    curvature: np.ndarray  # racing-line curvature per track point (1/m)
+    speed: np.ndarray  # limit speed per track point (m/s)
+    path_ds: np.ndarray  # racing-line arc length between consecutive points (m)
+    lap_time_s: float  # flying lap
+    standing_lap_time_s: float
+
+    @property
+    def top_speed_kph(self) -> float:
+        return float(self.speed.max() * 3.6)
+
+    @property
+    def min_speed_kph(self) -> float:
+        return float(self.speed.min() * 3.6)
+
+    def section_times(self, track: Track) -> list[tuple[str, float]]:
+        dt = self.path_ds / (0.5 * (self.speed + np.roll(self.speed, -1)))
+        return [(sec.name, float(dt[track.section_id == i].sum())) for i, sec in enumerate(track.sections)]
+
+
+def racing_line(track: Track, margin_m: float, iters: int = 600) -> np.ndarray:
+    """Minimum-curvature lateral offsets at every track point (m)."""
+    step = max(1, int(round(LINE_SPACING_M / track.ds_m)))
+    idx = np.arange(0, track.n_points, step)
+    m = len(idx)
+    c = np.stack([track.x[idx], track.y[idx]], 1)
+    nrm = track.normal[idx]
+    hi = np.maximum(track.width_left[idx] - margin_m, 0.05)
+    lo = -np.maximum(track.width_right[idx] - margin_m, 0.05)
+    # Second difference D = c2 + A n, stacked as [x rows; y rows].
+    prev, nxt = np.roll(np.arange(m), 1), np.roll(np.arange(m), -1)
+    c2 = c[prev] - 2 * c + c[nxt]
+    rows, cols, vals = [], [], []
+    for dim in (0, 1):
+        base = dim * m
+        for j, coef in ((prev, 1.0), (np.arange(m), -2.0), (nxt, 1.0)):
+            rows.append(base + np.arange(m))
+            cols.append(j)
+            vals.append(coef * nrm[j, dim])
+    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * m, m))
+    b = c2.T.reshape(-1)
+    Q = (A.T @ A).tocsc()
+    q = A.T @ b
+    rho = 1.0
+    lu = splu((Q + rho * sp.identity(m, format="csc")).tocsc())
+    z = np.zeros(m)
+    u = np.zeros(m)
+    for _ in range(iters):
+        n = lu.solve(rho * (z - u) - q)
+        z = np.clip(n + u, lo, hi)
+        u += n - z
+    # Back to every track point by periodic interpolation.
+    s_coarse = track.s[idx]
+    s_ext = np.concatenate([s_coarse, [track.length_m]])
+    z_ext = np.concatenate([z, z[:1]])
+    return np.interp(track.s, s_ext, z_ext)
+
+
+def _lateral_limit_table(dyn: Dynamics, v_grid: np.ndarray) -> np.ndarray:
+    """Steady-state acceleration the tyres allow at each speed (m/s^2), with downforce."""
+    car = dyn.car
+    load = (car.mass_kg * GRAVITY + dyn.k_down * v_grid**2) / 4
+    mu = car.tyre_mu * (1 - car.tyre_load_sensitivity * (load / dyn.nominal_load - 1))
+    mu = np.maximum(mu, 0.3 * car.tyre_mu)
+    return GRIP_USE * mu * 4 * load / car.mass_kg
+
+
+def speed_profile(
+    curvature: np.ndarray, ds: np.ndarray, slope: np.ndarray, car: CarParams
+) -> tuple[np.ndarray, float, float]:
+    """QSS limit speeds (m/s) at each point, the flying lap time and the standing lap time."""
+    dyn = Dynamics(car)
+    v_grid = np.linspace(1.0, 160.0, 640)
+    a_grip = _lateral_limit_table(dyn, v_grid)
+    kabs = np.abs(curvature)
+    ok = v_grid[None, :] ** 2 * kabs[:, None] <= a_grip[None, :]
+    # The largest grid speed that satisfies the cornering limit (the table is monotone enough).
+    vmax_idx = np.where(ok.any(1), ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1), 0)
+    v_corner = v_grid[vmax_idx]
+    m = car.mass_kg
+    drive_axle = (1 - car.drive_front_share) * car.cg_to_front_m / car.wheelbase_m + (
+        car.drive_front_share * car.cg_to_rear_m / car.wheelbase_m
+    )
+
+    def grip(v: float) -> float:
+        return float(np.interp(v, v_grid, a_grip))
+
+    def accel(v: float, k: float, sl: float) -> float:
+        g = grip(v)
+        ellipse = g * np.sqrt(max(0.0, 1.0 - (v * v * k / g) ** 2))
+        drive = min(car.max_drive_force_n, car.power_w / max(v, 1.0)) / m
+        drive = min(drive, car.aid_level * ellipse * 2 * drive_axle)
+        resist = (dyn.k_drag * v * v + car.rolling_resistance * (m * GRAVITY + dyn.k_down * v * v)) / m
+        return drive - resist - GRAVITY * sl
+
+    def decel(v: float, k: float, sl: float) -> float:
+        g = grip(v)
+        ellipse = g * np.sqrt(max(0.0, 1.0 - (v * v * k / g) ** 2))
+        brake = min(car.max_brake_force_n / m, car.aid_level * ellipse)
+        resist = (dyn.k_drag * v * v + car.rolling_resistance * (m * GRAVITY + dyn.k_down * v * v)) / m
+        return brake + resist + GRAVITY * sl
+
+    n = len(curvature)
+    start = int(np.argmin(v_corner))
+    order = np.roll(np.arange(n), -start)
+    vc = v_corner[order]
+    k = kabs[order]
+    d = ds[order]
+    sl = slope[order]
+
+    def forward(v0: float) -> np.ndarray:
+        v = np.empty(n + 1)
+        v[0] = v0
+        for i in range(n):
+            v2 = v[i] ** 2 + 2 * accel(v[i], k[i], sl[i]) * d[i]
+            v[i + 1] = min(np.sqrt(max(v2, 0.0)), vc[(i + 1) % n])
+        return v
+
+    vf = forward(vc[0])
+    vb = np.empty(n + 1)
+    vb[n] = vf[n]
+    for i in range(n - 1, -1, -1):
+        v2 = vb[i + 1] ** 2 + 2 * decel(vb[i + 1], k[i], sl[i]) * d[i]
+        vb[i] = min(np.sqrt(max(v2, 0.0)), vf[i])
+    v = vb[:n]
+    speed = np.empty(n)
+    speed[order] = v
+    seg_v = 0.5 * (speed + np.roll(speed, -1))
+    flying = float(np.sum(ds / np.maximum(seg_v, 0.1)))
+    # Standing start from s = 0: forward from rest, never above the flying profile.
+    vs = np.empty(n + 1)
+    vs[0] = 0.0
+    for i in range(n):
+        v2 = vs[i] ** 2 + 2 * accel(max(vs[i], 0.1), kabs[i], slope[i]) * ds[i]
+        vs[i + 1] = min(np.sqrt(max(v2, 0.0)), speed[(i + 1) % n])
+    standing = float(np.sum(ds / np.maximum(0.5 * (vs[:-1] + vs[1:]), 0.1)))
+    return speed, flying, standing
+
+
+_MEMO: dict[str, ReferenceLap] = {}
+
+
+def _cache_key(track: Track, car: CarParams) -> str:
+    blob = json.dumps(dataclasses.asdict(car), sort_keys=True).encode() + track.fingerprint().encode()
+    return f"{track.name}_{car.name}_{hashlib.sha1(blob + b'v1').hexdigest()[:12]}"
+
+
+def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> ReferenceLap:
+    """The cached reference lap for a (track, car)."""
+    key = _cache_key(track, car)
+    if key in _MEMO:
+        return _MEMO[key]
+    path = runs_dir() / "cache" / "reference" / f"{key}.npz"
+    if use_disk and path.is_file():
+        try:
+            z = np.load(path)
+            ref = ReferenceLap(
+                track.name, car.name, z["offset"], z["heading"], z["curvature"], z["speed"],
+                z["path_ds"], float(z["lap_time_s"]), float(z["standing_lap_time_s"]),
+            )
+            _MEMO[key] = ref
+            return ref
+        except (OSError, KeyError, ValueError):
+            pass  # a stale or corrupt cache entry is rebuilt
+    margin = car.width_m / 2 + 0.4
+    offset = racing_line(track, margin)
+    px = track.x + track.normal[:, 0] * offset
+    py = track.y + track.normal[:, 1] * offset
+    seg = np.hypot(np.roll(px, -1) - px, np.roll(py, -1) - py)
+    heading = np.arctan2(np.roll(py, -1) - np.roll(py, 1), np.roll(px, -1) - np.roll(px, 1))
+    dpsi = np.angle(np.exp(1j * (np.roll(heading, -1) - np.roll(heading, 1))))
+    curv = dpsi / (seg + np.roll(seg, 1))
+    k = max(1, int(round(6.0 / track.ds_m)))
+    curv = np.convolve(np.concatenate([curv[-k:], curv, curv[:k]]), np.ones(2 * k + 1) / (2 * k + 1), "valid")
+    speed, flying, standing = speed_profile(curv, seg, track.slope, car)
+    ref = ReferenceLap(track.name, car.name, offset, heading, curv, speed, seg, flying, standing)
+    _MEMO[key] = ref
+    if use_disk:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp.npz")
+            np.savez(
+                tmp, offset=offset, heading=heading, curvature=curv, speed=speed, path_ds=seg,
+                lap_time_s=flying, standing_lap_time_s=standing,
+            )
+            tmp.replace(path)
+        except OSError:
+            pass
+    return ref
