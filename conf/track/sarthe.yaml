@@ -5,6 +5,7 @@ name: sarthe
 car: x2019
 reward: sarthe
 scenarios: sarthe
+ai_pace: 0.85  # the built-in AI fraction of the reference speed (the X2019 is twitchy at 0.9)
 description: Le Mans, 13.6 km, Mulsanne straight with two chicanes, standing grid start
 stated_length_m: 13626
 # Reward masks (section names) read by the reward layer: the off-course penalty is doubled and
@@ -22,30 +23,30 @@ geometry:
   segments:
     - {straight: 269, section: main_straight, kind: straight}
     - {arc: {radius: 250, angle: -50}, section: dunlop_curve, kind: curve}
-    - {arc: {radius: 30, angle: 45}, section: dunlop_chicane, kind: chicane}
-    - {arc: {radius: 30, angle: -45}}
+    - {arc: {radius: 20, angle: 45}, section: dunlop_chicane, kind: chicane}
+    - {arc: {radius: 20, angle: -45}}
     - {straight: 175, section: dunlop_bridge, kind: straight}
     - {arc: {radius: 70, angle: 60}, section: esses, kind: curve}
     - {arc: {radius: 70, angle: -60}}
     - {straight: 143, section: tertre_approach, kind: straight}
     - {arc: {radius: 110, angle: -70}, section: tertre_rouge, kind: curve}
     - {straight: 1560, section: mulsanne_1, kind: straight}
-    - {arc: {radius: 30, angle: -45}, section: mulsanne_chicane_1, kind: chicane}
-    - {arc: {radius: 30, angle: 90}}
-    - {arc: {radius: 30, angle: -45}}
+    - {arc: {radius: 20, angle: -45}, section: mulsanne_chicane_1, kind: chicane}
+    - {arc: {radius: 20, angle: 90}}
+    - {arc: {radius: 20, angle: -45}}
     - {straight: 1359, section: mulsanne_2, kind: straight}
-    - {arc: {radius: 30, angle: 45}, section: mulsanne_chicane_2, kind: chicane}
-    - {arc: {radius: 30, angle: -90}}
-    - {arc: {radius: 30, angle: 45}}
+    - {arc: {radius: 20, angle: 45}, section: mulsanne_chicane_2, kind: chicane}
+    - {arc: {radius: 20, angle: -90}}
+    - {arc: {radius: 20, angle: 45}}
     - {straight: 1288, section: mulsanne_3, kind: straight}
     - {arc: {radius: 900, angle: -8}, section: mulsanne_kink, kind: curve}
     - {straight: 320, section: mulsanne_approach, kind: straight}
-    - {arc: {radius: 25, angle: -105}, section: mulsanne_corner, kind: curve}
+    - {arc: {radius: 35, angle: -105}, section: mulsanne_corner, kind: curve}
     - {straight: 2600, section: indianapolis_approach, kind: straight}
     - {arc: {radius: 250, angle: 20}, section: indianapolis, kind: curve}
     - {arc: {radius: 40, angle: -62}}
     - {straight: 1230, section: arnage_approach, kind: straight}
-    - {arc: {radius: 22, angle: -80}, section: arnage, kind: curve}
+    - {arc: {radius: 30, angle: -80}, section: arnage, kind: curve}
     - {straight: 1094, section: porsche_approach, kind: straight}
     - {arc: {radius: 110, angle: -30}, section: porsche_curves, kind: curve}
     - {arc: {radius: 90, angle: 90}}

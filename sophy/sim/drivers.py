@@ -9,8 +9,8 @@ throttle/brake) in [-1, 1], so any car can be handed between a driver and a poli
 - :class:`PIDDriver` holds a target lateral offset (left, centre or right of the centre line)
   and a target speed, as the paper's slipstream-training opponents did.
 
-Both steer with the same path-following law: a curvature feed-forward, a heading term, and a
-lateral-error term ``atan(k e / v)`` (a Stanley-type controller), plus yaw-rate damping.
+Both steer with the same law: pure pursuit of a point a speed-scaled preview ahead on their path,
+with yaw-rate damping and counter-steer in a slide, capped at what the tyres can hold.
 """
 
 from __future__ import annotations
@@ -20,9 +20,8 @@ import numpy as np
 from sophy.sim.limit import ReferenceLap, reference_lap
 from sophy.sim.world import World
 
-LATERAL_GAIN = 1.2
-HEADING_GAIN = 1.0
-YAW_DAMPING = 0.08
+YAW_DAMPING = 0.05
+SLIDE_GAIN = 1.0
 SPEED_GAIN = 0.6  # pedal per m/s of speed error
 
 
@@ -32,24 +31,42 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 def follow_path(
     world: World,
+    target_s: np.ndarray,
     target_offset: np.ndarray,
-    path_heading: np.ndarray,
-    path_curvature: np.ndarray,
     target_speed: np.ndarray,
 ) -> np.ndarray:
-    """Actions [n, 2] that steer every car onto a path and hold a speed (flat arrays)."""
+    """Actions [n, 2] for every car: pure pursuit of a path point, and a speed hold (flat arrays).
+
+    ``target_s``/``target_offset`` give the pursued point (arc length and lateral offset) on the
+    path, a preview distance ahead of each car.
+    """
     st = world.state
     v = np.maximum(st.speed(), 1.0)
     dyn = world.dyn
-    err = target_offset - world.lateral
-    heading_err = _wrap(path_heading - st.yaw)
-    # Feed-forward: the kinematic angle for the path curvature, plus an understeer allowance.
-    ff = np.arctan(dyn.L * path_curvature) * (1.0 + 0.002 * v * v / 10.0)
-    delta = ff + HEADING_GAIN * heading_err + np.arctan(LATERAL_GAIN * err / (v + 2.0))
-    delta -= YAW_DAMPING * (st.yaw_rate - v * path_curvature)
-    steer = np.clip(delta / dyn.max_steer, -1.0, 1.0)
+    px, py = world.track.position(target_s, target_offset)
+    dx, dy = px - st.x, py - st.y
+    c, s = np.cos(st.yaw), np.sin(st.yaw)
+    ahead = np.maximum(dx * c + dy * s, 1.0)
+    left = -dx * s + dy * c
+    kappa = 2.0 * left / (ahead * ahead + left * left)
+    # Yaw damping and counter-steer (along the body's side-slip when the rear steps out). Both
+    # fade with speed: at 10 Hz a fast car answers within one step, and high gains oscillate.
+    fade = np.minimum(1.0, 30.0 / v)
+    delta = np.arctan(dyn.L * kappa) - fade * YAW_DAMPING * (st.yaw_rate - v * kappa)
+    delta += fade * SLIDE_GAIN * np.arctan2(st.vy, np.maximum(st.vx, 1.0))
+    # Never ask for more than the tyres can hold: the kinematic angle of the grip-limited
+    # curvature plus part of the peak slip angle (less at speed).
+    load = (dyn.m * 9.81 + dyn.k_down * v * v) / 4
+    kappa_max = 0.95 * dyn.peak_friction(load, 1.0) * 4 * load / dyn.m / (v * v)
+    limit = np.arctan(dyn.L * kappa_max) + np.clip(25.0 / v, 0.35, 1.0) * np.deg2rad(dyn.car.lat_peak_slip_deg)
+    steer = np.clip(np.clip(delta, -limit, limit) / dyn.max_steer, -1.0, 1.0)
     pedal = np.clip(SPEED_GAIN * (target_speed - st.speed()), -1.0, 1.0)
     return np.stack([steer, pedal], axis=1)
+
+
+def preview_m(speed: np.ndarray) -> np.ndarray:
+    """Pure-pursuit preview distance: short in hairpins, long at speed."""
+    return np.clip(0.45 * speed + 3.0, 6.0, 60.0)
 
 
 class BuiltinAI:
@@ -57,7 +74,8 @@ class BuiltinAI:
 
     Args:
         world: the world whose cars it may drive.
-        pace: fraction of the reference speed profile (default 0.9).
+        pace: fraction of the reference speed profile (default: the track's ``ai_pace``, 0.9
+            unless the track says otherwise).
         skill_std: per-car standard deviation of the pace (sampled at :meth:`resample`).
         line_std_m: per-car standard deviation of a lateral bias off the racing line.
         seed: RNG seed of the skill noise.
@@ -66,12 +84,13 @@ class BuiltinAI:
     def __init__(
         self,
         world: World,
-        pace: float = 0.9,
+        pace: float | None = None,
         skill_std: float = 0.015,
         line_std_m: float = 0.3,
         seed: int = 0,
         ref: ReferenceLap | None = None,
     ):
+        pace = world.track.ai_pace if pace is None else float(pace)
         if not 0.1 <= pace <= 1.05:
             raise ValueError(f"pace must be in [0.1, 1.05], got {pace}")
         self.world = world
@@ -99,15 +118,14 @@ class BuiltinAI:
         v = st.speed()
         ref = self.ref
         # Look ahead along the line so the speed target leads the braking points.
-        s_look = w.s + np.maximum(v, 5.0) * 0.4
+        s_look = w.s + np.maximum(v, 5.0) * 0.8
         target_v = self.pace * tr.interp(ref.speed, s_look)
-        target_n = tr.interp(ref.offset, w.s + 2.0) + self.line_bias
-        limit = np.minimum(tr.interp(tr.width_left, w.s), tr.interp(tr.width_right, w.s)) - w.car.width_m / 2
+        look = w.s + preview_m(v)
+        target_n = tr.interp(ref.offset, look) + self.line_bias
+        limit = np.minimum(tr.interp(tr.width_left, look), tr.interp(tr.width_right, look)) - w.car.width_m / 2 - 0.8
         target_n = np.clip(target_n, -limit, limit)
-        heading = tr.interp_angle(ref.heading, w.s + 1.0)
-        curvature = tr.interp(ref.curvature, w.s + np.maximum(v, 5.0) * 0.15)
         target_n, target_v = self._traffic(target_n, target_v)
-        return w.grid(follow_path(w, target_n, heading, curvature, target_v))
+        return w.grid(follow_path(w, look, target_n, target_v))
 
     def _traffic(self, target_n: np.ndarray, target_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Brake for a slower car ahead, or pull out to pass it when there is room."""
@@ -165,7 +183,5 @@ class PIDDriver:
     def actions(self) -> np.ndarray:
         w = self.world
         tr = w.track
-        v = w.speed()
-        curv = tr.interp(tr.curvature, w.s + np.maximum(v, 5.0) * 0.15)
-        curv = curv / np.clip(1.0 - curv * self.offset, 0.3, None)
-        return w.grid(follow_path(w, self.offset, w.track_heading, curv, self.speed))
+        return w.grid(follow_path(w, w.s + preview_m(w.speed()), self.offset, self.speed))
+

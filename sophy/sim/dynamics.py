@@ -11,10 +11,12 @@ The model, per car:
   the last frame's filtered accelerations.
 - **Tyres**: Pacejka magic formula ``D sin(C atan(B x))`` per tyre, with load-sensitive peak
   friction ``mu(Fz) = mu0 (1 - q (Fz/Fz0 - 1))`` and a surface grip factor (grass, run-off).
-  Combined slip uses a friction ellipse: lateral force shrinks by ``sqrt(1 - (Fx/Fmax)^2)``.
+  Combined slip uses a friction ellipse: the resultant of ``Fx`` and ``Fy`` stays within
+  ``Fmax``; the lateral force gets what the transmitted ``Fx`` leaves.
 - **Powertrain**: throttle ``u > 0`` asks for ``u * min(F_max, P / v)``; brake ``u < 0`` asks for
   ``|u| * F_brake`` with a fixed front share. Traction control and ABS cap the driven or braking
-  force of each tyre at ``aid_level`` times the grip left over by its lateral force. Without aids
+  force of each tyre at ``aid_level`` times the grip its lateral force leaves,
+  ``sqrt(Fmax^2 - Fy^2)``. Without aids
   the tyre saturates and its lateral grip collapses (a spin under full throttle).
 - **Resistances**: aero drag (reduced by slipstream), rolling resistance, gravity along the slope.
 - **Steering**: the wheel angle follows the command at a bounded rate.
@@ -178,10 +180,10 @@ class Dynamics:
         # Longitudinal force per tyre, capped by the aids or by saturation.
         demand = self.long_demand(throttle, brake, vx)
         safe_fmax = np.maximum(fmax, 1e-6)
-        lat_use = np.minimum(np.abs(fy0) / safe_fmax, 1.0)
-        headroom = fmax * np.sqrt(np.maximum(1.0 - 0.8 * lat_use**2, 0.0))
-        cap_drive = headroom * self.aid_drive if self.aid_drive is not None else fmax
-        cap_brake = headroom * self.aid_brake if self.aid_brake is not None else fmax
+        # The grip left over by the lateral force (friction ellipse, normalised to a circle).
+        spare = np.sqrt(np.maximum(fmax * fmax - fy0 * fy0, 0.0))
+        cap_drive = spare * self.aid_drive if self.aid_drive is not None else fmax
+        cap_brake = spare * self.aid_brake if self.aid_brake is not None else fmax
         cap = np.where(demand >= 0, cap_drive, cap_brake)
         fx = np.clip(demand, -cap, cap)
         use = np.abs(fx) / safe_fmax
@@ -189,8 +191,9 @@ class Dynamics:
         kappa = np.tan(np.arcsin(np.minimum(use, 1.0)) / self.long_c) / self.long_b
         kappa = np.where(excess > 0, self.car.long_peak_slip_ratio * (1 + 4 * excess), kappa)
         st.slip_ratio[:] = np.sign(fx) * np.minimum(kappa, 1.0)
-        # Friction ellipse: the transmitted Fx leaves sqrt(1 - (Fx/Fmax)^2) for the lateral force.
-        fy = fy0 * np.sqrt(np.maximum(1.0 - np.minimum(use, 1.0) ** 2, 0.0))
+        # Friction ellipse: the lateral force gets what the transmitted Fx leaves of the grip.
+        lat_cap = np.sqrt(np.maximum(fmax * fmax - fx * fx, 0.0))
+        fy = np.clip(fy0, -lat_cap, lat_cap)
 
         fxf = fx[:, 0] + fx[:, 1]
         fyf = fy[:, 0] + fy[:, 1]

@@ -86,6 +86,7 @@ class Track:
         stated_length_m: float | None = None,
         description: str = "",
         masks: dict[str, list[str]] | None = None,
+        ai_pace: float = 0.9,
     ):
         n = len(x)
         if n < 16:
@@ -126,6 +127,7 @@ class Track:
         self.stated_length_m = stated_length_m
         self.description = description
         self.masks = dict(masks or {})
+        self.ai_pace = float(ai_pace)
         if not sections:
             sections = auto_sections(self.s, self.curvature, self.length_m)
         self.sections = sections
@@ -438,6 +440,7 @@ def build_from_segments(spec: dict[str, Any], name: str) -> Track:
         stated_length_m=spec.get("stated_length_m"),
         description=str(spec.get("description", "")),
         masks=spec.get("masks"),
+        ai_pace=float(spec.get("ai_pace", 0.9)),
     )
 
 
