@@ -119,6 +119,7 @@ class BuiltinAI:
         ref = self.ref
         # Look ahead along the line so the speed target leads the braking points.
         s_look = w.s + np.maximum(v, 5.0) * 0.8
+        self._line_speed_ahead = self.pace * tr.interp(ref.speed, w.s + np.maximum(v, 5.0) * 2.0)
         target_v = self.pace * tr.interp(ref.speed, s_look)
         look = w.s + preview_m(v)
         target_n = tr.interp(ref.offset, look) + self.line_bias
@@ -155,11 +156,13 @@ class BuiltinAI:
         tv = np.where(has, np.minimum(tv, follow), tv)
         # Pull out to the side with more room when the car ahead is slower than our target.
         tr = w.track
-        wl = tr.interp(tr.width_left, s) - w.car.width_m / 2 - 0.3
-        wr = tr.interp(tr.width_right, s) - w.car.width_m / 2 - 0.3
+        wl = tr.interp(tr.width_left, s) - w.car.width_m / 2 - 1.0
+        wr = tr.interp(tr.width_right, s) - w.car.width_m / 2 - 1.0
         go_left = (wl - nj) > (nj + wr)
         pass_n = np.where(go_left, np.minimum(nj + w.car.width_m + 1.0, wl), np.maximum(nj - w.car.width_m - 1.0, -wr))
-        passing = has & (vj < w.grid(target_v) - 1.0) & (g > 3.0)
+        # Pass only where the line is not braking: never dive off-line into a braking zone.
+        free_ahead = w.grid(self._line_speed_ahead) >= v - 0.5
+        passing = has & (vj < w.grid(target_v) - 1.0) & (g > 3.0) & free_ahead
         tn = np.where(passing, pass_n, tn)
         return tn.reshape(-1), tv.reshape(-1)
 

@@ -187,7 +187,9 @@ class Dynamics:
         cap = np.where(demand >= 0, cap_drive, cap_brake)
         fx = np.clip(demand, -cap, cap)
         use = np.abs(fx) / safe_fmax
-        excess = np.maximum(np.abs(demand) / safe_fmax - 1.0, 0.0)
+        # Only an unaided tyre can be asked for more than its grip: it then spins or locks.
+        aided = np.where(demand >= 0, self.aid_drive is not None, self.aid_brake is not None)
+        excess = np.where(aided, 0.0, np.maximum(np.abs(demand) / safe_fmax - 1.0, 0.0))
         kappa = np.tan(np.arcsin(np.minimum(use, 1.0)) / self.long_c) / self.long_b
         kappa = np.where(excess > 0, self.car.long_peak_slip_ratio * (1 + 4 * excess), kappa)
         st.slip_ratio[:] = np.sign(fx) * np.minimum(kappa, 1.0)

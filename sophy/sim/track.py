@@ -92,22 +92,30 @@ class Track:
         if n < 16:
             raise TrackError(f"track {name!r}: needs at least 16 centre-line points, got {n}")
         self.name = name
-        self.x = np.asarray(x, np.float64)
-        self.y = np.asarray(y, np.float64)
-        seg = np.hypot(np.roll(self.x, -1) - self.x, np.roll(self.y, -1) - self.y)
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        seg = np.hypot(np.roll(x, -1) - x, np.roll(y, -1) - y)
         if not np.all(np.isfinite(seg)) or seg.min() <= 1e-6:
             raise TrackError(f"track {name!r}: centre line has repeated or non-finite points")
         self.length_m = float(seg.sum())
         self.n_points = n
         self.ds_m = self.length_m / n
-        self.s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
-        self.z = np.zeros(n) if z is None else np.asarray(z, np.float64)
-        self.bank = np.zeros(n) if bank is None else np.asarray(bank, np.float64)
-        self.width_left = np.asarray(width_left, np.float64) * np.ones(n)
-        self.width_right = np.asarray(width_right, np.float64) * np.ones(n)
+        # Resample uniformly in arc length, so that point i sits exactly at s = i * ds_m.
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        self.s = np.arange(n) * self.ds_m
+
+        def uniform(v: np.ndarray | float | None, default: float = 0.0) -> np.ndarray:
+            v = np.broadcast_to(np.asarray(default if v is None else v, np.float64), (n,))
+            return np.interp(self.s, cum, np.append(v, v[0]))
+
+        self.x, self.y = uniform(x), uniform(y)
+        self.z = uniform(z)
+        self.bank = uniform(bank)
+        self.width_left = uniform(width_left)
+        self.width_right = uniform(width_right)
         if np.any(self.width_left <= 0) or np.any(self.width_right <= 0):
             raise TrackError(f"track {name!r}: widths must be positive")
-        wall = np.asarray(wall_offset, np.float64) * np.ones(n)
+        wall = uniform(wall_offset)
         self.kerb_m = float(kerb_m)
         self.grass_grip = float(grass_grip)
         # Walls sit beyond the kerb margin so that in-bounds driving never touches them.

@@ -1,0 +1,82 @@
+"""Simulator throughput on one core: agent car-steps/s with the built-in AI driving every car.
+
+Run: ``python bench/sim_throughput.py``. Prints a table, then one JSON line of figures last.
+A car-step is one car advanced by one agent step (0.1 s, 6 physics frames). The real-time factor
+compares against a 20-car game at 10 Hz (200 car-steps/s).
+"""
+
+from __future__ import annotations
+
+import os
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sophy.sim.car import get_car  # noqa: E402
+from sophy.sim.drivers import BuiltinAI  # noqa: E402
+from sophy.sim.track import get_track  # noqa: E402
+from sophy.sim.world import World  # noqa: E402
+
+GOAL_SIM = 100_000
+REAL_TIME_CAR_STEPS = 200.0  # 20 cars at 10 Hz
+
+
+def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "maggiore") -> dict:
+    tr = get_track(track)
+    world = World(tr, get_car(tr.default_car), n_worlds, n_cars, seed=0)
+    s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
+    world.reset(np.ones((n_worlds, n_cars), bool), s=s, speed=30.0)
+    ai = BuiltinAI(world, seed=0)
+    for _ in range(10):
+        world.step(ai.actions())
+    t_ai = t_sim = 0.0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        actions = ai.actions()
+        t1 = time.perf_counter()
+        world.step(actions)
+        t2 = time.perf_counter()
+        t_ai += t1 - t0
+        t_sim += t2 - t1
+    car_steps = n_worlds * n_cars * steps
+    return {
+        "worlds": n_worlds,
+        "cars": n_cars,
+        "sim_car_steps_per_s": car_steps / t_sim,
+        "sim_plus_ai_car_steps_per_s": car_steps / (t_sim + t_ai),
+        "ms_per_step_sim": 1e3 * t_sim / steps,
+        "ms_per_step_ai": 1e3 * t_ai / steps,
+        "real_time_factor": car_steps / (t_sim + t_ai) / REAL_TIME_CAR_STEPS,
+    }
+
+
+def main() -> None:
+    rows = [measure(1), measure(16)]
+    for r in rows:
+        print(
+            f"{r['worlds']:>2}x{r['cars']}: sim {r['sim_car_steps_per_s']:>9.0f} car-steps/s, "
+            f"sim+AI {r['sim_plus_ai_car_steps_per_s']:>9.0f}, {r['ms_per_step_sim']:.2f} ms/step, "
+            f"real-time x{r['real_time_factor']:.0f}"
+        )
+    big = rows[1]
+    out = {
+        "bench": "sim_throughput",
+        "track": "maggiore",
+        "threads": 1,
+        "car_steps_per_s_1x20": round(rows[0]["sim_plus_ai_car_steps_per_s"]),
+        "car_steps_per_s_16x20": round(big["sim_plus_ai_car_steps_per_s"]),
+        "sim_only_car_steps_per_s_16x20": round(big["sim_car_steps_per_s"]),
+        "real_time_factor_16x20": round(big["real_time_factor"], 1),
+        "goal_sim_16x20": GOAL_SIM,
+        "goal_met": big["sim_car_steps_per_s"] >= GOAL_SIM,
+    }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""The sophy command: tracks list/show, and bad input exits 2 with one line."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from sophy.cli.main import main
+
+
+def test_tracks_list(capsys):
+    assert main(["tracks", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("seaside", "maggiore", "sarthe", "oval"):
+        assert name in out
+
+
+def test_tracks_show_writes_map(capsys):
+    assert main(["tracks", "show", "oval"]) == 0
+    out = capsys.readouterr().out
+    assert "reference laps" in out and "gt3" in out
+    path = Path(out.strip().splitlines()[-1].split("map: ")[1])
+    assert path.is_file() and path.stat().st_size > 10_000
+
+
+def test_bad_input_exits_2_with_one_line(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("1,2\n")
+    for args in (["tracks", "show", "nowhere"], ["tracks", "show", str(bad)], ["tracks", "frobnicate"], ["nosuch"]):
+        proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", *args], capture_output=True, text=True)
+        assert proc.returncode == 2, args
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr

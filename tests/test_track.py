@@ -1,0 +1,107 @@
+"""Track geometry, sections, projection, CSV import and bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sophy.core.errors import TrackError
+from sophy.sim.track import build_track, get_track, load_csv
+
+MONZA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Monza.csv"
+
+
+@pytest.mark.parametrize("name,stated", [("seaside", 5209), ("maggiore", 5800), ("sarthe", 13626)])
+def test_track_lengths_within_three_percent(tracks, name, stated):
+    assert abs(tracks[name].length_m - stated) / stated <= 0.03
+
+
+def test_oval_is_short(tracks):
+    assert 1000 < tracks["oval"].length_m < 2000
+
+
+def test_sarthe_sections_in_order(tracks):
+    names = tracks["sarthe"].section_names()
+    order = ["dunlop_chicane", "esses", "tertre_rouge", "mulsanne_1", "mulsanne_chicane_1",
+             "mulsanne_2", "mulsanne_chicane_2", "mulsanne_corner", "indianapolis", "arnage",
+             "porsche_curves", "ford_chicanes"]
+    idx = [names.index(n) for n in order]
+    assert idx == sorted(idx)
+    kinds = {s.name: s.kind for s in tracks["sarthe"].sections}
+    assert kinds["dunlop_chicane"] == kinds["ford_chicanes"] == "chicane"
+    assert kinds["mulsanne_1"] == "straight"
+
+
+def test_seaside_character(tracks):
+    t = tracks["seaside"]
+    hairpins = [s for s in t.sections if s.name.startswith("hairpin")]
+    assert len(hairpins) == 3
+    assert any(s.kind == "chicane" for s in t.sections)
+    assert 30 <= t.elevation_range_m() <= 45
+
+
+def test_centre_line_is_closed_and_smooth(tracks):
+    for t in tracks.values():
+        step = np.hypot(np.diff(np.append(t.x, t.x[0])), np.diff(np.append(t.y, t.y[0])))
+        assert step.max() < 1.5 * step.mean()
+        assert np.all(np.abs(t.curvature) < 0.1)  # no kinks tighter than R10
+
+
+def test_projection_recovers_s_and_offset(tracks):
+    t = tracks["maggiore"]
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, t.length_m, 500)
+    n = rng.uniform(-5, 5, 500)
+    x, y = t.position(s, n)
+    p = t.project(np.stack([x, y], 1))
+    ds = np.mod(p.s - s + t.length_m / 2, t.length_m) - t.length_m / 2
+    assert np.abs(ds).max() < 0.5
+    assert np.abs(p.n - n).max() < 0.3
+    # local search from a hint gives the same answer, and a bad hint falls back to global
+    hint = (p.index + 3) % t.n_points
+    q = t.project(np.stack([x, y], 1), hint)
+    np.testing.assert_array_equal(q.index, p.index)
+    far = t.project(np.stack([x, y], 1), (p.index + t.n_points // 2) % t.n_points)
+    np.testing.assert_array_equal(far.index, p.index)
+
+
+def test_projection_reports_sections(tracks):
+    t = tracks["sarthe"]
+    sec = t.sections[t.section_index("mulsanne_2")]
+    mid = (sec.s_start + sec.s_end) / 2
+    x, y = t.position(np.array([mid]), np.array([0.0]))
+    p = t.project(np.stack([x, y], 1))
+    assert t.sections[p.section[0]].name == "mulsanne_2"
+
+
+@pytest.mark.skipif(not MONZA.is_file(), reason="shared/tracks/Monza.csv absent")
+def test_monza_csv_import_length():
+    t = load_csv(MONZA)
+    assert 5600 < t.length_m < 6000
+    assert len(t.sections) > 5
+    assert {s.kind for s in t.sections} >= {"straight", "curve"}
+
+
+def test_malformed_csv_is_a_track_error(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n1,2,3\n")
+    with pytest.raises(TrackError, match="expected"):
+        load_csv(bad)
+    bad.write_text("\n".join(f"{i},{i*2},abc,4" for i in range(20)))
+    with pytest.raises(TrackError, match="non-numeric"):
+        load_csv(bad)
+    with pytest.raises(TrackError, match="not found"):
+        load_csv(tmp_path / "missing.csv")
+
+
+def test_bad_yaml_and_unknown_names(tmp_path):
+    with pytest.raises(TrackError, match="unknown track"):
+        get_track("nurburgring")
+    with pytest.raises(TrackError, match="segment"):
+        build_track({"name": "x", "geometry": {"segments": [{"wiggle": 3}]}})
+    with pytest.raises(TrackError, match="do not close"):
+        build_track({"name": "x", "geometry": {"segments": [{"straight": 100}, {"arc": {"radius": 50, "angle": 90}}]}})
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("geometry: [unclosed\n")
+    with pytest.raises(TrackError, match="malformed YAML"):
+        get_track(str(bad))
