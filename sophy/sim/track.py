@@ -150,8 +150,9 @@ class Track:
         self.section_kind_id = np.array(
             [SECTION_KINDS.index(sec.kind) for sec in sections], np.int64
         )
-        # Search window for the local projection: generous for 0.1 s of travel at 100 m/s.
-        self._window = int(np.clip(np.ceil(14.0 / self.ds_m), 4, 64))
+        # Search window for the local projection: generous for one 1/60 s frame at 150 m/s
+        # (2.5 m); a car that moved further is caught by the edge test and searched globally.
+        self._window = int(np.clip(np.ceil(5.0 / self.ds_m), 3, 64))
         self._offsets = np.arange(-self._window, self._window + 1)
         self._xy = np.stack([self.x, self.y], axis=1)
 

@@ -89,6 +89,7 @@ class World:
         self._car_index = np.arange(n)
         self._world_of = np.repeat(np.arange(n_worlds), n_cars)
         self._pair_mask = ~np.eye(n_cars, dtype=bool)
+        self._upper = np.triu(np.ones((n_cars, n_cars), bool), 1)
         self._half_len = car.length_m / 2
         self._half_wid = car.width_m / 2
         self._broad_r2 = (car.length_m**2 + car.width_m**2) * 1.05
@@ -287,8 +288,8 @@ class World:
         dx = x[:, None, :] - x[:, :, None]  # [w, i, j] = x_j - x_i
         dy = y[:, None, :] - y[:, :, None]
         act = self.grid(self.active)
-        near = (dx * dx + dy * dy < self._broad_r2) & act[:, :, None] & act[:, None, :]
-        near &= np.triu(np.ones((self.n_cars, self.n_cars), bool), 1)
+        near = (dx * dx + dy * dy < self._broad_r2) & self._upper
+        near &= act[:, :, None] & act[:, None, :]
         if not near.any():
             return
         w, i, j = np.nonzero(near)
