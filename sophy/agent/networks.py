@@ -1,0 +1,102 @@
+"""Policy and quantile-critic networks for QR-SAC (PAPER_NOTES §5).
+
+- :class:`SquashedGaussianPolicy`: an MLP with dropout 0.1 in its hidden layers, giving the mean
+  and log-std of a diagonal Normal over the pre-tanh action ``u``; the action is ``tanh(u)``.
+  The log-std is squashed smoothly into ``[LOG_STD_MIN, LOG_STD_MAX] = [-40, 4]`` with a tanh:
+  ``log_std = min + (max - min) * (tanh(raw) + 1) / 2``, so gradients never die at a hard clip.
+- :class:`QuantileCritics`: ``K`` critics ``Z_k(s, a)`` with ``M`` quantiles each, evaluated in
+  one batched call: each layer holds the weights of all critics stacked, ``[K, in, out]``, and
+  runs as one ``torch.baddbmm``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+LOG_STD_MIN = -40.0
+LOG_STD_MAX = 4.0
+LOG2 = math.log(2.0)
+
+
+def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+            if dropout > 0:
+                layers.append(nn.Dropout(dropout))
+    return nn.Sequential(*layers)
+
+
+def squashed_log_prob(u: torch.Tensor, eps: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log pi(tanh(u)) summed over action dims, shape ``[B, 1]``.
+
+    The Gaussian density is computed from ``eps`` directly (``u = mu + sigma * eps``), because with
+    a log-std near -40, ``mu + sigma * eps == mu`` in float32 and ``(u - mu) / sigma`` would be 0/0.
+    The tanh Jacobian uses ``log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u))``, which stays
+    finite where ``tanh(u)`` rounds to +-1 (PAPER_NOTES §9).
+    """
+    gauss = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+    jacobian = 2.0 * (LOG2 - u - nn.functional.softplus(-2.0 * u))
+    return (gauss - jacobian).sum(dim=-1, keepdim=True)
+
+
+class SquashedGaussianPolicy(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], dropout: float = 0.1):
+        super().__init__()
+        self.body = mlp([obs_dim, *hidden], dropout)
+        self.body.append(nn.ReLU())
+        if dropout > 0:
+            self.body.append(nn.Dropout(dropout))
+        self.head = nn.Linear(hidden[-1], 2 * act_dim)
+        self.act_dim = act_dim
+
+    def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, raw = self.head(self.body(obs)).chunk(2, dim=-1)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1.0)
+        return mean, log_std
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised action in [-1, 1] and its log-prob ``[B, 1]``."""
+        mean, log_std = self.distribution(obs)
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+        u = mean + log_std.exp() * eps
+        return torch.tanh(u), squashed_log_prob(u, eps, log_std)
+
+    @torch.no_grad()
+    def exploit(self, obs: torch.Tensor) -> torch.Tensor:
+        """The evaluation action: the squashed mean, with dropout off."""
+        was_training = self.training
+        self.eval()
+        mean, _ = self.distribution(obs)
+        self.train(was_training)
+        return torch.tanh(mean)
+
+
+class QuantileCritics(nn.Module):
+    """``n_critics`` quantile critics in one module; ``forward`` returns ``[K, B, M]``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], n_quantiles: int = 32, n_critics: int = 2):
+        super().__init__()
+        sizes = [obs_dim + act_dim, *hidden, n_quantiles]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default initialisation, per critic
+            self.weights.append(nn.Parameter(torch.empty(n_critics, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n_critics, 1, fan_out).uniform_(-bound, bound)))
+        self.n_critics = n_critics
+        self.n_quantiles = n_quantiles
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.n_critics, -1, -1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < last:
+                x = torch.relu(x)
+        return x
