@@ -149,8 +149,13 @@ class Dynamics:
         drag_scale: np.ndarray,
         slope: np.ndarray,
         dt: float = FRAME_DT,
+        report_slip_ratio: bool = True,
     ) -> None:
-        """Advance every car by ``dt``. Commands are in [-1, 1]; ``surface_grip`` is [n, 4]."""
+        """Advance every car by ``dt``. Commands are in [-1, 1]; ``surface_grip`` is [n, 4].
+
+        ``report_slip_ratio=False`` skips the slip-ratio estimate (an output only), for the
+        frames of an agent step whose state nobody observes.
+        """
         # Steering follows its command at a bounded rate.
         target = np.clip(steer_cmd, -1.0, 1.0) * self.max_steer
         st.steer += np.clip(target - st.steer, -self.steer_step, self.steer_step)
@@ -186,13 +191,14 @@ class Dynamics:
         cap_brake = spare * self.aid_brake if self.aid_brake is not None else fmax
         cap = np.where(demand >= 0, cap_drive, cap_brake)
         fx = np.clip(demand, -cap, cap)
-        use = np.abs(fx) / safe_fmax
-        # Only an unaided tyre can be asked for more than its grip: it then spins or locks.
-        aided = np.where(demand >= 0, self.aid_drive is not None, self.aid_brake is not None)
-        excess = np.where(aided, 0.0, np.maximum(np.abs(demand) / safe_fmax - 1.0, 0.0))
-        kappa = np.tan(np.arcsin(np.minimum(use, 1.0)) / self.long_c) / self.long_b
-        kappa = np.where(excess > 0, self.car.long_peak_slip_ratio * (1 + 4 * excess), kappa)
-        st.slip_ratio[:] = np.sign(fx) * np.minimum(kappa, 1.0)
+        if report_slip_ratio:
+            use = np.abs(fx) / safe_fmax
+            # Only an unaided tyre can be asked for more than its grip: it then spins or locks.
+            aided = np.where(demand >= 0, self.aid_drive is not None, self.aid_brake is not None)
+            excess = np.where(aided, 0.0, np.maximum(np.abs(demand) / safe_fmax - 1.0, 0.0))
+            kappa = np.tan(np.arcsin(np.minimum(use, 1.0)) / self.long_c) / self.long_b
+            kappa = np.where(excess > 0, self.car.long_peak_slip_ratio * (1 + 4 * excess), kappa)
+            st.slip_ratio[:] = np.sign(fx) * np.minimum(kappa, 1.0)
         # Friction ellipse: the lateral force gets what the transmitted Fx leaves of the grip.
         lat_cap = np.sqrt(np.maximum(fmax * fmax - fx * fx, 0.0))
         fy = np.clip(fy0, -lat_cap, lat_cap)

@@ -180,9 +180,12 @@ class World:
         self._slipstream()
         drag_scale = 1.0 - self.slipstream
         steer, pedal = a[:, 0], a[:, 1]
-        for _ in range(FRAMES_PER_STEP):
+        for frame in range(FRAMES_PER_STEP):
             slope = self.track.slope[self.track_index] * np.cos(self.state.yaw - self.track_heading)
-            self.dyn.integrate_frame(self.state, steer, pedal, self.surface_grip, drag_scale, slope)
+            self.dyn.integrate_frame(
+                self.state, steer, pedal, self.surface_grip, drag_scale, slope,
+                report_slip_ratio=frame == FRAMES_PER_STEP - 1,
+            )
             self._park_inactive()
             self._project()
             self._walls()
