@@ -94,6 +94,8 @@ class World:
         self._half_wid = car.width_m / 2
         self._broad_r2 = (car.length_m**2 + car.width_m**2) * 1.05
         self.last_actions = np.zeros((n, 2))
+        self._rel_cos = np.ones(n)
+        self._rel_sin = np.zeros(n)
 
     # ------------------------------------------------------------------ views
     def grid(self, flat: np.ndarray) -> np.ndarray:
@@ -181,13 +183,14 @@ class World:
         drag_scale = 1.0 - self.slipstream
         steer, pedal = a[:, 0], a[:, 1]
         for frame in range(FRAMES_PER_STEP):
-            slope = self.track.slope[self.track_index] * np.cos(self.state.yaw - self.track_heading)
+            slope = self.track.slope[self.track_index] * self._rel_cos
             self.dyn.integrate_frame(
                 self.state, steer, pedal, self.surface_grip, drag_scale, slope,
                 report_slip_ratio=frame == FRAMES_PER_STEP - 1,
             )
             self._park_inactive()
             self._project()
+            self._relative_heading()
             self._walls()
             self._contacts()
             self._surface()
@@ -219,12 +222,18 @@ class World:
             p = self.track.project(xy, self.track_index[sel])
             self.s[sel], self.lateral[sel], self.track_heading[sel] = p.s, p.n, p.heading
             self.track_index[sel], self.section[sel] = p.index, p.section
+            self._relative_heading()
             self._surface(sel)
+
+    def _relative_heading(self) -> None:
+        """Cosine and sine of the heading relative to the centre line, shared within a frame."""
+        rel = self.state.yaw - self.track_heading
+        self._rel_cos = np.cos(rel)
+        self._rel_sin = np.sin(rel)
 
     def tyre_lateral(self) -> np.ndarray:
         """Lateral offset of each tyre's contact patch [n, 4] (m, + left)."""
-        rel = self.state.yaw - self.track_heading
-        c, s = np.cos(rel), np.sin(rel)
+        c, s = self._rel_cos, self._rel_sin
         d = self.dyn
         return self.lateral[:, None] + d.wheel_x * s[:, None] + d.wheel_y * c[:, None]
 
@@ -246,8 +255,7 @@ class World:
 
     def _walls(self) -> None:
         st = self.state
-        rel = st.yaw - self.track_heading
-        extent = self._half_wid * np.abs(np.cos(rel)) + self._half_len * np.abs(np.sin(rel))
+        extent = self._half_wid * np.abs(self._rel_cos) + self._half_len * np.abs(self._rel_sin)
         idx = self.track_index
         pen_left = self.lateral + extent - self.track.wall_left[idx]
         pen_right = -self.lateral + extent - self.track.wall_right[idx]
