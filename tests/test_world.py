@@ -185,3 +185,25 @@ def test_masked_reset_touches_only_selected_cars(tracks):
     assert w.state.x[0] != before[0]
     np.testing.assert_array_equal(w.state.x[1:], before[1:])
     assert abs(w.s[0] - 500.0) < 1.0
+
+
+def test_banking_pushes_the_car_towards_the_low_side():
+    from sophy.sim.track import build_track
+
+    def oval(bank_deg):
+        return build_track({"name": "banked", "geometry": {"width_m": 14, "segments": [
+            {"straight": 300, "bank": bank_deg}, {"arc": {"radius": 80, "angle": 180}},
+            {"straight": 300}, {"arc": {"radius": 80, "angle": 180}}]}})
+
+    drift = []
+    for bank in (0.0, 8.0):
+        t = oval(bank)
+        w = World(t, get_car("gt3"), 1, 1)
+        w.reset(np.ones((1, 1), bool), s=100.0, speed=20.0)
+        for _ in range(30):
+            w.step(np.zeros((1, 1, 2)))
+        drift.append(w.lateral[0])
+    assert abs(drift[0]) < 0.05
+    # Right edge raised: gravity pushes left; the tyres hold it at a small slip angle, so the
+    # drift is slow (about 0.15 m in 3 s at 20 m/s on 8 degrees) but always to the left.
+    assert drift[1] > drift[0] + 0.05

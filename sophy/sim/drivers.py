@@ -25,10 +25,6 @@ SLIDE_GAIN = 1.0
 SPEED_GAIN = 0.6  # pedal per m/s of speed error
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def follow_path(
     world: World,
     target_s: np.ndarray,
@@ -185,6 +181,5 @@ class PIDDriver:
 
     def actions(self) -> np.ndarray:
         w = self.world
-        tr = w.track
         return w.grid(follow_path(w, w.s + preview_m(w.speed()), self.offset, self.speed))
 

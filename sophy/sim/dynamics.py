@@ -18,7 +18,8 @@ The model, per car:
   force of each tyre at ``aid_level`` times the grip its lateral force leaves,
   ``sqrt(Fmax^2 - Fy^2)``. Without aids
   the tyre saturates and its lateral grip collapses (a spin under full throttle).
-- **Resistances**: aero drag (reduced by slipstream), rolling resistance, gravity along the slope.
+- **Resistances**: aero drag (reduced by slipstream), rolling resistance, gravity along the slope
+  and, on banked road, across it.
 - **Steering**: the wheel angle follows the command at a bounded rate.
 - **Low speed**: below ``BLEND_LO`` the yaw rate and side slip blend into the kinematic bicycle
   model, which keeps the explicit integration stable when slip angles are ill-defined.
@@ -150,11 +151,14 @@ class Dynamics:
         slope: np.ndarray,
         dt: float = FRAME_DT,
         report_slip_ratio: bool = True,
+        bank: np.ndarray | None = None,
     ) -> None:
         """Advance every car by ``dt``. Commands are in [-1, 1]; ``surface_grip`` is [n, 4].
 
         ``report_slip_ratio=False`` skips the slip-ratio estimate (an output only), for the
-        frames of an agent step whose state nobody observes.
+        frames of an agent step whose state nobody observes. ``bank`` is the road's bank angle
+        across the car (rad, > 0 raises the car's right side), whose gravity component pushes
+        the car to the left.
         """
         # Steering follows its command at a bounded rate.
         target = np.clip(steer_cmd, -1.0, 1.0) * self.max_steer
@@ -216,6 +220,8 @@ class Dynamics:
         grade = self.m * GRAVITY * slope / np.sqrt(1.0 + slope**2)
         force_x = fxf * cos_d - fyf * sin_d + fxr - resist - grade
         force_y = fxf * sin_d + fyf * cos_d + fyr
+        if bank is not None:
+            force_y = force_y + self.m * GRAVITY * np.sin(bank)
         yaw_moment = self.a * (fxf * sin_d + fyf * cos_d) - self.b * fyr
         yaw_moment += self.half_track * ((fx[:, 1] + fx[:, 3]) - (fx[:, 0] + fx[:, 2]))
 

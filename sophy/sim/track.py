@@ -15,6 +15,8 @@ Conventions
   judges it). Beyond the margin the surface has lower grip (``grass_grip``). Walls stand at
   ``wall_left``/``wall_right`` from the centre line.
 - Section kinds are ``straight``, ``curve`` or ``chicane``; reward rules read them.
+- ``bank`` (rad, from a segment's ``bank`` in degrees) > 0 raises the right edge, which helps a
+  left-hand turn.
 """
 
 from __future__ import annotations

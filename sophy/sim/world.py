@@ -94,6 +94,7 @@ class World:
         self._half_wid = car.width_m / 2
         self._broad_r2 = (car.length_m**2 + car.width_m**2) * 1.05
         self.last_actions = np.zeros((n, 2))
+        self._banked = bool(np.any(track.bank != 0.0))
         self._rel_cos = np.ones(n)
         self._rel_sin = np.zeros(n)
 
@@ -184,9 +185,10 @@ class World:
         steer, pedal = a[:, 0], a[:, 1]
         for frame in range(FRAMES_PER_STEP):
             slope = self.track.slope[self.track_index] * self._rel_cos
+            bank = self.track.bank[self.track_index] * self._rel_cos if self._banked else None
             self.dyn.integrate_frame(
                 self.state, steer, pedal, self.surface_grip, drag_scale, slope,
-                report_slip_ratio=frame == FRAMES_PER_STEP - 1,
+                report_slip_ratio=frame == FRAMES_PER_STEP - 1, bank=bank,
             )
             self._park_inactive()
             self._project()
