@@ -20,13 +20,19 @@ def scripted(k: int) -> tuple[float, float]:
     return -0.15, -0.4
 
 
+def launched(car, n, vx):
+    """Dynamics for ``car`` and ``n`` cars rolling straight at ``vx`` (m/s or an array)."""
+    dyn = Dynamics(car)
+    st = CarState.zeros(n)
+    st.vx[:] = vx
+    st.tyre_load[:] = dyn.nominal_load
+    return dyn, st
+
+
 @pytest.mark.parametrize("car_name", ["gt3", "road", "x2019"])
 def test_batched_matches_reference(car_name):
     car = get_car(car_name)
-    dyn = Dynamics(car)
-    st = CarState.zeros(3)
-    st.vx[:] = 30.0
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 3, 30.0)
     ref = ReferenceCar(car, 30.0)
     grip = np.ones((3, 4))
     for k in range(480):
@@ -53,11 +59,8 @@ def run_until(dyn, st, steer, pedal, seconds, stop=None):
 @pytest.mark.parametrize("car_name", ["gt3", "road", "x2019"])
 def test_braking_from_200_kph_within_grip_distance(car_name):
     car = get_car(car_name)
-    dyn = Dynamics(car)
-    st = CarState.zeros(1)
     v0 = 200 / 3.6
-    st.vx[:] = v0
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 1, v0)
     run_until(dyn, st, 0.0, -1.0, 20.0, stop=lambda s: s.vx[0] <= 0.0)
     distance = st.x[0]
     assert st.vx[0] == 0.0
@@ -77,11 +80,8 @@ def test_braking_from_200_kph_within_grip_distance(car_name):
 @pytest.mark.parametrize("car_name", ["gt3", "road"])
 def test_steady_state_lateral_acceleration_within_grip(car_name):
     car = get_car(car_name)
-    dyn = Dynamics(car)
     speeds = np.array([20.0, 30.0, 40.0])
-    st = CarState.zeros(3)
-    st.vx[:] = speeds
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 3, speeds)
     grip = np.ones((3, 4))
     peak_ay = np.zeros(3)
     for _ in range(int(6 / FRAME_DT)):
@@ -98,10 +98,7 @@ def test_steady_state_lateral_acceleration_within_grip(car_name):
 @pytest.mark.parametrize("car_name", ["gt3", "road", "x2019"])
 def test_top_speed_near_power_drag_balance(car_name):
     car = get_car(car_name)
-    dyn = Dynamics(car)
-    st = CarState.zeros(1)
-    st.vx[:] = 60.0
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 1, 60.0)
     run_until(dyn, st, 0.0, 1.0, 120.0)
     v_top = car.top_speed_estimate_mps()
     assert abs(st.vx[0] - v_top) / v_top < 0.03
@@ -111,15 +108,9 @@ def test_no_aids_spins_under_full_throttle_in_a_turn():
     import dataclasses
 
     car = dataclasses.replace(get_car("x2019"), traction_control=False, abs=False)
-    dyn = Dynamics(car)
-    st = CarState.zeros(1)
-    st.vx[:] = 15.0
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 1, 15.0)
     run_until(dyn, st, 0.4, 1.0, 3.0)
-    aided = Dynamics(get_car("x2019"))
-    st2 = CarState.zeros(1)
-    st2.vx[:] = 15.0
-    st2.tyre_load[:] = aided.nominal_load
+    aided, st2 = launched(get_car("x2019"), 1, 15.0)
     run_until(aided, st2, 0.4, 1.0, 3.0)
     slip = abs(np.arctan2(st.vy[0], st.vx[0]))
     slip_aided = abs(np.arctan2(st2.vy[0], st2.vx[0]))
@@ -129,10 +120,7 @@ def test_no_aids_spins_under_full_throttle_in_a_turn():
 
 def test_slip_ratio_estimate_inverts_the_longitudinal_curve():
     car = get_car("gt3")
-    dyn = Dynamics(car)
-    st = CarState.zeros(1)
-    st.vx[:] = 20.0
-    st.tyre_load[:] = dyn.nominal_load
+    dyn, st = launched(car, 1, 20.0)
     run_until(dyn, st, 0.0, 0.3, 0.2)
     kappa = st.slip_ratio[0, 2]
     assert 0 < kappa < car.long_peak_slip_ratio
