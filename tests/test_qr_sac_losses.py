@@ -138,3 +138,24 @@ def test_batched_critics_match_separate_mlps():
             if i < len(zc.weights) - 1:
                 x = torch.relu(x)
         torch.testing.assert_close(out[k], x)
+
+
+def test_batched_quantile_loss_matches_per_critic_and_target_gradient():
+    g = torch.Generator().manual_seed(1)
+    pred = (torch.randn(2, 4, 6, generator=g) * 3).requires_grad_()
+    target = (torch.randn(4, 5, generator=g) * 3).requires_grad_()
+    both = quantile_huber_loss(pred, target, kappa=0.7)
+    assert both.shape == (2, 4)
+    gp, gt = torch.autograd.grad(both.sum(), [pred, target])
+    for k in range(2):
+        p = pred[k].detach().clone().requires_grad_()
+        t = target.detach().clone().requires_grad_()
+        ref = loop_quantile_loss(p, t, kappa=0.7)
+        torch.testing.assert_close(both[k], ref)
+        rp, rt = torch.autograd.grad(ref.sum(), [p, t])
+        torch.testing.assert_close(gp[k], rp)
+        if k == 0:
+            total_rt = rt
+        else:
+            total_rt = total_rt + rt
+    torch.testing.assert_close(gt, total_rt)

@@ -19,20 +19,47 @@ def quantile_midpoints(m: int, dtype: torch.dtype = torch.float32, device=None) 
     return (2 * torch.arange(m, dtype=dtype, device=device) + 1) / (2 * m)
 
 
+class _QuantileHuber(torch.autograd.Function):
+    """Fused forward and analytic backward of the quantile Huber loss.
+
+    With ``u = y_j - Z_i`` and ``c = clamp(u, -kappa, kappa)``, the Huber term is
+    ``c (u - c / 2)`` and its derivative in ``u`` is ``c``; the quantile weight
+    ``w = |tau_i - 1{u < 0}|`` is piecewise constant. So ``dL/dZ_i = -mean_j w c`` and
+    ``dL/dy_j = sum_i w c / N``: one saved tensor, no autograd graph over ``[.., N, M]``.
+    """
+
+    @staticmethod
+    def forward(ctx, pred, target, kappa):
+        m, n = pred.shape[-1], target.shape[-1]
+        tau = quantile_midpoints(m, pred.dtype, pred.device)
+        u = target.unsqueeze(-1) - pred.unsqueeze(-2)  # [..., N (target j), M (pred i)]
+        c = u.clamp(-kappa, kappa)
+        weight = torch.where(u < 0, 1.0 - tau, tau)
+        wc = weight * c
+        loss = (wc * (u - 0.5 * c)).sum(dim=(-1, -2)) / (n * 1.0)
+        ctx.save_for_backward(wc)
+        ctx.n = n
+        return loss
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        (wc,) = ctx.saved_tensors
+        g = grad_out.unsqueeze(-1) / ctx.n
+        grad_pred = -wc.sum(dim=-2) * g if ctx.needs_input_grad[0] else None
+        grad_target = wc.sum(dim=-1) * g if ctx.needs_input_grad[1] else None
+        return grad_pred, grad_target, None
+
+
 def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
-    """Per-sample quantile Huber loss ``[B]`` of ``pred [B, M]`` against ``target [B, N]``.
+    """Per-sample quantile Huber loss of ``pred [..., B, M]`` against ``target [..., B, N]``.
 
     ``rho_i(u) = |tau_hat_i - 1{u < 0}| * huber_kappa(u)`` with ``u = y_j - Z_i``; ``tau_hat``
-    belongs to the predicted index i. Summed over i, averaged over j.
+    belongs to the predicted index i. Summed over i, averaged over j; returns ``[..., B]``.
+    Leading dimensions broadcast, so all critics run in one call against one target.
     """
-    if pred.dim() != 2 or target.dim() != 2 or pred.shape[0] != target.shape[0]:
+    if pred.dim() < 2 or target.dim() < 2 or pred.shape[-2] != target.shape[-2]:
         raise ValueError(f"expected pred [B, M] and target [B, N], got {tuple(pred.shape)} and {tuple(target.shape)}")
-    tau = quantile_midpoints(pred.shape[1], pred.dtype, pred.device).view(1, 1, -1)
-    u = target.unsqueeze(2) - pred.unsqueeze(1)  # [B, N(target j), M(pred i)]
-    abs_u = u.abs()
-    huber = torch.where(abs_u <= kappa, 0.5 * u.pow(2), kappa * (abs_u - 0.5 * kappa))
-    weight = (tau - (u.detach() < 0).to(u.dtype)).abs()
-    return (weight * huber).sum(dim=2).mean(dim=1)
+    return _QuantileHuber.apply(pred, target, float(kappa))
 
 
 def minimum_quantile(quantiles: torch.Tensor) -> torch.Tensor:
@@ -66,10 +93,9 @@ def bootstrap_target(
     return reward + discount * (1.0 - done) * (z - alpha * next_log_prob)
 
 
-def critic_loss(quantiles: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def critic_loss(quantiles: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
     """Sum over critics of the batch-mean quantile Huber loss; ``quantiles`` is ``[K, B, M]``."""
-    target = target.detach()
-    return sum(quantile_huber_loss(q, target).mean() for q in quantiles)
+    return quantile_huber_loss(quantiles, target.detach(), kappa).mean(dim=-1).sum()
 
 
 def policy_loss(log_prob: torch.Tensor, quantiles: torch.Tensor, alpha: float) -> torch.Tensor:

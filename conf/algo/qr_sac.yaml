@@ -1,0 +1,20 @@
+# QR-SAC, CPU default: sizes that learn in minutes on 2 cores (PAPER_NOTES §5 for the paper's).
+name: qr_sac
+hidden: [256, 256]
+n_quantiles: 32
+n_critics: 2
+policy_dropout: 0.1
+policy_lr: 3.0e-4
+critic_lr: 3.0e-4
+gamma: 0.99
+n_step: 3
+tau: 0.005
+alpha: 0.01
+auto_alpha: false
+target_entropy: null
+alpha_lr: 3.0e-4
+critic_clip_norm: 10.0
+huber_kappa: 1.0
+batch_size: 256
+threads: 0
+seed: 0

@@ -1,0 +1,20 @@
+# QR-SAC at the paper's sizes (PAPER_NOTES §5): for a GPU machine.
+name: qr_sac_paper
+hidden: [2048, 2048, 2048, 2048]
+n_quantiles: 32
+n_critics: 2
+policy_dropout: 0.1
+policy_lr: 2.5e-5
+critic_lr: 5.0e-5
+gamma: 0.9896
+n_step: 7
+tau: 0.005
+alpha: 0.01
+auto_alpha: false
+target_entropy: null
+alpha_lr: 3.0e-4
+critic_clip_norm: 10.0
+huber_kappa: 1.0
+batch_size: 1024
+threads: 0
+seed: 0

@@ -1,0 +1,8 @@
+# The paper's replay: 10^7 transitions over ~10 tables, training from 40,000 (PAPER_NOTES §5).
+capacity_per_table: 1000000
+obs_dtype: float16
+min_fill: 40000
+samples_per_insert: 0.0
+tolerance: 0.0
+min_table_rows: 1
+seed: 0

@@ -1,0 +1,73 @@
+"""QR-SAC hyper-parameters (``conf/algo/*.yaml`` fills this; PAPER_NOTES §5 gives the paper's)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from sophy.core.errors import SophyInputError
+
+
+@dataclass
+class QRSACConfig:
+    #: Hidden layer widths, shared by the policy and each critic (paper: 4 x 2048).
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    #: Quantiles per critic, M (paper: 32).
+    n_quantiles: int = 32
+    #: Number of quantile critics, K (paper: 2).
+    n_critics: int = 2
+    #: Dropout in the policy's hidden layers (paper: 0.1); the critics have none.
+    policy_dropout: float = 0.1
+    #: Adam learning rates (paper: 2.5e-5 policy, 5e-5 critics).
+    policy_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    #: Per-step discount gamma and the N of the N-step return (paper: 0.9896 and 7).
+    gamma: float = 0.99
+    n_step: int = 3
+    #: Polyak factor for the target critics, applied after every update (paper: 0.005).
+    tau: float = 0.005
+    #: Entropy temperature (paper: fixed 0.01). With ``auto_alpha`` it is only the start value.
+    alpha: float = 0.01
+    auto_alpha: bool = False
+    #: Target entropy for auto-alpha; ``None`` means ``-act_dim``.
+    target_entropy: float | None = None
+    alpha_lr: float = 3e-4
+    #: Global-norm clip of the critic gradients (paper: 10); ``None`` or 0 disables it.
+    critic_clip_norm: float | None = 10.0
+    #: Huber threshold kappa of the quantile loss (paper: 1).
+    huber_kappa: float = 1.0
+    #: Mini-batch size (paper: 1024).
+    batch_size: int = 256
+    #: Torch intra-op threads for the learner; 0 keeps torch's default.
+    threads: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.hidden = [int(h) for h in self.hidden]
+        checks = [
+            (len(self.hidden) > 0 and all(h > 0 for h in self.hidden), "hidden must be a non-empty list of positive widths"),
+            (self.n_quantiles >= 1, "n_quantiles must be >= 1"),
+            (self.n_critics >= 1, "n_critics must be >= 1"),
+            (0.0 <= self.policy_dropout < 1.0, "policy_dropout must be in [0, 1)"),
+            (self.policy_lr > 0 and self.critic_lr > 0 and self.alpha_lr > 0, "learning rates must be > 0"),
+            (0.0 < self.gamma <= 1.0, "gamma must be in (0, 1]"),
+            (self.n_step >= 1, "n_step must be >= 1"),
+            (0.0 < self.tau <= 1.0, "tau must be in (0, 1]"),
+            (self.alpha >= 0.0, "alpha must be >= 0"),
+            (self.batch_size >= 1, "batch_size must be >= 1"),
+            (self.huber_kappa > 0, "huber_kappa must be > 0"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise SophyInputError(f"algo: {message}")
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "QRSACConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known - {"name"})
+        if unknown:
+            raise SophyInputError(f"algo: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return cls(**{k: v for k, v in values.items() if k in known})
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

@@ -1,0 +1,229 @@
+"""The QR-SAC learner: one update step, and all learner state as one object with save/restore.
+
+The loop that uses it::
+
+    learner = QRSACLearner(obs_dim, act_dim, QRSACConfig())
+    for batch in replay.batches():          # an iterator of stratified TransitionBatch
+        metrics = learner.update(batch)     # named losses, pre-clip grad norms, timers
+        if learner.updates % epoch_len == 0:
+            broadcast(learner.policy_weights())
+            learner.save(run_dir / "checkpoint.pt", extra={"epoch": ...})
+
+A checkpoint holds the networks, the target critics, the optimisers, the counters, alpha, the
+RNG states and the config; it is written to a temporary file and renamed, so a crash never
+leaves a half-written checkpoint behind.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sophy.agent.config import QRSACConfig
+from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
+from sophy.agent.qr_sac import bootstrap_target, critic_loss, policy_loss, polyak_update
+from sophy.core.batch import TransitionBatch
+from sophy.core.errors import CheckpointError
+
+CHECKPOINT_FORMAT = "sophy.qr_sac/1"
+
+
+def _grad_norm(params: list[torch.nn.Parameter]) -> torch.Tensor:
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    return torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
+
+
+class QRSACLearner:
+    """Soft actor-critic with quantile critics and N-step targets (PAPER_NOTES §5)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, config: QRSACConfig | None = None):
+        self.config = config = config or QRSACConfig()
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        if config.threads > 0:
+            torch.set_num_threads(config.threads)
+        torch.manual_seed(config.seed)
+        self.policy = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
+        self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics)
+        self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        self.policy_opt = torch.optim.Adam(self.policy.parameters(), lr=config.policy_lr)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)
+        self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr) if config.auto_alpha else None
+        self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
+        self.updates = 0
+        self.samples_seen = 0
+        self.np_rng = np.random.default_rng(config.seed)
+
+    # ------------------------------------------------------------------ acting
+    @property
+    def alpha(self) -> float:
+        return float(self.log_alpha.exp()) if self.config.auto_alpha else self.config.alpha
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions in [-1, 1] for a batch of observations: sampled, or the squashed mean."""
+        with torch.no_grad():
+            o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+            if explore:
+                return self.policy.sample(o)[0].numpy()
+            return self.policy.exploit(o).numpy()
+
+    def policy_weights(self) -> dict[str, torch.Tensor]:
+        """A detached copy of the policy's parameters, for the rollout workers."""
+        return {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+
+    # ------------------------------------------------------------------ update
+    def update(self, batch: TransitionBatch) -> dict[str, float]:
+        """One gradient step on the critics, then the policy (and alpha), then Polyak."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        obs = torch.as_tensor(batch.obs, dtype=torch.float32)
+        act = torch.as_tensor(batch.action, dtype=torch.float32)
+        reward = torch.as_tensor(batch.reward, dtype=torch.float32).reshape(-1, 1)
+        next_obs = torch.as_tensor(batch.next_obs, dtype=torch.float32)
+        done = torch.as_tensor(batch.done, dtype=torch.float32).reshape(-1, 1)
+        discount = torch.as_tensor(batch.discount, dtype=torch.float32).reshape(-1, 1)
+        alpha = self.alpha
+
+        # Critics: y = R + gamma^k (1 - done) (Z_argmin(s', a') - alpha log pi(a'|s')).
+        with torch.no_grad():
+            next_action, next_log_prob = self.policy.sample(next_obs)
+            target = bootstrap_target(
+                self.target_critics(next_obs, next_action), next_log_prob, reward, done, discount, alpha
+            )
+        quantiles = self.critics(obs, act)
+        loss_critic = critic_loss(quantiles, target, cfg.huber_kappa)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_critic.backward()
+        critic_params = list(self.critics.parameters())
+        if cfg.critic_clip_norm:
+            critic_grad_norm = torch.nn.utils.clip_grad_norm_(critic_params, cfg.critic_clip_norm)
+        else:
+            critic_grad_norm = _grad_norm(critic_params)
+        self.critic_opt.step()
+
+        # Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics are
+        # frozen for this pass, so the loss moves only the policy and no critic grads are computed.
+        self.critics.requires_grad_(False)
+        action, log_prob = self.policy.sample(obs)
+        loss_policy = policy_loss(log_prob, self.critics(obs, action), alpha)
+        self.policy_opt.zero_grad(set_to_none=True)
+        loss_policy.backward()
+        self.critics.requires_grad_(True)
+        policy_grad_norm = _grad_norm(list(self.policy.parameters()))
+        self.policy_opt.step()
+
+        metrics: dict[str, float] = {}
+        if self.alpha_opt is not None:
+            loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            loss_alpha.backward()
+            self.alpha_opt.step()
+            metrics["loss_alpha"] = float(loss_alpha.detach())
+
+        polyak_update(self.target_critics, self.critics, cfg.tau)
+        self.updates += 1
+        self.samples_seen += len(batch)
+        metrics.update(
+            loss_critic=float(loss_critic.detach()),
+            loss_policy=float(loss_policy.detach()),
+            critic_grad_norm=float(critic_grad_norm),
+            policy_grad_norm=float(policy_grad_norm),
+            alpha=alpha,
+            q_mean=float(quantiles.detach().mean()),
+            target_mean=float(target.mean()),
+            log_prob_mean=float(log_prob.mean()),
+            time_learner_update_s=time.perf_counter() - t0,
+        )
+        return metrics
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "policy": self.policy.state_dict(),
+            "critics": self.critics.state_dict(),
+            "target_critics": self.target_critics.state_dict(),
+            "policy_opt": self.policy_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt is not None else None,
+            "counters": {"updates": self.updates, "samples_seen": self.samples_seen},
+            "rng": {"torch": torch.get_rng_state(), "numpy": self.np_rng.bit_generator.state},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.critics.load_state_dict(state["critics"])
+        self.target_critics.load_state_dict(state["target_critics"])
+        self.policy_opt.load_state_dict(state["policy_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        if self.alpha_opt is not None and state.get("alpha_opt") is not None:
+            self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.updates = int(state["counters"]["updates"])
+        self.samples_seen = int(state["counters"]["samples_seen"])
+        torch.set_rng_state(state["rng"]["torch"])
+        self.np_rng.bit_generator.state = state["rng"]["numpy"]
+
+    def save(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
+        """Write the whole learner state (plus ``extra``, e.g. the run config) atomically."""
+        state = self.state_dict()
+        state["extra"] = extra or {}
+        return save_atomic(state, path)
+
+    @classmethod
+    def restore(cls, path: str | os.PathLike) -> "QRSACLearner":
+        """A learner rebuilt from a checkpoint, ready to continue from the same update."""
+        state = load_checkpoint(path)
+        learner = cls(state["obs_dim"], state["act_dim"], QRSACConfig.from_dict(state["config"]))
+        learner.load_state_dict(state)
+        return learner
+
+
+def save_atomic(state: dict[str, Any], path: str | os.PathLike) -> Path:
+    """``torch.save`` to a temporary file in the same folder, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buffer.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a sophy checkpoint, or raise :class:`CheckpointError` with a one-line reason."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many types on truncated or foreign files
+        raise CheckpointError(f"{path}: corrupt checkpoint ({type(exc).__name__})") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not a sophy QR-SAC checkpoint")
+    return state

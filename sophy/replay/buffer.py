@@ -1,0 +1,90 @@
+"""The learner's replay: one table per scenario, the stratified sampler and the rate limiter.
+
+The learner sees only :meth:`MultiTableReplay.batches`, an iterator of stratified
+:class:`TransitionBatch`; the rollouts only :meth:`MultiTableReplay.add`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+
+from sophy.core.batch import TransitionBatch
+from sophy.core.errors import SophyInputError
+from sophy.replay.limiter import RateLimiter
+from sophy.replay.sampler import StratifiedSampler
+from sophy.replay.table import ReplayTable
+
+
+@dataclass
+class ReplayConfig:
+    #: Transitions per table (paper: 10^7 in all, over 8-10 tables).
+    capacity_per_table: int = 200_000
+    #: ``float16`` halves the observation memory.
+    obs_dtype: str = "float32"
+    #: Transitions in all tables before the first update (paper preset: 40,000).
+    min_fill: int = 2_000
+    #: Sampled transitions per inserted transition; 0 disables the limiter.
+    samples_per_insert: float = 4.0
+    #: Slack of the limiter, in sampled transitions.
+    tolerance: float = 10_000.0
+    #: A table with fewer rows than this is short; its share moves to the ready tables.
+    min_table_rows: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.capacity_per_table < 1:
+            raise SophyInputError("replay.capacity_per_table must be >= 1")
+        if self.obs_dtype not in ("float16", "float32"):
+            raise SophyInputError(f"replay.obs_dtype must be float16 or float32, got {self.obs_dtype!r}")
+        if self.min_fill < 0 or self.samples_per_insert < 0 or self.tolerance < 0:
+            raise SophyInputError("replay.min_fill, samples_per_insert and tolerance must be >= 0")
+
+
+class MultiTableReplay:
+    def __init__(self, config: ReplayConfig, shares: Mapping[str, float], obs_dim: int, act_dim: int, batch_size: int):
+        if not shares:
+            raise SophyInputError("replay needs at least one table")
+        self.config = config
+        self.tables = {
+            name: ReplayTable(name, config.capacity_per_table, obs_dim, act_dim, config.obs_dtype) for name in shares
+        }
+        self.sampler = StratifiedSampler(self.tables, shares, batch_size, config.seed, config.min_table_rows)
+        self.limiter = RateLimiter(config.samples_per_insert, config.min_fill, config.tolerance)
+        self.batch_size = int(batch_size)
+
+    @property
+    def inserted(self) -> int:
+        return sum(t.inserted for t in self.tables.values())
+
+    @property
+    def sampled(self) -> int:
+        return sum(t.sampled for t in self.tables.values())
+
+    def __len__(self) -> int:
+        return sum(len(t) for t in self.tables.values())
+
+    def add(self, table: str, batch: TransitionBatch) -> None:
+        if table not in self.tables:
+            raise KeyError(f"no replay table {table!r}; tables: {', '.join(self.tables)}")
+        self.tables[table].add(batch)
+
+    def ready(self) -> bool:
+        """The minimum fill is reached and the limiter allows one more batch."""
+        return self.limiter.can_sample(self.inserted, self.sampled, self.batch_size)
+
+    def wants_data(self) -> bool:
+        return self.limiter.can_insert(self.inserted, self.sampled)
+
+    def sample(self) -> TransitionBatch:
+        return self.sampler.sample()
+
+    def batches(self, limit: int | None = None) -> Iterator[TransitionBatch]:
+        """Stratified batches while the limiter allows, up to ``limit`` of them."""
+        count = 0
+        while (limit is None or count < limit) and self.ready():
+            yield self.sample()
+            count += 1
+
+    def fill(self) -> dict[str, int]:
+        return {name: len(t) for name, t in self.tables.items()}

@@ -1,0 +1,104 @@
+"""N-step transitions built from trajectories written step by step, for many streams at once.
+
+A *stream* is one agent car. Each :meth:`NStepWriter.add` call writes one step for every active
+stream: the observation, the action, the reward that followed, the next observation and whether
+the trajectory terminated or was truncated there. The writer keeps the last N steps per stream
+and emits
+
+- a full window ``(s_t, a_t, R = sum_{i<N} gamma^i r_{t+i}, s_{t+N}, done, gamma^N)`` as soon as a
+  stream has N steps, and
+- at a trajectory end, every window still open, each cut short at the end: its reward sums the
+  ``k < N`` steps it covers and its discount is ``gamma^k``. A terminated window has ``done = 1``
+  (no bootstrap); a truncated one (time-out, the scenario's limit) keeps ``done = 0`` and
+  bootstraps from the true final observation (PAPER_NOTES §9).
+
+A window never crosses a trajectory boundary: a stream's history is cleared at each end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sophy.core.batch import TransitionBatch
+
+
+class NStepWriter:
+    def __init__(self, n_streams: int, obs_dim: int, act_dim: int, n_step: int, gamma: float):
+        if n_step < 1:
+            raise ValueError("n_step must be >= 1")
+        self.n_streams, self.n_step, self.gamma = int(n_streams), int(n_step), float(gamma)
+        s, n = self.n_streams, self.n_step
+        self._obs = np.zeros((s, n, obs_dim), np.float32)
+        self._act = np.zeros((s, n, act_dim), np.float32)
+        self._rew = np.zeros((s, n), np.float64)
+        self._head = np.zeros(s, np.int64)  # slot of the next write, per stream (ring of N)
+        self._count = np.zeros(s, np.int64)  # steps held, <= N
+        self._powers = self.gamma ** np.arange(n + 1)
+
+    def pending(self) -> np.ndarray:
+        """Steps held per stream (windows not yet emitted)."""
+        return self._count.copy()
+
+    def clear(self, mask: np.ndarray | None = None) -> None:
+        """Drop the open windows of the masked streams (e.g. a world reset without an end step)."""
+        mask = np.ones(self.n_streams, bool) if mask is None else np.asarray(mask, bool)
+        self._count[mask] = 0
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        active: np.ndarray | None = None,
+    ) -> TransitionBatch:
+        """Write one step for every active stream; return the transitions completed by it.
+
+        Arrays are ``[n_streams, ...]``; rows of inactive streams are ignored.
+        """
+        s, n = self.n_streams, self.n_step
+        active = np.ones(s, bool) if active is None else np.asarray(active, bool)
+        terminated = np.asarray(terminated, bool) & active
+        ended = (terminated | np.asarray(truncated, bool)) & active
+        rows = np.flatnonzero(active)
+        slot = self._head[rows]
+        self._obs[rows, slot] = obs[rows]
+        self._act[rows, slot] = action[rows]
+        self._rew[rows, slot] = reward[rows]
+        self._head[rows] = (slot + 1) % n
+        self._count[rows] = np.minimum(self._count[rows] + 1, n)
+
+        # Streams whose windows close now: (stream, window length k), oldest window first.
+        full = active & ~ended & (self._count == n)
+        out_stream = [np.flatnonzero(full)]
+        out_len = [np.full(out_stream[0].size, n)]
+        for k in range(n, 0, -1):  # at an end, every open window of length k = count..1
+            rows_k = np.flatnonzero(ended & (self._count >= k))
+            out_stream.append(rows_k)
+            out_len.append(np.full(rows_k.size, k))
+        stream = np.concatenate(out_stream)
+        length = np.concatenate(out_len)
+        batch = self._windows(stream, length, next_obs, terminated)
+        self._count[full] = n - 1  # the oldest step has left the window
+        self._count[ended] = 0
+        return batch
+
+    def _windows(self, stream: np.ndarray, length: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray) -> TransitionBatch:
+        n = self.n_step
+        newest = (self._head[stream] - 1) % n
+        start = (newest - length + 1) % n  # slot of s_t for each window
+        offsets = np.arange(n)
+        slots = (start[:, None] + offsets[None, :]) % n
+        inside = offsets[None, :] < length[:, None]
+        rewards = self._rew[stream[:, None], slots]
+        ret = np.where(inside, rewards * self._powers[None, :n], 0.0).sum(axis=1)
+        return TransitionBatch(
+            obs=self._obs[stream, start].copy(),
+            action=self._act[stream, start].copy(),
+            reward=ret.astype(np.float32)[:, None],
+            next_obs=np.asarray(next_obs[stream], np.float32).copy(),
+            done=terminated[stream].astype(np.float32)[:, None],
+            discount=self._powers[length].astype(np.float32)[:, None],
+        )

@@ -1,0 +1,74 @@
+"""One replay table: a fixed-capacity ring of N-step transitions, allocated once.
+
+Observations may be stored as float16 (``obs_dtype="float16"``), which halves the dominant part of
+the memory: the features are standardised to roughly [-1.7, 1.7], where float16 keeps about three
+significant digits. Everything else is float32.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sophy.core.batch import TransitionBatch
+
+#: Fill value for storage never written: reads of uninitialised rows show up as NaN.
+UNWRITTEN = np.nan
+
+
+class ReplayTable:
+    def __init__(self, name: str, capacity: int, obs_dim: int, act_dim: int, obs_dtype: str = "float32"):
+        if capacity < 1:
+            raise ValueError(f"replay table {name!r}: capacity must be >= 1")
+        dtype = np.dtype(obs_dtype)
+        if dtype not in (np.float16, np.float32):
+            raise ValueError(f"replay table {name!r}: obs_dtype must be float16 or float32, got {obs_dtype}")
+        self.name, self.capacity = name, int(capacity)
+        self.obs = np.full((capacity, obs_dim), UNWRITTEN, dtype)
+        self.next_obs = np.full((capacity, obs_dim), UNWRITTEN, dtype)
+        self.action = np.full((capacity, act_dim), UNWRITTEN, np.float32)
+        self.reward = np.full((capacity, 1), UNWRITTEN, np.float32)
+        self.done = np.full((capacity, 1), UNWRITTEN, np.float32)
+        self.discount = np.full((capacity, 1), UNWRITTEN, np.float32)
+        self.inserted = 0  # transitions ever written
+        self.sampled = 0  # transitions ever drawn
+
+    def __len__(self) -> int:
+        return min(self.inserted, self.capacity)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.done, self.discount))
+
+    def add(self, batch: TransitionBatch) -> None:
+        n = len(batch)
+        if n == 0:
+            return
+        if n > self.capacity:  # only the newest rows survive a write larger than the ring
+            batch = TransitionBatch(*(None if a is None else a[-self.capacity :] for a in batch))
+            self.inserted += n - self.capacity
+            n = self.capacity
+        idx = (self.inserted + np.arange(n)) % self.capacity
+        self.obs[idx] = batch.obs
+        self.next_obs[idx] = batch.next_obs
+        self.action[idx] = batch.action
+        self.reward[idx] = batch.reward
+        self.done[idx] = batch.done
+        self.discount[idx] = batch.discount
+        self.inserted += n
+
+    def gather(self, idx: np.ndarray) -> TransitionBatch:
+        return TransitionBatch(
+            obs=self.obs[idx].astype(np.float32),
+            action=self.action[idx],
+            reward=self.reward[idx],
+            next_obs=self.next_obs[idx].astype(np.float32),
+            done=self.done[idx],
+            discount=self.discount[idx],
+        )
+
+    def sample(self, count: int, rng: np.random.Generator) -> TransitionBatch:
+        """``count`` rows drawn uniformly with replacement."""
+        if len(self) == 0:
+            raise ValueError(f"replay table {self.name!r} is empty")
+        self.sampled += count
+        return self.gather(rng.integers(0, len(self), size=count))

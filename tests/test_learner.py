@@ -1,0 +1,132 @@
+"""The QR-SAC update step, its config presets and the learner's checkpoint round trip."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from sophy.agent.config import QRSACConfig
+from sophy.agent.learning import QRSACLearner, load_checkpoint
+from sophy.agent.policy import Policy
+from sophy.core.batch import TransitionBatch
+from sophy.core.errors import CheckpointError, SophyInputError
+from sophy.core.paths import CONF_DIR
+
+
+def tiny(**kw):
+    return QRSACConfig(hidden=[32, 32], n_quantiles=8, batch_size=16, **kw)
+
+
+def batch(seed=0, b=16, obs_dim=5, act_dim=2, reward_scale=1.0):
+    r = np.random.default_rng(seed)
+    return TransitionBatch(
+        obs=r.normal(size=(b, obs_dim)).astype(np.float32),
+        action=r.uniform(-1, 1, size=(b, act_dim)).astype(np.float32),
+        reward=(reward_scale * r.normal(size=(b, 1))).astype(np.float32),
+        next_obs=r.normal(size=(b, obs_dim)).astype(np.float32),
+        done=(r.uniform(size=(b, 1)) < 0.2).astype(np.float32),
+        discount=np.full((b, 1), 0.97, np.float32),
+    )
+
+
+def test_update_moves_networks_targets_by_polyak_and_counts():
+    learner = QRSACLearner(5, 2, tiny(seed=1))
+    pol0 = copy.deepcopy(learner.policy.state_dict())
+    tgt0 = [p.clone() for p in learner.target_critics.parameters()]
+    m = learner.update(batch())
+    assert learner.updates == 1 and learner.samples_seen == 16
+    assert any(not torch.equal(pol0[k], v) for k, v in learner.policy.state_dict().items())
+    for t0, t, c in zip(tgt0, learner.target_critics.parameters(), learner.critics.parameters()):
+        torch.testing.assert_close(t, 0.995 * t0 + 0.005 * c)
+    for key in ("loss_critic", "loss_policy", "critic_grad_norm", "policy_grad_norm", "alpha", "time_learner_update_s"):
+        assert np.isfinite(m[key])
+    assert m["alpha"] == 0.01
+
+
+def test_critic_gradients_clipped_to_global_norm_and_pre_clip_norm_logged():
+    learner = QRSACLearner(5, 2, tiny(critic_clip_norm=0.5, critic_lr=1.0))
+    critic0 = [p.detach().clone() for p in learner.critics.parameters()]
+    m = learner.update(batch(reward_scale=1e3))  # huge targets: gradients far above the clip
+    assert m["critic_grad_norm"] > 0.5
+    # Adam normalises step sizes, so check the clip on the gradients Adam saw instead.
+    grads = [learner.critic_opt.state[p]["exp_avg"] / (1 - 0.9) for p in learner.critics.parameters()]
+    norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
+    assert norm == pytest.approx(0.5, rel=1e-4)
+    assert any(not torch.equal(a, b) for a, b in zip(critic0, learner.critics.parameters()))
+
+
+def test_auto_alpha_is_optional_and_moves_alpha():
+    fixed = QRSACLearner(5, 2, tiny())
+    for _ in range(3):
+        fixed.update(batch())
+    assert fixed.alpha == 0.01
+    auto = QRSACLearner(5, 2, tiny(auto_alpha=True, alpha=0.1, alpha_lr=0.1))
+    auto.update(batch())
+    assert auto.alpha != pytest.approx(0.1)
+
+
+def test_checkpoint_round_trip_gives_identical_actions_and_next_update(tmp_path):
+    learner = QRSACLearner(5, 2, tiny(seed=3))
+    for i in range(3):
+        learner.update(batch(i))
+    path = learner.save(tmp_path / "ckpt" / "checkpoint.pt", extra={"epoch": 3})
+    assert list(path.parent.iterdir()) == [path]  # no temporary file left behind
+    restored = QRSACLearner.restore(path)
+    assert restored.updates == 3 and restored.samples_seen == 48
+    obs = np.random.default_rng(9).normal(size=(4, 5)).astype(np.float32)
+    np.testing.assert_array_equal(learner.act(obs, explore=False), restored.act(obs, explore=False))
+    # restore() also restored the (process-wide) torch RNG, so the restored learner's next update
+    # draws the same action noise and dropout masks as the original's continuation would.
+    m2 = restored.update(batch(7))
+    torch.set_rng_state(load_checkpoint(path)["rng"]["torch"])  # rewind for the original
+    m1 = learner.update(batch(7))
+    for key in ("loss_critic", "loss_policy", "critic_grad_norm"):
+        assert m1[key] == m2[key]
+    for a, b in zip(learner.critics.parameters(), restored.critics.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    for a, b in zip(learner.policy.parameters(), restored.policy.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert load_checkpoint(path)["extra"] == {"epoch": 3}
+
+
+def test_policy_loads_from_checkpoint_and_matches_learner(tmp_path):
+    learner = QRSACLearner(5, 2, tiny(seed=4))
+    learner.update(batch())
+    learner.save(tmp_path / "checkpoint.pt")
+    policy = Policy.from_checkpoint(tmp_path)  # a folder works too
+    obs = np.random.default_rng(1).normal(size=(3, 5)).astype(np.float32)
+    np.testing.assert_array_equal(policy.act(obs, explore=False), learner.act(obs, explore=False))
+    explored = policy.act(obs, explore=True)
+    assert explored.shape == (3, 2) and np.all(np.abs(explored) <= 1)
+    assert policy.version == 1
+
+
+def test_missing_and_corrupt_checkpoints_raise_one_line_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "nothing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupt checkpoint"):
+        QRSACLearner.restore(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": 1}, other)
+    with pytest.raises(CheckpointError, match="not a sophy"):
+        load_checkpoint(other)
+
+
+@pytest.mark.parametrize("preset", ["qr_sac", "qr_sac_paper"])
+def test_algo_presets_load(preset):
+    cfg = QRSACConfig.from_dict(yaml.safe_load((CONF_DIR / "algo" / f"{preset}.yaml").read_text()))
+    if preset == "qr_sac_paper":
+        assert cfg.hidden == [2048] * 4 and cfg.batch_size == 1024
+        assert (cfg.policy_lr, cfg.critic_lr, cfg.gamma, cfg.n_step) == (2.5e-5, 5e-5, 0.9896, 7)
+    assert cfg.alpha == 0.01 and not cfg.auto_alpha and cfg.tau == 0.005 and cfg.critic_clip_norm == 10
+
+
+def test_bad_algo_values_are_input_errors():
+    with pytest.raises(SophyInputError, match="gamma"):
+        QRSACConfig(gamma=1.5)
+    with pytest.raises(SophyInputError, match="unknown key"):
+        QRSACConfig.from_dict({"hiden": [4]})

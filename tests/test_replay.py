@@ -1,0 +1,175 @@
+"""N-step windows against a loop reference; stratified counts; the rate limiter; table storage."""
+
+import numpy as np
+import pytest
+
+from sophy.core.batch import TransitionBatch
+from sophy.replay import MultiTableReplay, NStepWriter, RateLimiter, ReplayConfig, ReplayTable, StratifiedSampler, largest_remainder
+
+
+def reference_windows(traj, n, gamma):
+    """Slow reference: every N-step window of one trajectory, cut at its end.
+
+    ``traj`` is a list of (obs, action, reward, next_obs) plus the end kind ('terminated',
+    'truncated' or None for a trajectory still running).
+    """
+    steps, end = traj
+    out = []
+    last_start = len(steps) if end else len(steps) - n + 1
+    for t in range(max(last_start, 0)):
+        k = min(n, len(steps) - t)
+        ret = sum(gamma**i * steps[t + i][2] for i in range(k))
+        done = 1.0 if (end == "terminated" and t + k == len(steps)) else 0.0
+        out.append((steps[t][0][0], steps[t][1][0], ret, steps[t + k - 1][3][0], done, gamma**k))
+    return out
+
+
+def run_writer(trajectories_per_stream, n, gamma):
+    """Drive the writer with per-stream trajectory lists, all streams in lockstep."""
+    s = len(trajectories_per_stream)
+    writer = NStepWriter(s, 1, 1, n, gamma)
+    flat = []
+    for stream, trajs in enumerate(trajectories_per_stream):
+        for steps, end in trajs:
+            for i, st in enumerate(steps):
+                last = i == len(steps) - 1
+                flat.append((stream, st, last and end == "terminated", last and end == "truncated"))
+    # lockstep: step j of every stream together; streams run out at different times
+    per_stream = [[f for f in flat if f[0] == k] for k in range(s)]
+    emitted = []
+    for j in range(max(len(p) for p in per_stream)):
+        obs = np.zeros((s, 1), np.float32)
+        act = np.zeros((s, 1), np.float32)
+        rew = np.zeros(s)
+        nxt = np.zeros((s, 1), np.float32)
+        term = np.zeros(s, bool)
+        trunc = np.zeros(s, bool)
+        active = np.zeros(s, bool)
+        for k in range(s):
+            if j < len(per_stream[k]):
+                _, (o, a, r, no), te, tr = per_stream[k][j]
+                obs[k], act[k], rew[k], nxt[k], term[k], trunc[k], active[k] = o[0], a[0], r, no[0], te, tr, True
+        b = writer.add(obs, act, rew, nxt, term, trunc, active)
+        emitted.extend(zip(b.obs[:, 0], b.action[:, 0], b.reward[:, 0], b.next_obs[:, 0], b.done[:, 0], b.discount[:, 0]))
+    return emitted
+
+
+def make_traj(rng, length, end, tag):
+    steps = [((np.array([tag + i]), np.array([rng.uniform()]), float(rng.normal()), np.array([tag + i + 1]))) for i in range(length)]
+    return steps, end
+
+
+@pytest.mark.parametrize("n", [1, 3, 7])
+def test_nstep_windows_match_loop_reference(n):
+    rng = np.random.default_rng(n)
+    gamma = 0.9
+    streams = [
+        [make_traj(rng, 10, "terminated", 0), make_traj(rng, 2, "truncated", 100), make_traj(rng, 9, None, 200)],
+        [make_traj(rng, 5, "truncated", 1000), make_traj(rng, 1, "terminated", 1100)],
+        [make_traj(rng, 20, None, 2000)],
+    ]
+    got = run_writer(streams, n, gamma)
+    want = [w for trajs in streams for traj in trajs for w in reference_windows(traj, n, gamma)]
+    key = lambda w: w[0]  # obs tags are unique
+    got, want = sorted(got, key=key), sorted(want, key=key)
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-6)
+
+
+def test_window_never_crosses_trajectory_boundary_and_truncation_bootstraps():
+    w = NStepWriter(1, 1, 1, 3, 0.5)
+    one = lambda x: np.array([[x]], np.float32)
+    out = []
+    for i, (r, term, trunc) in enumerate([(1.0, False, False), (2.0, False, True), (4.0, False, False)]):
+        out.append(w.add(one(i), one(0), np.array([r]), one(i + 1), np.array([term]), np.array([trunc])))
+    first = out[1]  # truncation at step 1 flushes both open windows
+    assert len(first) == 2 and len(out[2]) == 0
+    np.testing.assert_allclose(first.reward[:, 0], [1.0 + 0.5 * 2.0, 2.0])
+    np.testing.assert_allclose(first.discount[:, 0], [0.25, 0.5])
+    np.testing.assert_allclose(first.next_obs[:, 0], [2.0, 2.0])  # the true final observation
+    assert first.done.sum() == 0  # a time-out still bootstraps
+    assert w.pending()[0] == 1  # the new trajectory starts fresh
+
+
+def test_largest_remainder_rounding():
+    np.testing.assert_array_equal(largest_remainder(10, [1, 1, 1]), [4, 3, 3])
+    np.testing.assert_array_equal(largest_remainder(256, [0.5, 0.3, 0.2]), [128, 77, 51])
+    np.testing.assert_array_equal(largest_remainder(7, [0, 1]), [0, 7])
+    for total in range(1, 50):
+        c = largest_remainder(total, [0.37, 0.21, 0.42, 0.0])
+        assert c.sum() == total and c[3] == 0
+        quota = total * np.array([0.37, 0.21, 0.42, 0.0])
+        assert np.all(np.abs(c - quota) < 1.0)
+    with pytest.raises(ValueError):
+        largest_remainder(4, [0, 0])
+
+
+def fill(table, n, value):
+    table.add(TransitionBatch(
+        obs=np.full((n, 2), value, np.float32), action=np.zeros((n, 1), np.float32),
+        reward=np.full((n, 1), value, np.float32), next_obs=np.zeros((n, 2), np.float32),
+        done=np.zeros((n, 1), np.float32), discount=np.ones((n, 1), np.float32)))
+
+
+def test_every_stratified_batch_holds_exact_counts():
+    shares = {"race_1v1": 0.45, "grid_start": 0.35, "time_trial": 0.2}
+    tables = {name: ReplayTable(name, 100, 2, 1) for name in shares}
+    for i, (name, t) in enumerate(tables.items()):
+        fill(t, 30 + i, float(i))
+    sampler = StratifiedSampler(tables, shares, 101, seed=0)
+    want = largest_remainder(101, list(shares.values()))
+    for _ in range(20):
+        batch = sampler.sample()
+        got = np.bincount(batch.table, minlength=3)
+        np.testing.assert_array_equal(got, want)
+        # each row really comes from its tagged table
+        np.testing.assert_array_equal(batch.reward[:, 0], batch.table.astype(np.float32))
+
+
+def test_short_table_share_moves_to_ready_tables():
+    tables = {n: ReplayTable(n, 50, 2, 1) for n in ("a", "b", "c")}
+    fill(tables["a"], 10, 0.0)
+    fill(tables["c"], 10, 2.0)
+    sampler = StratifiedSampler(tables, {"a": 0.5, "b": 0.25, "c": 0.25}, 64)
+    batch = sampler.sample()
+    assert sampler.last_counts == {"a": 43, "b": 0, "c": 21}
+    assert len(batch) == 64
+    fill(tables["b"], 1, 1.0)
+    sampler.sample()
+    assert sampler.last_counts == {"a": 32, "b": 16, "c": 16}
+
+
+def test_table_ring_float16_and_unwritten_rows():
+    t = ReplayTable("x", 5, 2, 1, obs_dtype="float16")
+    assert np.isnan(t.obs).all()  # unwritten storage reads as NaN
+    fill(t, 7, 1.5)
+    assert len(t) == 5 and t.inserted == 7 and t.obs.dtype == np.float16
+    b = t.sample(8, np.random.default_rng(0))
+    assert b.obs.dtype == np.float32 and np.all(b.obs == 1.5)
+    with pytest.raises(ValueError):
+        ReplayTable("y", 5, 2, 1, obs_dtype="int8")
+
+
+def test_rate_limiter_and_min_fill():
+    lim = RateLimiter(samples_per_insert=2.0, min_fill=100, tolerance=10)
+    assert not lim.can_sample(99, 0, 1)
+    assert lim.can_sample(100, 0, 8)  # within the tolerance at the start
+    assert not lim.can_sample(100, 0, 20)
+    assert lim.can_sample(110, 0, 30) and not lim.can_sample(110, 20, 11)
+    assert lim.can_insert(110, 20) and not lim.can_insert(200, 0)
+    free = RateLimiter(0.0, 10, 0)
+    assert free.can_sample(10, 10**9, 256) and not free.can_sample(9, 0, 1)
+
+
+def test_replay_waits_for_min_fill_then_follows_the_ratio():
+    cfg = ReplayConfig(capacity_per_table=1000, min_fill=40, samples_per_insert=1.0, tolerance=0.0)
+    replay = MultiTableReplay(cfg, {"a": 1.0, "b": 1.0}, 2, 1, batch_size=10)
+    fill(replay.tables["a"], 39, 0.0)
+    assert not replay.ready() and list(replay.batches()) == []
+    fill(replay.tables["b"], 21, 1.0)  # 60 inserted: 20 past the fill, so two batches of 10
+    batches = list(replay.batches())
+    assert len(batches) == 2 and all(len(b) == 10 for b in batches)
+    assert replay.sampled == 20
+    with pytest.raises(KeyError):
+        replay.add("nowhere", batches[0])
