@@ -141,7 +141,7 @@ class QRSACLearner:
             alpha=alpha,
             q_mean=float(quantiles.detach().mean()),
             target_mean=float(target.mean()),
-            log_prob_mean=float(log_prob.mean()),
+            log_prob_mean=float(log_prob.detach().mean()),
             time_learner_update_s=time.perf_counter() - t0,
         )
         return metrics
