@@ -89,6 +89,8 @@ class Track:
         description: str = "",
         masks: dict[str, list[str]] | None = None,
         ai_pace: float = 0.9,
+        default_reward: str = "maggiore",
+        default_scenarios: str = "time_trial",
     ):
         n = len(x)
         if n < 16:
@@ -134,6 +136,8 @@ class Track:
         self.tangent = np.stack([np.cos(self.heading), np.sin(self.heading)], axis=1)
         self.normal = np.stack([-self.tangent[:, 1], self.tangent[:, 0]], axis=1)  # left
         self.default_car = default_car
+        self.default_reward = default_reward
+        self.default_scenarios = default_scenarios
         self.stated_length_m = stated_length_m
         self.description = description
         self.masks = dict(masks or {})
@@ -452,6 +456,8 @@ def build_from_segments(spec: dict[str, Any], name: str) -> Track:
         description=str(spec.get("description", "")),
         masks=spec.get("masks"),
         ai_pace=float(spec.get("ai_pace", 0.9)),
+        default_reward=str(spec.get("reward", "maggiore")),
+        default_scenarios=str(spec.get("scenarios", "time_trial")),
     )
 
 

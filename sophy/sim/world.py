@@ -167,14 +167,24 @@ class World:
         self.state.yaw_rate[sel] = 0.0
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray) -> None:
-        """Advance 0.1 s. ``actions[worlds, cars, 2]`` = (steering, throttle/brake) in [-1, 1]."""
-        a = np.asarray(actions, np.float64).reshape(self.n, 2)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions contain NaN or inf")
-        a = np.clip(a, -1.0, 1.0)
-        a[~self.active] = (0.0, -1.0)
-        self.last_actions[:] = a
+    def step(
+        self,
+        actions: np.ndarray,
+        held_actions: np.ndarray | None = None,
+        hold_frames: np.ndarray | None = None,
+    ) -> None:
+        """Advance 0.1 s. ``actions[worlds, cars, 2]`` = (steering, throttle/brake) in [-1, 1].
+
+        For input delays: car k drives ``held_actions`` for its first ``hold_frames[k]`` frames of
+        the step (0..6) and ``actions`` for the rest.
+        """
+        a = self._clean(actions)
+        if held_actions is not None and hold_frames is not None:
+            held = self._clean(held_actions)
+            hold = np.asarray(hold_frames).reshape(self.n)
+        else:
+            held, hold = a, None
+        self.last_actions[:] = a if hold is None else np.where((hold >= FRAMES_PER_STEP)[:, None], held, a)
         s_before = self.s.copy()
         self.contact[:] = False
         self.contact_kind[:] = 0
@@ -184,6 +194,9 @@ class World:
         drag_scale = 1.0 - self.slipstream
         steer, pedal = a[:, 0], a[:, 1]
         for frame in range(FRAMES_PER_STEP):
+            if hold is not None:
+                frame_a = np.where((frame < hold)[:, None], held, a)
+                steer, pedal = frame_a[:, 0], frame_a[:, 1]
             slope = self.track.slope[self.track_index] * self._rel_cos
             bank = self.track.bank[self.track_index] * self._rel_cos if self._banked else None
             self.dyn.integrate_frame(
@@ -202,6 +215,14 @@ class World:
         self._laps(s_before)
         self.time_s += STEP_DT
         self.steps += 1
+
+    def _clean(self, actions: np.ndarray) -> np.ndarray:
+        a = np.asarray(actions, np.float64).reshape(self.n, 2)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions contain NaN or inf")
+        a = np.clip(a, -1.0, 1.0)
+        a[~self.active] = (0.0, -1.0)
+        return a
 
     def _park_inactive(self) -> None:
         idle = ~self.active

@@ -1,0 +1,148 @@
+"""The batched multi-car race interface used by the rollouts.
+
+``worlds x cars`` cars on one track. In each world the policy drives the cars chosen by
+``agent_mask[worlds, cars]``; every other active car is driven by the opponent driver (the
+built-in AI by default, or any object with ``actions() -> [worlds, cars, 2]``). Observations,
+rewards and flags are returned for the agent cars only, as ``[n_agents, ...]`` arrays in the
+order of :attr:`BatchedRace.agent_cars` (flat ``world * cars + car`` indices). Resets are masked
+by world or car. Each world keeps its own clock and truncates at ``time_limit_s``.
+
+One step::
+
+    before = snapshot; world.step(all actions, with delays); features(agent cars);
+    reward components(before -> now, agent cars); flags and lap times for the info.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sophy.env.delay import ActionDelay, DelayConfig
+from sophy.env.features import FeatureComputer, FeatureConfig
+from sophy.env.rewards import COMPONENTS, RaceSnapshot, RewardComputer, RewardConfig
+from sophy.sim.car import CarParams
+from sophy.sim.track import Track
+from sophy.sim.world import STEP_DT, World
+
+
+@dataclass
+class RaceStep:
+    obs: np.ndarray  # [n_agents, obs_dim] float32
+    reward: np.ndarray  # [n_agents]
+    terminated: np.ndarray  # [n_agents] bool (never set: the race is a continuing task)
+    truncated: np.ndarray  # [n_agents] bool, the world's time limit
+    components: dict[str, np.ndarray]  # each reward component, [n_agents]
+    info: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class BatchedRace:
+    def __init__(
+        self,
+        track: Track,
+        car: CarParams,
+        n_worlds: int,
+        n_cars: int,
+        agent_mask: np.ndarray,
+        reward: RewardConfig,
+        features: FeatureConfig | None = None,
+        delay: DelayConfig | None = None,
+        opponents=None,
+        time_limit_s: float = 150.0,
+        seed: int = 0,
+    ):
+        self.world = World(track, car, n_worlds, n_cars, seed=seed)
+        self.features = FeatureComputer(self.world, features)
+        self.rewards = RewardComputer(self.world, reward)
+        self.delay = ActionDelay(self.world.n, delay or DelayConfig(), seed=seed + 1)
+        self.time_limit_s = float(time_limit_s)
+        self.world_time = np.zeros(n_worlds)
+        self.set_agents(agent_mask)
+        if opponents is None:
+            from sophy.sim.drivers import BuiltinAI
+
+            opponents = BuiltinAI(self.world, seed=seed + 2)
+        self.opponents = opponents
+        self.timers = {"env_sim": 0.0, "env_features": 0.0, "env_rewards": 0.0}
+
+    # ------------------------------------------------------------------ set-up
+    @property
+    def obs_dim(self) -> int:
+        return self.features.size
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.agent_cars)
+
+    def set_agents(self, agent_mask: np.ndarray) -> None:
+        mask = np.asarray(agent_mask, bool).reshape(self.world.n_worlds, self.world.n_cars)
+        self.agent_mask = mask
+        self.agent_cars = np.flatnonzero(mask.reshape(-1))
+        self.agent_world = self.agent_cars // self.world.n_cars
+
+    def reset(self, mask: np.ndarray, s, lateral=0.0, speed=0.0, heading_offset=0.0) -> np.ndarray:
+        """Launch the cars of ``mask[worlds, cars]``; a world with any launched car restarts its clock.
+
+        Returns the observations of all agent cars.
+        """
+        mask = np.asarray(mask, bool).reshape(self.world.n_worlds, self.world.n_cars)
+        self.world.reset(mask, s, lateral, speed, heading_offset)
+        self.delay.reset(mask)
+        self.world_time[mask.any(axis=1)] = 0.0
+        return self.features(self.agent_cars)
+
+    def observe(self) -> np.ndarray:
+        return self.features(self.agent_cars)
+
+    # ------------------------------------------------------------------ step
+    def step(self, agent_actions: np.ndarray) -> RaceStep:
+        w = self.world
+        t0 = time.perf_counter()
+        actions = np.asarray(self.opponents.actions(), np.float64).reshape(w.n, 2).copy()
+        actions[self.agent_cars] = np.asarray(agent_actions, np.float64).reshape(-1, 2)
+        before = RaceSnapshot.take(w)
+        delayed = np.zeros(w.n, bool)
+        if self.delay.active:
+            held, current, hold, delayed = self.delay.push(actions)
+            # Delays apply to the agent cars only; opponents drive on time.
+            agents = np.zeros(w.n, bool)
+            agents[self.agent_cars] = True
+            current = np.where(agents[:, None], current, actions)
+            hold = np.where(agents, hold, 0)
+            delayed &= agents
+            w.step(current, held_actions=held, hold_frames=hold)
+        else:
+            w.step(actions)
+        self.world_time += STEP_DT
+        t1 = time.perf_counter()
+        obs = self.features(self.agent_cars)
+        t2 = time.perf_counter()
+        cars = self.agent_cars
+        components = self.rewards.components(before, cars)
+        reward = self.rewards.total(components)
+        t3 = time.perf_counter()
+        self.timers["env_sim"] += t1 - t0
+        self.timers["env_features"] += t2 - t1
+        self.timers["env_rewards"] += t3 - t2
+        truncated = self.world_time[self.agent_world] >= self.time_limit_s - 1e-9
+        contact_any = w.contact.reshape(w.n, w.n_cars).any(axis=1)
+        info = {
+            "off_course": w.off_course[cars].copy(),
+            "wall_contact": w.wall_contact[cars].copy(),
+            "car_contact": contact_any[cars],
+            "lap_completed": w.lap_completed[cars].copy(),
+            "lap_valid": w.lap_valid[cars].copy(),
+            "last_lap_time": w.last_lap_time[cars].copy(),
+            "best_lap_time": w.best_lap_time[cars].copy(),
+            "laps_completed": w.laps_completed[cars].copy(),
+            "off_course_time": w.off_course_time[cars].copy(),
+            "wall_time": w.wall_time[cars].copy(),
+            "distance_m": w.distance_m[cars].copy(),
+            "delayed": delayed[cars],
+        }
+        return RaceStep(obs, reward, np.zeros(len(cars), bool), truncated, components, info)
+
+
+__all__ = ["BatchedRace", "RaceStep", "COMPONENTS"]

@@ -1,0 +1,282 @@
+"""GT Sophy's observation features (PAPER_NOTES §3), for all agent cars of all worlds at once.
+
+Every feature is a named slice of the observation vector with a declared physical range
+``[lo, hi]``. The value is standardised as if uniform on that range:
+``(x - (lo + hi) / 2) / ((hi - lo) / sqrt(12))``, so a uniform variable on the range comes out
+with mean 0 and std 1 (its bounds map to +-sqrt(3)). Values are then clipped to
+``[-CLIP, CLIP]``, so an out-of-range value (a car flying at 120 m/s) saturates rather than
+producing a huge input.
+
+Frames: the car's egocentric frame has x forward, y to the **left**, z up, origin at the car's
+centre of mass. Body velocity and acceleration use the same axes.
+
+Course points: ``n_course_points`` points on each of the left edge, the centre line and the
+right edge, at centre-line distances ``span * i / (n - 1)``, ``i = 0..n-1``, ahead of the car's
+projection. ``span = max(lookahead_s * speed, min_span_m)``: about 6 s of travel, but at least
+``min_span_m`` (60 m by default) so a car at a standstill still sees the next corner entry.
+
+Nearby cars: up to ``max_nearby`` other active cars whose signed centre-line distance from the
+agent lies in ``[-rear_m, +forward_m]`` (default 8 cars, 40 m behind to 80 m ahead), ordered by
+the absolute distance. Each has its relative position, velocity and acceleration in the agent's
+egocentric frame (x, y) and a presence flag; absent slots are zero with presence 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sophy.sim.car import GRAVITY, CarParams
+from sophy.sim.track import Track
+from sophy.sim.world import SLIP_MAX_CUT, World
+
+CLIP = 5.0
+
+
+@dataclass(frozen=True)
+class Feature:
+    """A named block of the observation. ``lo``/``hi`` are scalars or one value per element."""
+
+    name: str
+    size: int
+    lo: float | tuple[float, ...]
+    hi: float | tuple[float, ...]
+    unit: str
+    description: str
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return (np.broadcast_to(np.asarray(self.lo, np.float64), (self.size,)),
+                np.broadcast_to(np.asarray(self.hi, np.float64), (self.size,)))
+
+
+@dataclass
+class FeatureConfig:
+    n_course_points: int = 60
+    lookahead_s: float = 6.0
+    min_span_m: float = 60.0
+    max_nearby: int = 8
+    forward_m: float = 80.0
+    rear_m: float = 40.0
+    #: Upper end of the declared speed range (m/s); course-point ranges follow from it.
+    max_speed_mps: float = 100.0
+
+
+@dataclass
+class FeatureSpec:
+    features: list[Feature]
+    config: FeatureConfig = field(default_factory=FeatureConfig)
+
+    @classmethod
+    def default(cls, config: FeatureConfig | None = None, car: CarParams | None = None) -> "FeatureSpec":
+        return cls(build_features(config or FeatureConfig(), car), config or FeatureConfig())
+
+    @property
+    def size(self) -> int:
+        return sum(f.size for f in self.features)
+
+    def slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for f in self.features:
+            out[f.name] = slice(start, start + f.size)
+            start += f.size
+        return out
+
+    def ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.concatenate([f.bounds()[0] for f in self.features])
+        hi = np.concatenate([f.bounds()[1] for f in self.features])
+        return lo, hi
+
+    def table(self) -> list[dict]:
+        rows = []
+        for f, sl in zip(self.features, self.slices().values()):
+            lo, hi = f.bounds()
+            rows.append({"name": f.name, "slice": f"{sl.start}:{sl.stop}", "size": f.size,
+                         "lo": float(lo.min()), "hi": float(hi.max()),
+                         "unit": f.unit, "description": f.description})
+        return rows
+
+
+def build_features(cfg: FeatureConfig, car: CarParams | None = None) -> list[Feature]:
+    v = cfg.max_speed_mps
+    load_hi = (car.mass_kg if car else 1500.0) * GRAVITY  # one tyre carrying the whole car's weight
+    steer_hi = car.max_steer_rad if car else math.radians(20.0)
+    k = cfg.n_course_points
+    course_lo, course_hi = course_point_ranges(cfg)
+    return [
+        Feature("velocity", 3, -v, v, "m/s", "body-frame velocity (forward, left, up)"),
+        Feature("angular_velocity", 3, -3.0, 3.0, "rad/s", "roll, pitch and yaw rates"),
+        Feature("acceleration", 3, -40.0, 40.0, "m/s^2", "body-frame acceleration (forward, left, up)"),
+        Feature("tyre_load", 4, 0.0, load_hi, "N", "vertical load per tyre (fl, fr, rl, rr)"),
+        Feature("slip_angle", 4, -0.6, 0.6, "rad", "slip angle per tyre from its forward direction"),
+        Feature("progress", 2, -1.0, 1.0, "", "sin and cos of 2 pi s / lap length"),
+        Feature("inclination", 2, -0.25, 0.25, "rad", "surface pitch along and roll across the car"),
+        Feature("heading_to_centre_line", 2, -1.0, 1.0, "", "sin and cos of the heading relative to the centre line"),
+        Feature("course_left", 3 * k, course_lo, course_hi, "m", f"{k} egocentric (x, y, z) points on the left edge"),
+        Feature("course_centre", 3 * k, course_lo, course_hi, "m", f"{k} egocentric (x, y, z) points on the centre line"),
+        Feature("course_right", 3 * k, course_lo, course_hi, "m", f"{k} egocentric (x, y, z) points on the right edge"),
+        Feature("wall_contact", 1, 0.0, 1.0, "flag", "touched a barrier during the last step"),
+        Feature("off_course", 1, 0.0, 1.0, "flag", "3 or more tyres out of bounds"),
+        Feature("steering", 1, -steer_hi, steer_hi, "rad", "road-wheel angle last applied"),
+        Feature("throttle", 1, 0.0, 1.0, "", "throttle last applied"),
+        Feature("brake", 1, 0.0, 1.0, "", "brake last applied"),
+        Feature("car_contact", 1, 0.0, 1.0, "flag", "touched another car during the last step"),
+        Feature("slipstream", 1, 0.0, SLIP_MAX_CUT, "", "drag cut from the cars ahead"),
+        Feature("nearby_position", 2 * cfg.max_nearby, -cfg.forward_m, cfg.forward_m, "m",
+                f"egocentric (x, y) of up to {cfg.max_nearby} cars within {cfg.rear_m:g} m behind / {cfg.forward_m:g} m ahead, nearest first"),
+        Feature("nearby_velocity", 2 * cfg.max_nearby, -30.0, 30.0, "m/s", "their velocity relative to the agent, egocentric"),
+        Feature("nearby_acceleration", 2 * cfg.max_nearby, -40.0, 40.0, "m/s^2", "their acceleration relative to the agent, egocentric"),
+        Feature("nearby_present", cfg.max_nearby, 0.0, 1.0, "flag", "1 where the slot holds a car"),
+    ]
+
+
+def course_point_ranges(cfg: FeatureConfig) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Per-point (x, y, z) ranges of one course line, widening with the point's index.
+
+    Point i lies at most ``reach * i / (k - 1)`` ahead, with ``reach = lookahead_s * max_speed``.
+    One range for all 60 points would be +-600 m, where a 3 m lateral offset near the car is
+    0.01 std; ranges that grow with the index keep the near points well resolved.
+    """
+    reach = cfg.lookahead_s * cfg.max_speed_mps
+    frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
+    ahead = np.maximum(reach, cfg.min_span_m) * frac
+    lo = np.stack([np.full_like(ahead, -20.0), -(20.0 + 0.5 * ahead), -(3.0 + 0.1 * ahead)], axis=1)
+    hi = np.stack([ahead + 20.0, 20.0 + 0.5 * ahead, 3.0 + 0.1 * ahead], axis=1)
+    return tuple(lo.reshape(-1)), tuple(hi.reshape(-1))
+
+
+class FeatureComputer:
+    """Computes the standardised observation of chosen cars of a :class:`World` in one call."""
+
+    def __init__(self, world: World, config: FeatureConfig | None = None):
+        self.world = world
+        self.config = cfg = config or FeatureConfig()
+        self.spec = FeatureSpec.default(cfg, world.car)
+        self.slices = self.spec.slices()
+        lo, hi = self.spec.ranges()
+        self._mean = ((lo + hi) / 2).astype(np.float32)
+        self._inv_std = (math.sqrt(12.0) / (hi - lo)).astype(np.float32)
+        track: Track = world.track
+        left, right = track.edges()
+        # [n_points + 1, 3 lines, 3 coords], with point 0 repeated at the end for interpolation.
+        lines = np.stack([
+            np.column_stack([left, track.z]),
+            np.column_stack([track.x, track.y, track.z]),
+            np.column_stack([right, track.z]),
+        ], axis=1)
+        self._lines = np.concatenate([lines, lines[:1]], axis=0)
+        self._frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
+        self._dslope = np.gradient(track.slope, track.ds_m)
+        self._dbank = np.gradient(track.bank, track.ds_m)
+
+    @property
+    def size(self) -> int:
+        return self.spec.size
+
+    def raw(self, cars: np.ndarray) -> np.ndarray:
+        """Unstandardised features ``[len(cars), size]`` for flat car indices ``cars``."""
+        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
+        n = len(cars)
+        out = np.zeros((n, self.size), np.float64)
+        sl = self.slices
+        vx, vy, yaw_rate = st.vx[cars], st.vy[cars], st.yaw_rate[cars]
+        idx = w.track_index[cars]
+        rel = np.angle(np.exp(1j * (st.yaw[cars] - w.track_heading[cars])))
+        c_rel, s_rel = np.cos(rel), np.sin(rel)
+        slope = track.slope[idx]
+        bank = track.bank[idx]
+        pitch = slope * c_rel + bank * s_rel
+        roll = bank * c_rel - slope * s_rel
+        v_along = vx * c_rel - vy * s_rel  # speed along the centre line
+        out[:, sl["velocity"]] = np.column_stack([vx, vy, v_along * slope])
+        out[:, sl["angular_velocity"]] = np.column_stack(
+            [v_along * self._dbank[idx], v_along * self._dslope[idx], yaw_rate])
+        out[:, sl["acceleration"]] = np.column_stack([st.ax[cars], st.ay[cars], v_along**2 * self._dslope[idx]])
+        out[:, sl["tyre_load"]] = st.tyre_load[cars]
+        out[:, sl["slip_angle"]] = st.slip_angle[cars]
+        phase = 2 * np.pi * w.s[cars] / track.length_m
+        out[:, sl["progress"]] = np.column_stack([np.sin(phase), np.cos(phase)])
+        out[:, sl["inclination"]] = np.column_stack([pitch, roll])
+        out[:, sl["heading_to_centre_line"]] = np.column_stack([s_rel, c_rel])
+        self._course_points(cars, out)
+        out[:, sl["wall_contact"]][:, 0] = w.wall_contact[cars]
+        out[:, sl["off_course"]][:, 0] = w.off_course[cars]
+        out[:, sl["steering"]][:, 0] = st.steer[cars]
+        out[:, sl["throttle"]][:, 0] = st.throttle[cars]
+        out[:, sl["brake"]][:, 0] = st.brake[cars]
+        contact_any = w.contact.reshape(w.n, w.n_cars).any(axis=1)
+        out[:, sl["car_contact"]][:, 0] = contact_any[cars]
+        out[:, sl["slipstream"]][:, 0] = w.slipstream[cars]
+        if w.n_cars > 1 and cfg.max_nearby > 0:
+            self._nearby(cars, out)
+        return out
+
+    def __call__(self, cars: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Standardised, clipped float32 observations ``[len(cars), size]``."""
+        z = (self.raw(cars).astype(np.float32) - self._mean) * self._inv_std
+        np.clip(z, -CLIP, CLIP, out=z)
+        if out is not None:
+            out[:] = z
+            return out
+        return z
+
+    def _course_points(self, cars: np.ndarray, out: np.ndarray) -> None:
+        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
+        speed = np.hypot(st.vx[cars], st.vy[cars])
+        span = np.maximum(cfg.lookahead_s * speed, cfg.min_span_m)
+        s = w.s[cars][:, None] + span[:, None] * self._frac[None, :]  # [n, k]
+        u = np.mod(s, track.length_m) / track.ds_m
+        i0 = np.minimum(u.astype(np.int64), track.n_points - 1)
+        frac = (u - i0)[..., None, None]
+        p = self._lines[i0] * (1.0 - frac) + self._lines[i0 + 1] * frac  # [n, k, 3 lines, 3]
+        cy, sy = np.cos(st.yaw[cars])[:, None, None], np.sin(st.yaw[cars])[:, None, None]
+        dx = p[..., 0] - st.x[cars][:, None, None]
+        dy = p[..., 1] - st.y[cars][:, None, None]
+        dz = p[..., 2] - track.z[w.track_index[cars]][:, None, None]
+        ego = np.stack([dx * cy + dy * sy, -dx * sy + dy * cy, dz], axis=-1)  # [n, k, line, 3]
+        start = self.slices["course_left"].start
+        stop = self.slices["course_right"].stop
+        out[:, start:stop] = ego.transpose(0, 2, 1, 3).reshape(len(cars), -1)
+
+    def _nearby(self, cars: np.ndarray, out: np.ndarray) -> None:
+        w, st, cfg = self.world, self.world.state, self.config
+        c = w.n_cars
+        world_of = cars // c
+        others = world_of[:, None] * c + np.arange(c)[None, :]  # [n, C] flat indices
+        L = w.track.length_m
+        gap = np.mod(w.distance_m[others] - w.distance_m[cars][:, None] + L / 2, L) - L / 2
+        inside = (gap >= -cfg.rear_m) & (gap <= cfg.forward_m) & w.active[others] & (others != cars[:, None])
+        key = np.where(inside, np.abs(gap), np.inf)
+        k = min(cfg.max_nearby, c - 1)
+        order = np.argsort(key, axis=1, kind="stable")[:, :k]
+        pick = np.take_along_axis(others, order, axis=1)  # [n, k]
+        present = np.take_along_axis(inside, order, axis=1)
+        yaw_i = st.yaw[cars][:, None]
+        ci, si = np.cos(yaw_i), np.sin(yaw_i)
+
+        def world_vec(bx, by, yaw):
+            cy, sy = np.cos(yaw), np.sin(yaw)
+            return bx * cy - by * sy, bx * sy + by * cy
+
+        def ego(dx, dy):
+            return dx * ci + dy * si, -dx * si + dy * ci
+
+        vxi, vyi = world_vec(st.vx[cars][:, None], st.vy[cars][:, None], yaw_i)
+        axi, ayi = world_vec(st.ax[cars][:, None], st.ay[cars][:, None], yaw_i)
+        vxj, vyj = world_vec(st.vx[pick], st.vy[pick], st.yaw[pick])
+        axj, ayj = world_vec(st.ax[pick], st.ay[pick], st.yaw[pick])
+        px, py = ego(st.x[pick] - st.x[cars][:, None], st.y[pick] - st.y[cars][:, None])
+        rvx, rvy = ego(vxj - vxi, vyj - vyi)
+        rax, ray = ego(axj - axi, ayj - ayi)
+        m = present.astype(np.float64)
+        n = len(cars)
+        for name, (a, b) in (("nearby_position", (px, py)), ("nearby_velocity", (rvx, rvy)),
+                             ("nearby_acceleration", (rax, ray))):
+            block = np.zeros((n, cfg.max_nearby, 2))
+            block[:, :k, 0] = a * m
+            block[:, :k, 1] = b * m
+            out[:, self.slices[name]] = block.reshape(n, -1)
+        pres = np.zeros((n, cfg.max_nearby))
+        pres[:, :k] = m
+        out[:, self.slices["nearby_present"]] = pres

@@ -1,0 +1,191 @@
+"""The eight reward components of GT Sophy (PAPER_NOTES §4), on the transition (s, s').
+
+Each component is returned as its own named array over the agent cars, signed as in the paper
+(penalties are negative); the reward is ``sum_k weight_k * component_k``. Units: speeds in
+km/h where the paper writes ``kph``, times in s, distances in m, the rear-end velocity
+difference in m/s.
+
+- ``progress``: ``l' - l``, centre-line distance gained; 0 while off course at s'.
+- ``off_course``: ``-(o' - o) * kph'^2``, ``o`` the cumulative off-course time.
+- ``off_course_linear``: ``-(o' - o) * kph'``; doubled inside the ``off_course_double`` sections.
+- ``wall``: ``-(w' - w) * kph'^2``, ``w`` the cumulative wall-contact time.
+- ``tyre_slip``: ``-sum_i min(|slip ratio_i|, 1) * |slip angle_i|`` over the 4 tyres at s'.
+- ``passing``: ``sum_i (L_i - L'_i) * max(1_(b,f)(L_i), 1_(b,f)(L'_i))``, ``L_i`` the signed
+  centre-line distance from the agent to car i (+ ahead), the window ``-b <= L <= f``; so a car
+  that leaves the window during the step still counts. 0 inside the ``passing_off`` sections.
+- ``collision``: ``-max_i c'_i``, any car contact during the step.
+- ``rear_end``: ``-sum_i c'_i * 1(L'_i > 0) * |v' - v'_i|^2``: contact with a car ahead.
+- ``unsporting``: ``-max_i u(s', i)``. On a straight, u fires when the agent rear-ends a car
+  ahead (its front touches a car with ``L'_i > 0``) or sideswipes one (side contact). In a curve
+  or chicane, u fires on any contact except one where the agent was rear-ended (its rear
+  touched by a car behind).
+
+The section of the agent at s' decides the masks and the straight/curve rule. Masks are data:
+``masks:`` in the track YAML (``off_course_double``, ``passing_off``: lists of section names),
+which a reward table may replace with its own ``masks:``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import yaml
+
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import CONF_DIR
+from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, World
+
+COMPONENTS = (
+    "progress", "off_course", "off_course_linear", "wall", "tyre_slip",
+    "passing", "collision", "rear_end", "unsporting",
+)
+MASK_KINDS = ("off_course_double", "passing_off")
+
+
+@dataclass
+class RewardWeights:
+    progress: float = 1.0
+    off_course: float = 0.01
+    off_course_linear: float = 0.0
+    wall: float = 0.01
+    tyre_slip: float = 0.25
+    passing: float = 0.5
+    collision: float = 4.0
+    rear_end: float = 0.1
+    unsporting: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        return np.array([getattr(self, k) for k in COMPONENTS])
+
+
+@dataclass
+class RewardConfig:
+    name: str = "maggiore"
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    #: The passing window: an opponent counts from ``behind_m`` behind to ``ahead_m`` ahead.
+    behind_m: float = 20.0
+    ahead_m: float = 40.0
+    #: Section-name masks; ``None`` uses the track's own ``masks:``.
+    masks: dict[str, list[str]] | None = None
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "RewardConfig":
+        values = dict(values)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise SophyInputError(f"reward: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        weights = dict(values.pop("weights", None) or {})
+        bad = sorted(set(weights) - set(COMPONENTS))
+        if bad:
+            raise SophyInputError(f"reward.weights: unknown component(s) {', '.join(bad)}; components: {', '.join(COMPONENTS)}")
+        for k, v in weights.items():
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v):
+                raise SophyInputError(f"reward.weights.{k} must be a number, got {v!r}")
+        masks = values.get("masks")
+        if masks is not None:
+            bad = sorted(set(masks) - set(MASK_KINDS))
+            if bad:
+                raise SophyInputError(f"reward.masks: unknown mask(s) {', '.join(bad)}; masks: {', '.join(MASK_KINDS)}")
+        cfg = cls(weights=RewardWeights(**{k: float(v) for k, v in weights.items()}), **values)
+        if cfg.behind_m < 0 or cfg.ahead_m < 0:
+            raise SophyInputError("reward.behind_m and reward.ahead_m must be >= 0")
+        return cfg
+
+
+def reward_names() -> list[str]:
+    return sorted(p.stem for p in (CONF_DIR / "reward").glob("*.yaml"))
+
+
+def load_reward(name_or_values: str | dict | RewardConfig) -> RewardConfig:
+    """A reward table by name (``conf/reward/NAME.yaml``), from a dict, or as given."""
+    if isinstance(name_or_values, RewardConfig):
+        return name_or_values
+    if isinstance(name_or_values, dict):
+        return RewardConfig.from_dict(name_or_values)
+    path = CONF_DIR / "reward" / f"{name_or_values}.yaml"
+    if not path.is_file():
+        raise SophyInputError(f"unknown reward table {name_or_values!r}; known: {', '.join(reward_names())}")
+    return RewardConfig.from_dict(yaml.safe_load(path.read_text()))
+
+
+@dataclass
+class RaceSnapshot:
+    """What the rewards need from state s, copied before the step."""
+
+    distance_m: np.ndarray
+    off_course_time: np.ndarray
+    wall_time: np.ndarray
+
+    @classmethod
+    def take(cls, world: World) -> "RaceSnapshot":
+        return cls(world.distance_m.copy(), world.off_course_time.copy(), world.wall_time.copy())
+
+
+class RewardComputer:
+    def __init__(self, world: World, config: RewardConfig):
+        self.world, self.config = world, config
+        track = world.track
+        masks = config.masks if config.masks is not None else track.masks
+        self.section_masks = {}
+        for kind in MASK_KINDS:
+            names = list((masks or {}).get(kind, []) or [])
+            m = np.zeros(len(track.sections), bool)
+            for name in names:
+                m[track.section_index(name)] = True
+            self.section_masks[kind] = m
+        self._straight = np.array([sec.kind == "straight" for sec in track.sections])
+        self.weights = config.weights.as_array()
+
+    def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+        """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
+        w, st, cfg = self.world, self.world.state, self.config
+        kph = 3.6 * np.hypot(st.vx[cars], st.vy[cars])
+        section = w.section[cars]
+        off = w.off_course[cars]
+        d_off = w.off_course_time[cars] - before.off_course_time[cars]
+        d_wall = w.wall_time[cars] - before.wall_time[cars]
+        double = np.where(self.section_masks["off_course_double"][section], 2.0, 1.0)
+        out = {
+            "progress": np.where(off, 0.0, w.distance_m[cars] - before.distance_m[cars]),
+            "off_course": -d_off * kph**2,
+            "off_course_linear": -d_off * kph * double,
+            "wall": -d_wall * kph**2,
+            "tyre_slip": -(np.minimum(np.abs(st.slip_ratio[cars]), 1.0) * np.abs(st.slip_angle[cars])).sum(axis=1),
+        }
+        c = w.n_cars
+        n = len(cars)
+        if c < 2:
+            for k in ("passing", "collision", "rear_end", "unsporting"):
+                out[k] = np.zeros(n)
+            return out
+        world_of = cars // c
+        slot = cars % c
+        others = world_of[:, None] * c + np.arange(c)[None, :]  # [n, C]
+        L = w.track.length_m
+        wrap = lambda d: np.mod(d + L / 2, L) - L / 2  # noqa: E731
+        gap_before = wrap(before.distance_m[others] - before.distance_m[cars][:, None])
+        gap_after = wrap(w.distance_m[others] - w.distance_m[cars][:, None])
+        real = w.active[others] & (others != cars[:, None])
+        window = lambda g: (g >= -cfg.behind_m) & (g <= cfg.ahead_m)  # noqa: E731
+        counted = real & (window(gap_before) | window(gap_after))
+        passing = np.where(counted, gap_before - gap_after, 0.0).sum(axis=1)
+        out["passing"] = np.where(self.section_masks["passing_off"][section], 0.0, passing)
+        contact = w.contact[world_of, slot] & real  # [n, C]
+        kind = w.contact_kind[world_of, slot]  # the agent's part touching car j
+        out["collision"] = -contact.any(axis=1).astype(np.float64)
+        vxw = st.vx * np.cos(st.yaw) - st.vy * np.sin(st.yaw)
+        vyw = st.vx * np.sin(st.yaw) + st.vy * np.cos(st.yaw)
+        dv2 = (vxw[others] - vxw[cars][:, None]) ** 2 + (vyw[others] - vyw[cars][:, None]) ** 2
+        ahead = gap_after > 0
+        out["rear_end"] = -np.where(contact & ahead, dv2, 0.0).sum(axis=1)
+        rear_ended = (kind == CONTACT_REAR) & ~ahead
+        on_straight = self._straight[section][:, None]
+        straight_foul = ((kind == CONTACT_FRONT) & ahead) | (kind == CONTACT_SIDE)
+        foul = contact & np.where(on_straight, straight_foul, ~rear_ended)
+        out["unsporting"] = -foul.any(axis=1).astype(np.float64)
+        return out
+
+    def total(self, components: dict[str, np.ndarray]) -> np.ndarray:
+        return sum(self.weights[i] * components[k] for i, k in enumerate(COMPONENTS))
