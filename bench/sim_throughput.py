@@ -23,6 +23,7 @@ from sophy.sim.track import get_track  # noqa: E402
 from sophy.sim.world import World  # noqa: E402
 
 GOAL_SIM = 100_000
+GOAL_ENV = 50_000
 REAL_TIME_CAR_STEPS = 200.0  # 20 cars at 10 Hz
 
 
@@ -55,7 +56,50 @@ def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "mag
     }
 
 
+class _Idle:
+    """Opponent driver for a field of agent cars only (its actions are all overridden)."""
+
+    def __init__(self, shape):
+        self.zeros = np.zeros(shape)
+
+    def actions(self):
+        return self.zeros
+
+
+def measure_env(n_worlds: int = 16, n_cars: int = 20, steps: int = 100, track: str = "maggiore") -> dict:
+    """The full env step (simulator, features and rewards) with every car an agent car."""
+    from sophy.env.batched import BatchedRace
+    from sophy.env.rewards import load_reward
+
+    tr = get_track(track)
+    race = BatchedRace(tr, get_car(tr.default_car), n_worlds, n_cars, np.ones((n_worlds, n_cars), bool),
+                       load_reward(tr.default_reward), opponents=_Idle((n_worlds, n_cars, 2)), seed=0)
+    s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
+    race.reset(np.ones((n_worlds, n_cars), bool), s, speed=30.0)
+    driver = BuiltinAI(race.world, seed=0)  # agent actions that drive like a racer; not timed
+    for _ in range(5):
+        race.step(driver.actions().reshape(-1, 2))
+    for k in race.timers:
+        race.timers[k] = 0.0
+    total = 0.0
+    for _ in range(steps):
+        a = driver.actions().reshape(-1, 2)
+        t0 = time.perf_counter()
+        race.step(a)
+        total += time.perf_counter() - t0
+    car_steps = n_worlds * n_cars * steps
+    return {
+        "env_car_steps_per_s": car_steps / total,
+        "ms_per_step": 1e3 * total / steps,
+        **{f"ms_per_step_{k}": 1e3 * v / steps for k, v in race.timers.items()},
+    }
+
+
 def main() -> None:
+    env = measure_env()
+    print(f"16x20 env step: {env['env_car_steps_per_s']:.0f} car-steps/s, {env['ms_per_step']:.2f} ms/step "
+          f"(sim {env['ms_per_step_env_sim']:.2f}, features {env['ms_per_step_env_features']:.2f}, "
+          f"rewards {env['ms_per_step_env_rewards']:.2f})")
     rows = [measure(1), measure(16)]
     for r in rows:
         print(
@@ -74,6 +118,10 @@ def main() -> None:
         "real_time_factor_16x20": round(big["real_time_factor"], 1),
         "goal_sim_16x20": GOAL_SIM,
         "goal_met": big["sim_car_steps_per_s"] >= GOAL_SIM,
+        "env_car_steps_per_s_16x20": round(env["env_car_steps_per_s"]),
+        "env_ms_per_step_16x20": {k.removeprefix("ms_per_step_"): round(v, 2) for k, v in env.items() if k.startswith("ms_per_step_")},
+        "goal_env_16x20": GOAL_ENV,
+        "env_goal_met": env["env_car_steps_per_s"] >= GOAL_ENV,
     }
     print(json.dumps(out))
 

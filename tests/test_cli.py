@@ -30,3 +30,22 @@ def test_bad_input_exits_2_with_one_line(tmp_path):
         assert proc.returncode == 2, args
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
+
+
+def test_env_describe_lists_every_feature_and_the_reward_table(capsys):
+    from sophy.env.features import FeatureSpec
+    from sophy.env.rewards import COMPONENTS
+
+    assert main(["env", "describe", "--track", "sarthe"]) == 0
+    out = capsys.readouterr().out
+    for f in FeatureSpec.default().features:
+        assert f.name in out
+    for c in COMPONENTS:
+        assert c in out
+    assert "dunlop_chicane" in out
+
+
+def test_env_describe_bad_track_exits_2():
+    proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", "env", "describe", "--track", "nowhere"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown track" in proc.stderr

@@ -67,7 +67,7 @@ class QRSACLearner:
     # ------------------------------------------------------------------ acting
     @property
     def alpha(self) -> float:
-        return float(self.log_alpha.exp()) if self.config.auto_alpha else self.config.alpha
+        return float(self.log_alpha.detach().exp()) if self.config.auto_alpha else self.config.alpha
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """Actions in [-1, 1] for a batch of observations: sampled, or the squashed mean."""

@@ -17,6 +17,7 @@ USAGE = """usage: sophy COMMAND [args]
 commands:
   tracks list              each track's name, length, default car and reference lap
   tracks show NAME|CSV     sections, reference laps per car, and a PNG map under runs/
+  env describe [--track T] the observation features (name, slice, range) and the reward table
 """
 
 
@@ -29,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if command == "tracks":
             from sophy.cli.tracks import run
+
+            return run(rest)
+        if command == "env":
+            from sophy.cli.env import run
 
             return run(rest)
         raise SophyInputError(f"unknown command {command!r}; see 'sophy --help'")

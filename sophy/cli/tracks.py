@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 
 from rich.console import Console
 from rich.table import Table
 
-from sophy.core.errors import SophyInputError
 from sophy.core.paths import runs_dir
 from sophy.sim.car import car_names, get_car
 from sophy.sim.limit import reference_lap
 from sophy.sim.track import get_track, track_names
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2
-        raise SophyInputError(message)
+from sophy.cli.args import Parser as _Parser
 
 
 def run(argv: list[str]) -> int:

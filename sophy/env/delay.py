@@ -70,8 +70,8 @@ class ActionDelay:
         """Queue this step's decisions; return (held, current, hold_frames, delayed flags)."""
         self.queue[:-1] = self.queue[1:]
         self.queue[-1] = np.asarray(decisions, np.float64).reshape(self.n, 2)
-        current = self.queue[-1 - self.q]
-        held = self.queue[-2 - self.q]
+        current = self.queue[-1 - self.q].copy()
+        held = self.queue[-2 - self.q].copy()
         hold = np.full(self.n, self.r)
         delayed = np.zeros(self.n, bool)
         if self.config.jitter_prob > 0 and self.jitter_frames > 0:

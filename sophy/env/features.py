@@ -146,6 +146,12 @@ def course_point_ranges(cfg: FeatureConfig) -> tuple[tuple[float, ...], tuple[fl
     return tuple(lo.reshape(-1)), tuple(hi.reshape(-1))
 
 
+def standardise(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``(x - mean) / std`` of a uniform variable on ``[lo, hi]``, clipped to ``[-CLIP, CLIP]``."""
+    z = (raw - (lo + hi) / 2.0) * (math.sqrt(12.0) / (hi - lo))
+    return np.clip(z, -CLIP, CLIP)
+
+
 class FeatureComputer:
     """Computes the standardised observation of chosen cars of a :class:`World` in one call."""
 
@@ -158,14 +164,18 @@ class FeatureComputer:
         self._mean = ((lo + hi) / 2).astype(np.float32)
         self._inv_std = (math.sqrt(12.0) / (hi - lo)).astype(np.float32)
         track: Track = world.track
-        left, right = track.edges()
-        # [n_points + 1, 3 lines, 3 coords], with point 0 repeated at the end for interpolation.
-        lines = np.stack([
-            np.column_stack([left, track.z]),
-            np.column_stack([track.x, track.y, track.z]),
-            np.column_stack([right, track.z]),
-        ], axis=1)
-        self._lines = np.concatenate([lines, lines[:1]], axis=0)
+        # Course lines sampled every ds/4 (nearest point: at most ds/8 along the track off), in
+        # homogeneous (x, y, z, 1) rows, one table per line, float32. The egocentric transform
+        # is then one batched [k, 4] @ [4, 3] matmul per car and line, with no interpolation.
+        self._sub = 4
+        s_fine = np.arange(track.n_points * self._sub) * (track.ds_m / self._sub)
+        z = track.interp(track.z, s_fine)
+        one = np.ones_like(z)
+        left = track.position(s_fine, track.interp(track.width_left, s_fine))
+        centre = track.position(s_fine, 0.0)
+        right = track.position(s_fine, -track.interp(track.width_right, s_fine))
+        self._lines = [np.ascontiguousarray(np.column_stack([x, y, z, one]), np.float32) for x, y in (left, centre, right)]
+        self._inv_fine_ds = self._sub / track.ds_m
         self._frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
         self._dslope = np.gradient(track.slope, track.ds_m)
         self._dbank = np.gradient(track.bank, track.ds_m)
@@ -175,10 +185,10 @@ class FeatureComputer:
         return self.spec.size
 
     def raw(self, cars: np.ndarray) -> np.ndarray:
-        """Unstandardised features ``[len(cars), size]`` for flat car indices ``cars``."""
+        """Unstandardised float32 features ``[len(cars), size]`` for flat car indices ``cars``."""
         w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
         n = len(cars)
-        out = np.zeros((n, self.size), np.float64)
+        out = np.zeros((n, self.size), np.float32)
         sl = self.slices
         vx, vy, yaw_rate = st.vx[cars], st.vy[cars], st.yaw_rate[cars]
         idx = w.track_index[cars]
@@ -214,7 +224,9 @@ class FeatureComputer:
 
     def __call__(self, cars: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Standardised, clipped float32 observations ``[len(cars), size]``."""
-        z = (self.raw(cars).astype(np.float32) - self._mean) * self._inv_std
+        z = self.raw(cars)
+        z -= self._mean
+        z *= self._inv_std
         np.clip(z, -CLIP, CLIP, out=z)
         if out is not None:
             out[:] = z
@@ -223,21 +235,24 @@ class FeatureComputer:
 
     def _course_points(self, cars: np.ndarray, out: np.ndarray) -> None:
         w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
+        n, k = len(cars), cfg.n_course_points
         speed = np.hypot(st.vx[cars], st.vy[cars])
         span = np.maximum(cfg.lookahead_s * speed, cfg.min_span_m)
-        s = w.s[cars][:, None] + span[:, None] * self._frac[None, :]  # [n, k]
-        u = np.mod(s, track.length_m) / track.ds_m
-        i0 = np.minimum(u.astype(np.int64), track.n_points - 1)
-        frac = (u - i0)[..., None, None]
-        p = self._lines[i0] * (1.0 - frac) + self._lines[i0 + 1] * frac  # [n, k, 3 lines, 3]
-        cy, sy = np.cos(st.yaw[cars])[:, None, None], np.sin(st.yaw[cars])[:, None, None]
-        dx = p[..., 0] - st.x[cars][:, None, None]
-        dy = p[..., 1] - st.y[cars][:, None, None]
-        dz = p[..., 2] - track.z[w.track_index[cars]][:, None, None]
-        ego = np.stack([dx * cy + dy * sy, -dx * sy + dy * cy, dz], axis=-1)  # [n, k, line, 3]
-        start = self.slices["course_left"].start
-        stop = self.slices["course_right"].stop
-        out[:, start:stop] = ego.transpose(0, 2, 1, 3).reshape(len(cars), -1)
+        u = (np.mod(w.s[cars], track.length_m)[:, None] + span[:, None] * self._frac[None, :]) * self._inv_fine_ds
+        idx = np.rint(u).astype(np.int64) % (track.n_points * self._sub)
+        yaw = st.yaw[cars]
+        c, s = np.cos(yaw), np.sin(yaw)
+        x, y, z = st.x[cars], st.y[cars], track.z[w.track_index[cars]]
+        m = np.zeros((n, 4, 3), np.float32)  # world (x, y, z, 1) -> egocentric (x, y, z)
+        m[:, 0, 0], m[:, 0, 1] = c, -s
+        m[:, 1, 0], m[:, 1, 1] = s, c
+        m[:, 2, 2] = 1.0
+        m[:, 3, 0] = -(x * c + y * s)
+        m[:, 3, 1] = x * s - y * c
+        m[:, 3, 2] = -z
+        block = out[:, self.slices["course_left"].start : self.slices["course_right"].stop].reshape(n, 3, k, 3)
+        for line, table in enumerate(self._lines):
+            np.matmul(np.take(table, idx, axis=0), m, out=block[:, line])
 
     def _nearby(self, cars: np.ndarray, out: np.ndarray) -> None:
         w, st, cfg = self.world, self.world.state, self.config
@@ -252,31 +267,23 @@ class FeatureComputer:
         order = np.argsort(key, axis=1, kind="stable")[:, :k]
         pick = np.take_along_axis(others, order, axis=1)  # [n, k]
         present = np.take_along_axis(inside, order, axis=1)
-        yaw_i = st.yaw[cars][:, None]
-        ci, si = np.cos(yaw_i), np.sin(yaw_i)
+        c, s = np.cos(st.yaw), np.sin(st.yaw)  # every car once, then gathered
+        vxw, vyw = st.vx * c - st.vy * s, st.vx * s + st.vy * c
+        axw, ayw = st.ax * c - st.ay * s, st.ax * s + st.ay * c
+        ci, si = c[cars][:, None], s[cars][:, None]
 
-        def world_vec(bx, by, yaw):
-            cy, sy = np.cos(yaw), np.sin(yaw)
-            return bx * cy - by * sy, bx * sy + by * cy
+        def ego(field_x, field_y):
+            dx = field_x[pick] - field_x[cars][:, None]
+            dy = field_y[pick] - field_y[cars][:, None]
+            return dx * ci + dy * si, dy * ci - dx * si
 
-        def ego(dx, dy):
-            return dx * ci + dy * si, -dx * si + dy * ci
-
-        vxi, vyi = world_vec(st.vx[cars][:, None], st.vy[cars][:, None], yaw_i)
-        axi, ayi = world_vec(st.ax[cars][:, None], st.ay[cars][:, None], yaw_i)
-        vxj, vyj = world_vec(st.vx[pick], st.vy[pick], st.yaw[pick])
-        axj, ayj = world_vec(st.ax[pick], st.ay[pick], st.yaw[pick])
-        px, py = ego(st.x[pick] - st.x[cars][:, None], st.y[pick] - st.y[cars][:, None])
-        rvx, rvy = ego(vxj - vxi, vyj - vyi)
-        rax, ray = ego(axj - axi, ayj - ayi)
-        m = present.astype(np.float64)
+        px, py = ego(st.x, st.y)
+        rvx, rvy = ego(vxw, vyw)
+        rax, ray = ego(axw, ayw)
         n = len(cars)
         for name, (a, b) in (("nearby_position", (px, py)), ("nearby_velocity", (rvx, rvy)),
                              ("nearby_acceleration", (rax, ray))):
-            block = np.zeros((n, cfg.max_nearby, 2))
-            block[:, :k, 0] = a * m
-            block[:, :k, 1] = b * m
-            out[:, self.slices[name]] = block.reshape(n, -1)
-        pres = np.zeros((n, cfg.max_nearby))
-        pres[:, :k] = m
-        out[:, self.slices["nearby_present"]] = pres
+            block = out[:, self.slices[name]].reshape(n, cfg.max_nearby, 2)  # a view into out
+            block[:, :k, 0] = np.where(present, a, 0.0)
+            block[:, :k, 1] = np.where(present, b, 0.0)
+        out[:, self.slices["nearby_present"]][:, :k] = present

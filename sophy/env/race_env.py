@@ -129,6 +129,7 @@ class RaceEnv(gym.Env):
             speed[1:] = rng.uniform(0.7, 0.9, n - 1) * self.ref.speed[idx]
             self.race.opponents.rng = np.random.default_rng(int(rng.integers(2**31)))
             self.race.opponents.resample()
+        self.race.delay.rng = np.random.default_rng(int(rng.integers(2**31)))
         heading = rng.normal(0.0, 0.02, n)
         obs = self.race.reset(np.ones((1, n), bool), s[None], lat[None], speed[None], heading[None])
         self._last_obs = obs[0]

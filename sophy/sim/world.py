@@ -191,6 +191,8 @@ class World:
         self.wall_contact[:] = False
         self.lap_completed[:] = False
         self._slipstream()
+        if self.n_cars > 1:
+            self._contact_candidates()
         drag_scale = 1.0 - self.slipstream
         steer, pedal = a[:, 0], a[:, 1]
         for frame in range(FRAMES_PER_STEP):
@@ -313,23 +315,37 @@ class World:
         st.yaw_rate[k] *= 0.7
 
     # ------------------------------------------------------------------ cars
+    def _contact_candidates(self) -> None:
+        """Pairs that may touch during the coming step: the broad phase, once per step.
+
+        A pair is a candidate when its distance is below the contact radius plus the distance the
+        two cars can close in one step (their speeds, with a 50 % and 1 m margin for impulses).
+        """
+        st = self.state
+        x, y = self.grid(st.x), self.grid(st.y)
+        dx = x[:, None, :] - x[:, :, None]  # [w, i, j] = x_j - x_i
+        dy = y[:, None, :] - y[:, :, None]
+        v = self.grid(st.speed())
+        reach = np.sqrt(self._broad_r2) + 1.5 * STEP_DT * (v[:, :, None] + v[:, None, :]) + 1.0
+        act = self.grid(self.active)
+        near = (dx * dx + dy * dy < reach * reach) & self._upper & act[:, :, None] & act[:, None, :]
+        self._candidates = np.nonzero(near)
+
     def _contacts(self) -> None:
         """Oriented-rectangle contacts: separate every overlap, exchange an impulse."""
         if self.n_cars < 2:
             return
         st = self.state
-        x, y = self.grid(st.x), self.grid(st.y)
-        dx = x[:, None, :] - x[:, :, None]  # [w, i, j] = x_j - x_i
-        dy = y[:, None, :] - y[:, :, None]
-        act = self.grid(self.active)
-        near = (dx * dx + dy * dy < self._broad_r2) & self._upper
-        near &= act[:, :, None] & act[:, None, :]
-        if not near.any():
+        w, i, j = self._candidates
+        if w.size == 0:
             return
-        w, i, j = np.nonzero(near)
         gi = w * self.n_cars + i
         gj = w * self.n_cars + j
-        dxk, dyk = dx[w, i, j], dy[w, i, j]
+        dxk, dyk = st.x[gj] - st.x[gi], st.y[gj] - st.y[gi]
+        near = dxk * dxk + dyk * dyk < self._broad_r2
+        if not near.any():
+            return
+        w, i, j, gi, gj, dxk, dyk = w[near], i[near], j[near], gi[near], gj[near], dxk[near], dyk[near]
         yi, yj = st.yaw[gi], st.yaw[gj]
         axes = np.stack(
             [
