@@ -1,4 +1,5 @@
 # An FIA GT3-class race car (the Lago Maggiore car of the exhibition).
+name: gt3
 description: FIA GT3-class race car, ~290 km/h, moderate downforce, slicks
 mass_kg: 1300.0
 yaw_inertia_kgm2: 1850.0

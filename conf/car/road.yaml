@@ -1,4 +1,5 @@
 # A high-performance road car (the Dragon Trail Seaside car of the exhibition).
+name: road
 description: high-performance road car on road tyres, ~320 km/h, little downforce
 mass_kg: 1450.0
 yaw_inertia_kgm2: 2100.0

@@ -1,4 +1,5 @@
 # A Red Bull X2019-like prototype: huge downforce, over 300 km/h (the Sarthe car).
+name: x2019
 description: prototype with large downforce, ~390 km/h
 mass_kg: 750.0
 yaw_inertia_kgm2: 900.0

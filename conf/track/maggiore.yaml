@@ -1,5 +1,12 @@
 # Lago Maggiore GP (approximation): ~5.8 km GP circuit with a long main straight, two hairpins,
 # a chicane and fast sweepers. Real GT3 laps of such a circuit run about 105-125 s.
+# Hydra: choosing this track (sophy train track=maggiore) also picks its car, reward table and
+# scenario mix; each can still be overridden (car=..., reward=..., scenarios=...).
+defaults:
+  - /car@_global_.car: gt3
+  - /reward@_global_.reward: maggiore
+  - /scenarios@_global_.scenarios: maggiore
+  - _self_
 name: maggiore
 car: gt3
 reward: maggiore

@@ -1,4 +1,11 @@
 # A short oval for tests: two 400 m straights and two R80 turns.
+# Hydra: choosing this track (sophy train track=oval) also picks its car, reward table and
+# scenario mix; each can still be overridden (car=..., reward=..., scenarios=...).
+defaults:
+  - /car@_global_.car: gt3
+  - /reward@_global_.reward: maggiore
+  - /scenarios@_global_.scenarios: time_trial
+  - _self_
 name: oval
 car: gt3
 reward: maggiore

@@ -1,6 +1,13 @@
 # Circuit de la Sarthe (approximation): ~13.6 km. In order: the Dunlop chicane after the start line,
 # the Esses, Tertre Rouge, the Mulsanne straight cut by two chicanes, Mulsanne corner,
 # Indianapolis, Arnage, the Porsche curves, and the Ford chicanes close to the line.
+# Hydra: choosing this track (sophy train track=sarthe) also picks its car, reward table and
+# scenario mix; each can still be overridden (car=..., reward=..., scenarios=...).
+defaults:
+  - /car@_global_.car: x2019
+  - /reward@_global_.reward: sarthe
+  - /scenarios@_global_.scenarios: sarthe
+  - _self_
 name: sarthe
 car: x2019
 reward: sarthe

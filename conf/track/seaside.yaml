@@ -1,5 +1,12 @@
 # Dragon Trail Seaside (approximation): ~5.2 km, a rough triangle with three slow hairpins at its
 # corners, a downhill S in sector 2, a bus-stop chicane in the final sector, ~38 m of elevation.
+# Hydra: choosing this track (sophy train track=seaside) also picks its car, reward table and
+# scenario mix; each can still be overridden (car=..., reward=..., scenarios=...).
+defaults:
+  - /car@_global_.car: road
+  - /reward@_global_.reward: seaside
+  - /scenarios@_global_.scenarios: seaside
+  - _self_
 name: seaside
 car: road
 reward: seaside

@@ -1,0 +1,11 @@
+# Join an existing Ray cluster (`ray start --head`, or RAY_ADDRESS); paths are absolute.
+runner: ray
+address: auto
+num_cpus: null
+rollout_workers: 4
+worlds_per_worker: 4
+cars_per_world: 20
+cpus_per_worker: 1.0
+cpus_learner: 2.0
+max_restarts: 3
+learner_threads: 2

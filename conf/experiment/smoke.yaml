@@ -1,0 +1,24 @@
+# @package _global_
+# A tiny end-to-end run: the oval, tiny networks, two short epochs, one rollout worker.
+defaults:
+  - override /track: oval
+algo:
+  hidden: [32, 32]
+  batch_size: 64
+replay:
+  capacity_per_table: 20000
+  min_fill: 400
+env:
+  features: {n_course_points: 20, max_nearby: 2}
+trainer:
+  epoch_updates: 40
+  max_epochs: 2
+  max_minutes: 3.0
+  chunk_steps: 10
+  car_steps_per_update: 8
+  eval_every_epochs: 1
+  log_every_updates: 20
+cluster:
+  rollout_workers: 1
+  worlds_per_worker: 1
+  cars_per_world: 8

@@ -1,0 +1,14 @@
+# Epochs, run limits, evaluation and checkpoints.
+epoch_updates: 500          # gradient steps per epoch (paper: 6,000); weights go out after each
+max_epochs: 1000
+max_minutes: 30.0           # 0 = no time limit
+car_steps_per_update: 64    # fresh data: one update per 64 collected car-steps (CALIBRATION.md)
+chunk_steps: 25             # env steps a worker collects between weight refreshes / hand-offs
+eval_every_epochs: 2
+eval_laps: 1                # an eval task drives this many flying laps (or its time limit)
+checkpoint_every_epochs: 1
+warmup_speed_mph: [0.0, 60.0]
+mistake_slots: 8            # launch points kept from eval losses of control
+mistake_share: 0.1          # share of training tasks launched from them
+mistake_lookback_s: 2.0
+log_every_updates: 100

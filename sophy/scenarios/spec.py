@@ -1,0 +1,122 @@
+"""Scenario specs: what a training task launches, where, against whom, and for how long.
+
+A scenario (PAPER_NOTES §6) has a name, which is also its replay table, and a share: its part of
+the task assignments and of every replay batch. It launches *groups*: one agent car with
+``opponents`` opponents (1v0, 1v1, 1v2, 1v3, 1v7), or a standing grid (``grid: true``). Several
+groups share one 20-car world, spread evenly around the lap (or all before one section).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from sophy.core.errors import SophyInputError
+
+OPPONENT_KINDS = ("population", "ai", "pid")
+
+
+@dataclass
+class ScenarioSpec:
+    name: str
+    share: float = 1.0
+    #: Opponents per agent car: 0 (1v0), 1, 2, 3 or 7; a grid start has ``opponents + 1`` cars.
+    opponents: int = 0
+    #: Groups in one world; 0 fits as many as the world's cars allow.
+    groups_per_world: int = 0
+    #: A standing grid start: two columns, ``grid_spacing_m`` between rows, speed 0.
+    grid: bool = False
+    grid_spacing_m: float = 8.0
+    #: Launch around this section instead of anywhere on the lap.
+    section: str | None = None
+    #: With a section: the agent starts this far before the section start.
+    launch_before_m: float = 150.0
+    #: Start speed as a fraction of the reference-lap speed at the launch point.
+    speed_frac: list[float] = field(default_factory=lambda: [0.5, 0.9])
+    #: Distance between consecutive cars of a group along the track (m).
+    spacing_m: list[float] = field(default_factory=lambda: [8.0, 30.0])
+    #: Lateral jitter around the racing line (m).
+    lateral_m: float = 2.0
+    #: The task's limits: time, and (if set) the agent's distance driven.
+    time_limit_s: float = 150.0
+    distance_limit_m: float | None = None
+    #: Who drives the opponents: the opponent population, the built-in AI, or a PID on a line.
+    opponent_kind: str = "population"
+    #: PID opponents hold one of these lateral offsets (m, + left), at this share of the reference speed.
+    pid_offsets_m: list[float] = field(default_factory=lambda: [0.0])
+    pid_speed_frac: float = 0.85
+
+    def __post_init__(self) -> None:
+        where = f"scenario {self.name!r}"
+        if self.share < 0:
+            raise SophyInputError(f"{where}: share must be >= 0")
+        if not 0 <= self.opponents <= 19:
+            raise SophyInputError(f"{where}: opponents must be in 0..19")
+        if self.opponent_kind not in OPPONENT_KINDS:
+            raise SophyInputError(f"{where}: opponent_kind must be one of {', '.join(OPPONENT_KINDS)}")
+        for key in ("speed_frac", "spacing_m"):
+            v = getattr(self, key)
+            if len(v) != 2 or v[0] > v[1] or v[0] < 0:
+                raise SophyInputError(f"{where}: {key} must be [lo, hi] with 0 <= lo <= hi")
+        if self.time_limit_s <= 0:
+            raise SophyInputError(f"{where}: time_limit_s must be > 0")
+
+    @property
+    def group_size(self) -> int:
+        return 1 + self.opponents
+
+    def groups_in(self, n_cars: int) -> int:
+        fit = n_cars // self.group_size
+        if fit < 1:
+            raise SophyInputError(f"scenario {self.name!r}: a group of {self.group_size} cars does not fit a {n_cars}-car world")
+        return fit if self.groups_per_world <= 0 else min(fit, self.groups_per_world)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "ScenarioSpec":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise SophyInputError(f"scenario {values.get('name', '?')!r}: unknown key(s) {', '.join(unknown)}")
+        if "name" not in values:
+            raise SophyInputError("every scenario needs a name")
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class ScenarioMix:
+    name: str
+    scenarios: list[ScenarioSpec]
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "ScenarioMix":
+        unknown = sorted(set(values) - {"name", "scenarios"})
+        if unknown:
+            raise SophyInputError(f"scenarios: unknown key(s) {', '.join(unknown)}")
+        items = values.get("scenarios") or []
+        if not items:
+            raise SophyInputError("scenarios: the mix lists no scenario")
+        specs = [ScenarioSpec.from_dict(dict(v)) for v in items]
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise SophyInputError(f"scenarios: duplicate names in {names}")
+        if sum(s.share for s in specs) <= 0:
+            raise SophyInputError("scenarios: the shares must have a positive sum")
+        return cls(str(values.get("name", "mix")), specs)
+
+    @property
+    def shares(self) -> dict[str, float]:
+        return {s.name: s.share for s in self.scenarios}
+
+    def get(self, name: str) -> ScenarioSpec:
+        for s in self.scenarios:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    def check_sections(self, section_names: list[str]) -> None:
+        for s in self.scenarios:
+            if s.section is not None and s.section not in section_names:
+                raise SophyInputError(f"scenario {s.name!r}: the track has no section {s.section!r}; it has {', '.join(section_names)}")
