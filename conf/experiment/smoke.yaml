@@ -6,13 +6,13 @@ algo:
   hidden: [32, 32]
   batch_size: 64
 replay:
-  capacity_per_table: 20000
+  capacity_total: 20000
   min_fill: 400
 env:
   features: {n_course_points: 20, max_nearby: 2}
 trainer:
-  epoch_updates: 40
-  max_epochs: 2
+  epoch_updates: 150
+  max_epochs: 6
   max_minutes: 3.0
   chunk_steps: 10
   car_steps_per_update: 8

@@ -1,8 +1,10 @@
-# Multi-table N-step replay, CPU default.
-capacity_per_table: 200000
-obs_dtype: float32
-min_fill: 2000
-samples_per_insert: 4.0
+# Multi-table N-step replay, CPU default: 400k transitions split over the tables by share,
+# observations in float16 (about 1 GB in all).
+capacity_per_table: 200000    # used when capacity_total is null
+capacity_total: 400000
+obs_dtype: float16
+min_fill: 5000
+samples_per_insert: 4.0       # the gym loop's limiter; sophy train uses trainer.car_steps_per_update
 tolerance: 10000.0
 min_table_rows: 1
 seed: 0

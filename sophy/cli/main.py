@@ -18,6 +18,8 @@ commands:
   tracks list              each track's name, length, default car and reference lap
   tracks show NAME|CSV     sections, reference laps per car, and a PNG map under runs/
   env describe [--track T] the observation features (name, slice, range) and the reward table
+  train [overrides]        mixed-scenario QR-SAC training (Hydra: -m sweeps, --cfg job, --help)
+                           e.g. sophy train track=sarthe | experiment=smoke | resume=<run dir or id>
 """
 
 
@@ -30,6 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if command == "tracks":
             from sophy.cli.tracks import run
+
+            return run(rest)
+        if command == "train":
+            from sophy.cli.train import run
 
             return run(rest)
         if command == "env":

@@ -20,6 +20,8 @@ from sophy.replay.table import ReplayTable
 class ReplayConfig:
     #: Transitions per table (paper: 10^7 in all, over 8-10 tables).
     capacity_per_table: int = 200_000
+    #: If set, the total over all tables, split by the tables' shares (each at least 10,000).
+    capacity_total: int | None = None
     #: ``float16`` halves the observation memory.
     obs_dtype: str = "float32"
     #: Transitions in all tables before the first update (paper preset: 40,000).
@@ -33,8 +35,8 @@ class ReplayConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.capacity_per_table < 1:
-            raise SophyInputError("replay.capacity_per_table must be >= 1")
+        if self.capacity_per_table < 1 or (self.capacity_total is not None and self.capacity_total < 1):
+            raise SophyInputError("replay.capacity_per_table and replay.capacity_total must be >= 1")
         if self.obs_dtype not in ("float16", "float32"):
             raise SophyInputError(f"replay.obs_dtype must be float16 or float32, got {self.obs_dtype!r}")
         if self.min_fill < 0 or self.samples_per_insert < 0 or self.tolerance < 0:
@@ -46,9 +48,12 @@ class MultiTableReplay:
         if not shares:
             raise SophyInputError("replay needs at least one table")
         self.config = config
-        self.tables = {
-            name: ReplayTable(name, config.capacity_per_table, obs_dim, act_dim, config.obs_dtype) for name in shares
-        }
+        total_share = sum(shares.values()) or 1.0
+        def capacity(name: str) -> int:
+            if config.capacity_total is None:
+                return config.capacity_per_table
+            return max(10_000, int(config.capacity_total * shares[name] / total_share))
+        self.tables = {name: ReplayTable(name, capacity(name), obs_dim, act_dim, config.obs_dtype) for name in shares}
         self.sampler = StratifiedSampler(self.tables, shares, batch_size, config.seed, config.min_table_rows)
         self.limiter = RateLimiter(config.samples_per_insert, config.min_fill, config.tolerance)
         self.batch_size = int(batch_size)

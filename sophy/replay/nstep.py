@@ -34,6 +34,7 @@ class NStepWriter:
         self._head = np.zeros(s, np.int64)  # slot of the next write, per stream (ring of N)
         self._count = np.zeros(s, np.int64)  # steps held, <= N
         self._powers = self.gamma ** np.arange(n + 1)
+        self.last_streams = np.zeros(0, np.int64)
 
     def pending(self) -> np.ndarray:
         """Steps held per stream (windows not yet emitted)."""
@@ -81,6 +82,7 @@ class NStepWriter:
         stream = np.concatenate(out_stream)
         length = np.concatenate(out_len)
         batch = self._windows(stream, length, next_obs, terminated)
+        self.last_streams = stream  # the stream of each emitted row
         self._count[full] = n - 1  # the oldest step has left the window
         self._count[ended] = 0
         return batch

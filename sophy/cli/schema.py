@@ -1,0 +1,76 @@
+"""The train config as typed objects: every group validated, every unknown key an error.
+
+Hydra composes ``conf/train.yaml``; :func:`build_run_spec` turns the result into a
+:class:`RunSpec` (dataclasses from each layer) and raises :class:`SophyInputError` with a one-line
+reason on a typo (``algo.gama``), a bad value (``algo.gamma=2``) or an unknown name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sophy.agent.config import QRSACConfig
+from sophy.core.config import from_mapping
+from sophy.core.errors import SophyInputError
+from sophy.env.config import EnvConfig
+from sophy.env.rewards import RewardConfig
+from sophy.learner.trainer import TrainerConfig
+from sophy.orchestration.config import ClusterConfig
+from sophy.orchestration.session import RunSpec
+from sophy.replay import ReplayConfig
+from sophy.scenarios.opponents import OpponentsConfig
+from sophy.scenarios.spec import ScenarioMix
+from sophy.sim.car import car_from_dict
+from sophy.sim.track import build_track
+
+TOP_KEYS = {"track", "car", "reward", "scenarios", "algo", "replay", "trainer", "opponents", "cluster", "mlflow",
+            "env", "seed", "resume", "run_name"}
+
+
+@dataclass
+class MlflowConfig:
+    tracking_uri: str | None = None
+    experiment: str | None = None
+    log_models: bool = False
+
+
+def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = None) -> tuple[RunSpec, MlflowConfig]:
+    unknown = sorted(set(cfg) - TOP_KEYS)
+    if unknown:
+        raise SophyInputError(f"unknown top-level key(s) {', '.join(unknown)}")
+    track_cfg = dict(cfg["track"])
+    track_cfg.pop("defaults", None)
+    track = build_track(track_cfg, track_cfg.get("name"))
+    car = car_from_dict(dict(cfg["car"]), cfg["car"].get("name"))
+    reward = RewardConfig.from_dict(dict(cfg["reward"]))
+    mix = ScenarioMix.from_dict(dict(cfg["scenarios"]))
+    mix.check_sections(track.section_names())
+    algo = QRSACConfig.from_dict(dict(cfg["algo"]))
+    spec = RunSpec(
+        track=track, car=car, reward=reward, mix=mix, algo=algo,
+        replay=from_mapping(ReplayConfig, cfg["replay"], "replay"),
+        trainer=from_mapping(TrainerConfig, cfg["trainer"], "trainer"),
+        opponents=from_mapping(OpponentsConfig, cfg["opponents"], "opponents"),
+        cluster=from_mapping(ClusterConfig, cfg["cluster"], "cluster"),
+        env=from_mapping(EnvConfig, cfg["env"], "env"),
+        run_dir=run_dir, seed=int(cfg.get("seed", 0)), resume=resume, config=cfg,
+    )
+    if not isinstance(cfg.get("seed", 0), int):
+        raise SophyInputError("seed must be an integer")
+    return spec, from_mapping(MlflowConfig, cfg["mlflow"], "mlflow")
+
+
+def flat_params(cfg: dict[str, Any], prefix: str = "") -> dict[str, str]:
+    """The config flattened to ``a.b.c: value`` strings for MLflow (track geometry left out)."""
+    out: dict[str, str] = {}
+    for key, value in cfg.items():
+        name = f"{prefix}{key}"
+        if name in ("track.geometry", "track.defaults"):
+            continue
+        if isinstance(value, dict):
+            out.update(flat_params(value, f"{name}."))
+        else:
+            out[name] = str(value)[:500]
+    return out

@@ -1,0 +1,266 @@
+"""``sophy train [overrides]``: mixed-scenario QR-SAC training, on Ray or in-process, in MLflow.
+
+Hydra owns the argument parser, so ``-m`` sweeps, ``--cfg job`` and ``--help`` work as usual.
+Before Hydra runs, every override (each value of each sweep) is composed and validated, so a
+typo or a bad value exits with code 2 and one line, and no run folder or MLflow run is made.
+"""
+
+from __future__ import annotations
+
+import atexit
+import itertools
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from sophy.core.errors import CheckpointError, SophyInputError
+from sophy.core.paths import CONF_DIR
+
+HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
+_PARENT_RUNS: dict[str, str] = {}  # experiment id -> parent run of this multirun
+_RAY = {"started": False}
+
+
+# ---------------------------------------------------------------------- validation
+def _sweep_combinations(overrides: list[str], multirun: bool, limit: int = 32) -> list[list[str]]:
+    if not multirun:
+        return [overrides]
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    choices = []
+    for o in parsed:
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            choices.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            choices.append([o.input_line])
+    return [list(c) for c in itertools.islice(itertools.product(*choices), limit)]
+
+
+def validate_overrides(overrides: list[str], multirun: bool) -> None:
+    """Compose and build every run the overrides describe; raise SophyInputError on any problem."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from sophy.cli.schema import build_run_spec
+
+    plain = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
+    try:
+        combos = _sweep_combinations(plain, multirun)
+    except HydraException as exc:
+        raise SophyInputError(str(exc).splitlines()[0]) from None
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
+        for combo in combos:
+            try:
+                cfg = compose("train", overrides=combo)
+                container = OmegaConf.to_container(cfg, resolve=True)
+            except (HydraException, OmegaConfBaseException) as exc:
+                raise SophyInputError(_first_line(exc)) from None
+            resolve_resume(container.get("resume"))
+            build_run_spec(container, Path("/dev/null"), None)
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+# ---------------------------------------------------------------------- resume
+def resolve_resume(resume: Any) -> tuple[Path | None, Path | None, str | None]:
+    """(checkpoint, run folder, MLflow run id) for ``resume=<run folder | MLflow run id>``."""
+    if resume in (None, "", "null"):
+        return None, None, None
+    text = str(resume)
+    path = Path(text).expanduser()
+    if path.is_dir():
+        run_dir = path.resolve()
+        ckpt = run_dir / "checkpoints" / "latest" / "checkpoint.pt"
+        if not ckpt.is_file():
+            raise CheckpointError(f"resume: {run_dir} has no checkpoints/latest/checkpoint.pt")
+        run_id = None
+        meta = run_dir / "run.json"
+        if meta.is_file():
+            run_id = json.loads(meta.read_text()).get("mlflow_run_id")
+        return ckpt, run_dir, run_id
+    if re.fullmatch(r"[0-9a-f]{32}", text):
+        from sophy.reports.mlflow_store import client, tracking_uri
+
+        try:
+            run = client(tracking_uri()).get_run(text)
+        except Exception:
+            raise CheckpointError(f"resume: no MLflow run {text} in {tracking_uri()}") from None
+        run_dir = run.data.tags.get("sophy.run_dir")
+        if not run_dir:
+            raise CheckpointError(f"resume: MLflow run {text} has no sophy.run_dir tag")
+        return resolve_resume(run_dir)[0], Path(run_dir), text
+    raise CheckpointError(f"resume: {text!r} is neither a run folder nor an MLflow run id")
+
+
+# ---------------------------------------------------------------------- the job
+def run_job(cfg) -> float:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import OmegaConf
+
+    from sophy.cli.schema import build_run_spec, flat_params
+
+    hc = HydraConfig.get()
+    container = OmegaConf.to_container(cfg, resolve=True)
+    try:
+        ckpt, resume_dir, resume_run = resolve_resume(container.get("resume"))
+        run_dir = resume_dir or Path(hc.runtime.output_dir).resolve()
+        spec, ml = build_run_spec(container, run_dir, ckpt)
+    except SophyInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    from sophy.reports import mlflow_store
+
+    uri = mlflow_store.tracking_uri(ml.tracking_uri)
+    cl = mlflow_store.client(uri)
+    experiment_id = mlflow_store.ensure_experiment(cl, ml.experiment or spec.track.name)
+    tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
+    if hc.mode == RunMode.MULTIRUN:
+        if experiment_id not in _PARENT_RUNS:
+            parent = cl.create_run(experiment_id, run_name=f"sweep-{Path(hc.sweep.dir).name}", tags={"sophy.sweep": hc.sweep.dir})
+            _PARENT_RUNS[experiment_id] = parent.info.run_id
+            atexit.register(cl.set_terminated, parent.info.run_id, "FINISHED")
+        tags["mlflow.parentRunId"] = _PARENT_RUNS[experiment_id]
+    if resume_run:
+        run_id = resume_run
+        cl.update_run(run_id, status="RUNNING")
+    else:
+        name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
+        run_id = cl.create_run(experiment_id, run_name=name, tags=tags).info.run_id
+    sink = mlflow_store.MlflowSink(cl, run_id)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    if not resume_run:
+        sink.log_params(flat_params(container))
+    status = "FAILED"
+    try:
+        result, session = _train(spec, sink, uri)
+        status = "KILLED" if result.stopped_by == "interrupted" else "FINISHED"
+        _artifacts(session, sink, result, run_dir)
+    finally:
+        sink.flush()
+        cl.set_terminated(run_id, status)
+    sink.flush()
+    _summary(spec, result, run_id, uri)
+    ratio = result.best_lap_s / result.reference_lap_s
+    return ratio if ratio == ratio and ratio != float("inf") else 1e9
+
+
+def _train(spec, sink, uri: str):
+    from rich.console import Console
+    from rich.live import Live
+
+    from sophy.orchestration.session import RunSession
+
+    console = Console(stderr=True)
+    live = Live(console=console, refresh_per_second=2, transient=False)
+
+    def progress(state: dict) -> None:
+        best = state["best_lap_s"]
+        lap = f"{best:.2f} s ({best / state['reference_lap_s']:.3f}x ref)" if best < float("inf") else "-"
+        phase = "training" if state["ready"] else f"warm-up (replay {state['replay']:,})"
+        live.update(f"[bold]sophy train[/] {phase} | epoch {state['epoch']} | updates {state['updates']:,} | "
+                    f"car-steps {state['car_steps']:,} | best lap {lap} | {state['minutes']:.1f} min")
+
+    ray_mode = spec.cluster.runner == "ray"
+    session = RunSession(spec, sink, progress, build_trainer=not ray_mode)
+    with live:
+        if ray_mode:
+            from sophy.orchestration.ray_runner import RayRun
+
+            _start_ray(spec.cluster)
+            sink.flush()
+            run = RayRun(session, uri, sink.run_id)
+            result = run.run()
+            session.replay_hist = run.replay_hist
+        else:
+            from sophy.orchestration.inprocess import run_inprocess
+
+            result = run_inprocess(session)
+    return result, session
+
+
+def _start_ray(cluster) -> None:
+    if _RAY["started"]:
+        return
+    import os
+
+    import ray
+
+    address = cluster.address or os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    else:
+        ray.init(num_cpus=cluster.num_cpus, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+    _RAY["started"] = True
+
+
+def _artifacts(session, sink, result, run_dir: Path) -> None:
+    from sophy.learner.trainer import replay_positions
+    from sophy.reports.training_plots import learning_curve, replay_by_position
+
+    plots = run_dir / "plots"
+    plots.mkdir(exist_ok=True)
+    sink.log_artifact(run_dir / "config.yaml")
+    learning_curve(result.evals, result.reference_lap_s, plots / "learning_curve.png")
+    if session.trainer is not None:
+        hist = replay_positions(session.trainer, session.feature_spec.slices()["progress"])
+    else:
+        hist = session.replay_hist
+    replay_by_position(hist, plots / "replay_by_position.png")
+    for p in plots.iterdir():
+        sink.log_artifact(p, "plots")
+    summary = {
+        "epochs": result.epochs, "updates": result.updates, "car_steps": result.car_steps,
+        "minutes": result.wall_s / 60, "best_lap_s": result.best_lap_s, "reference_lap_s": result.reference_lap_s,
+        "first_clean_lap_min": result.first_clean_lap_min, "stopped_by": result.stopped_by, "evals": result.evals,
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    sink.log_artifact(run_dir / "summary.json")
+    if result.checkpoint is not None:
+        sink.log_artifact(run_dir / "checkpoints" / "latest" / "checkpoint.pt", "checkpoints/latest")
+
+
+def _summary(spec, result, run_id: str, uri: str) -> None:
+    best = result.best_lap_s
+    ratio = f"{best / result.reference_lap_s:.3f}x" if best < float("inf") else "-"
+    lap = f"{best:.2f} s" if best < float("inf") else "none yet"
+    first = f"{result.first_clean_lap_min:.1f} min" if result.first_clean_lap_min is not None else "-"
+    print(f"sophy train: {spec.track.name} / {spec.car.name} / {spec.mix.name}, stopped by {result.stopped_by}")
+    print(f"  epochs {result.epochs}, updates {result.updates:,}, car-steps {result.car_steps:,}, {result.wall_s / 60:.1f} min")
+    print(f"  best clean lap {lap} (reference {result.reference_lap_s:.2f} s, {ratio}); first clean lap at {first}")
+    print(f"  checkpoint: {result.checkpoint}")
+    print(f"  MLflow run: {run_id} ({uri})")
+
+
+# ---------------------------------------------------------------------- entry
+def run(argv: list[str]) -> int:
+    import hydra
+
+    multirun = any(a in ("-m", "--multirun") for a in argv)
+    passthrough = any(a.split("=")[0] in HYDRA_FLAGS for a in argv)
+    if not passthrough:
+        overrides = [a for a in argv if not a.startswith("-")]
+        validate_overrides(overrides, multirun)
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
+    def train_main(cfg) -> float:
+        return run_job(cfg)
+
+    old = sys.argv
+    sys.argv = ["sophy train", *argv]
+    try:
+        train_main()
+    finally:
+        sys.argv = old
+    return 0

@@ -1,0 +1,185 @@
+"""The training side: stratified replay plus the QR-SAC learner, run in epochs.
+
+The trainer owns the replay tables (one per scenario) and the learner. Data arrives as chunks of
+N-step transitions with the car-steps that produced them; updates are owed at one per
+``car_steps_per_update`` collected car-steps once the replay holds its minimum fill (the
+sample-to-insert ratio of the paper's rate limiter, counted in car-steps). An epoch is
+``epoch_updates`` gradient steps; after each, the caller broadcasts the policy weights, and a
+checkpoint (learner state, counters, population, mistake points, config) is written atomically
+under ``<run_dir>/checkpoints/epoch_NNNN/`` and ``latest/``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sophy.agent.config import QRSACConfig
+from sophy.agent.learning import QRSACLearner, load_checkpoint
+from sophy.core.batch import TransitionBatch
+from sophy.core.errors import SophyInputError
+from sophy.replay import MultiTableReplay, ReplayConfig
+
+
+@dataclass
+class TrainerConfig:
+    epoch_updates: int = 500
+    max_epochs: int = 1000
+    max_minutes: float = 30.0
+    car_steps_per_update: float = 64.0
+    chunk_steps: int = 25
+    eval_every_epochs: int = 2
+    eval_laps: int = 1
+    checkpoint_every_epochs: int = 1
+    warmup_speed_mph: list[float] = field(default_factory=lambda: [0.0, 60.0])
+    mistake_slots: int = 8
+    mistake_share: float = 0.1
+    mistake_lookback_s: float = 2.0
+    log_every_updates: int = 100
+
+    def __post_init__(self) -> None:
+        for key in ("epoch_updates", "max_epochs", "chunk_steps", "eval_every_epochs", "checkpoint_every_epochs", "log_every_updates"):
+            if getattr(self, key) < 1:
+                raise SophyInputError(f"trainer.{key} must be >= 1")
+        if self.car_steps_per_update <= 0:
+            raise SophyInputError("trainer.car_steps_per_update must be > 0")
+        if self.max_minutes < 0:
+            raise SophyInputError("trainer.max_minutes must be >= 0 (0: no limit)")
+        if not 0 <= self.mistake_share <= 1:
+            raise SophyInputError("trainer.mistake_share must be in [0, 1]")
+
+
+class Trainer:
+    def __init__(self, obs_dim: int, algo: QRSACConfig, replay: ReplayConfig, shares: dict[str, float],
+                 config: TrainerConfig, run_dir: str | Path):
+        self.config = config
+        self.learner = QRSACLearner(obs_dim, 2, algo)
+        self.replay = MultiTableReplay(replay, shares, obs_dim, 2, algo.batch_size)
+        # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
+        self.replay.limiter.samples_per_insert = 0.0
+        self.run_dir = Path(run_dir)
+        self.epoch = 0
+        self.updates_in_epoch = 0
+        self.car_steps = 0
+        self.transitions = 0
+        self.owed = 0.0
+        self.wall_s_before = 0.0  # wall time of earlier sessions of a resumed run
+        self._metric_sums: dict[str, float] = {}
+        self._metric_count = 0
+        self.timers = {"learner_update": 0.0, "replay_sample": 0.0, "replay_insert": 0.0}
+
+    # ------------------------------------------------------------------ data
+    def add(self, transitions: dict[str, TransitionBatch], car_steps: int) -> None:
+        t0 = time.perf_counter()
+        for table, batch in transitions.items():
+            self.replay.add(table, batch)
+            self.transitions += len(batch)
+        was_ready = self.ready()
+        self.car_steps += int(car_steps)
+        if was_ready:
+            self.owed += car_steps / self.config.car_steps_per_update
+        self.timers["replay_insert"] += time.perf_counter() - t0
+
+    def ready(self) -> bool:
+        return self.replay.ready()
+
+    # ------------------------------------------------------------------ updates
+    def train(self, max_updates: int | None = None) -> dict[str, Any]:
+        """Run the owed updates (at most ``max_updates``, never past the epoch end).
+
+        Returns the number of updates done, whether the epoch ended, and the mean metrics.
+        """
+        done = 0
+        limit = int(self.owed) if max_updates is None else min(int(self.owed), max_updates)
+        limit = min(limit, self.config.epoch_updates - self.updates_in_epoch)
+        while done < limit and self.ready():
+            t0 = time.perf_counter()
+            batch = self.replay.sample()
+            t1 = time.perf_counter()
+            metrics = self.learner.update(batch)
+            t2 = time.perf_counter()
+            self.timers["replay_sample"] += t1 - t0
+            self.timers["learner_update"] += t2 - t1
+            for k, v in metrics.items():
+                self._metric_sums[k] = self._metric_sums.get(k, 0.0) + v
+            self._metric_count += 1
+            done += 1
+        self.owed -= done
+        self.updates_in_epoch += done
+        epoch_ended = self.updates_in_epoch >= self.config.epoch_updates
+        if epoch_ended:
+            self.epoch += 1
+            self.updates_in_epoch = 0
+        return {"updates": done, "epoch_ended": epoch_ended}
+
+    def pop_metrics(self) -> dict[str, float]:
+        """Mean update metrics since the last call, plus the replay fill per table."""
+        out = {k: v / self._metric_count for k, v in self._metric_sums.items()} if self._metric_count else {}
+        self._metric_sums, self._metric_count = {}, 0
+        for name, size in self.replay.fill().items():
+            out[f"replay_size/{name}"] = float(size)
+        if self.replay.sampler.last_counts:
+            for name, count in self.replay.sampler.last_counts.items():
+                out[f"replay_batch/{name}"] = float(count)
+        return out
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self, extra: dict[str, Any]) -> Path:
+        """Write ``epoch_NNNN/checkpoint.pt`` and refresh ``latest/`` (both atomic renames)."""
+        ckpt_dir = self.run_dir / "checkpoints"
+        path = ckpt_dir / f"epoch_{self.epoch:04d}" / "checkpoint.pt"
+        state = {
+            "epoch": self.epoch, "car_steps": self.car_steps, "transitions": self.transitions,
+            "wall_s": extra.pop("wall_s", 0.0), **extra,
+        }
+        self.learner.save(path, extra=state)
+        latest = ckpt_dir / "latest"
+        tmp = ckpt_dir / ".latest.tmp"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True)
+        shutil.copy2(path, tmp / "checkpoint.pt")
+        if latest.exists():
+            old = ckpt_dir / ".latest.old"
+            if old.exists():
+                shutil.rmtree(old)
+            latest.rename(old)
+            tmp.rename(latest)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(latest)
+        return path
+
+    def restore(self, path: str | Path) -> dict[str, Any]:
+        """Continue from a checkpoint: learner state and counters. Returns its ``extra``."""
+        state = load_checkpoint(path)
+        if state["obs_dim"] != self.learner.obs_dim:
+            raise SophyInputError(f"{path}: the checkpoint sees {state['obs_dim']} features, this config {self.learner.obs_dim}")
+        self.learner.load_state_dict(state)
+        extra = dict(state.get("extra", {}))
+        self.epoch = int(extra.get("epoch", 0))
+        self.car_steps = int(extra.get("car_steps", 0))
+        self.transitions = int(extra.get("transitions", 0))
+        self.wall_s_before = float(extra.get("wall_s", 0.0))
+        return extra
+
+
+def replay_positions(trainer: Trainer, progress: slice, bins: int = 60) -> dict[str, np.ndarray]:
+    """Histogram of each table's transitions by lap fraction, read from the progress feature
+    (standardised sin and cos of the lap phase: ``x * sqrt(3)`` on [-1, 1])."""
+    out = {}
+    for name, table in trainer.replay.tables.items():
+        n = len(table)
+        if n == 0:
+            out[name] = np.zeros(bins)
+            continue
+        sin = table.obs[:n, progress.start].astype(np.float64)
+        cos = table.obs[:n, progress.start + 1].astype(np.float64)
+        frac = np.mod(np.arctan2(sin, cos) / (2 * np.pi), 1.0)
+        out[name] = np.histogram(frac, bins=bins, range=(0.0, 1.0))[0].astype(float)
+    return out

@@ -1,0 +1,33 @@
+"""Where the training runs: in-process or on Ray, and how many actors of what size."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sophy.core.errors import SophyInputError
+
+RUNNERS = ("ray", "inprocess")
+
+
+@dataclass
+class ClusterConfig:
+    runner: str = "ray"
+    address: str | None = None
+    num_cpus: float | None = 2
+    rollout_workers: int = 1
+    worlds_per_worker: int = 3
+    cars_per_world: int = 20
+    cpus_per_worker: float = 1.0
+    cpus_learner: float = 1.0
+    max_restarts: int = 3
+    learner_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.runner not in RUNNERS:
+            raise SophyInputError(f"cluster.runner must be one of {', '.join(RUNNERS)}, got {self.runner!r}")
+        if self.rollout_workers < 1 or self.worlds_per_worker < 1:
+            raise SophyInputError("cluster.rollout_workers and cluster.worlds_per_worker must be >= 1")
+        if not 1 <= self.cars_per_world <= 20:
+            raise SophyInputError("cluster.cars_per_world must be in 1..20 (the game's limit)")
+        if self.cpus_per_worker < 0 or self.cpus_learner < 0:
+            raise SophyInputError("cluster CPUs must be >= 0")

@@ -1,0 +1,206 @@
+"""The Ray adapter: a task server, N restartable rollout workers and a learner that holds the replay.
+
+- ``TaskServerActor`` wraps the :class:`TaskFactory`: workers ask it for a task whenever one of
+  their worlds finishes; the driver tells it when the replay is ready and when an epoch ends.
+- ``LearnerActor`` wraps a :class:`RunSession` (trainer, replay, population, bookkeeping) and
+  logs to MLflow itself. Workers push their chunks of N-step transitions straight to it.
+- ``RolloutActor`` wraps a :class:`RolloutWorker`; with two or more workers, worker 0 takes the
+  evals. Workers restart up to ``cluster.max_restarts`` times; the driver then resends weights.
+
+Parameters go through the object store: after each epoch the driver puts one reference to the
+new weights and hands it to every worker. Every actor declares its CPUs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import ray
+from ray.exceptions import RayActorError
+
+from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_worker
+from sophy.reports.mlflow_store import MlflowSink, client
+
+TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
+
+
+class _NullSink:
+    def __call__(self, metrics, step):
+        pass
+
+    def flush(self):
+        pass
+
+
+@ray.remote
+class TaskServerActor:
+    def __init__(self, spec: RunSpec, eval_time_limit_s: float):
+        from sophy.scenarios.tasks import TaskFactory
+
+        t = spec.trainer
+        self.factory = TaskFactory(spec.mix, t.eval_every_epochs, t.mistake_slots, t.mistake_share,
+                                   eval_time_limit_s=eval_time_limit_s, seed=spec.seed)
+        self.n_workers = spec.cluster.rollout_workers
+        self.ready = False
+
+    def next_task(self, worker_id: int):
+        return self.factory.next_task(worker_id, self.n_workers, self.ready)
+
+    def set_ready(self, ready: bool) -> None:
+        self.ready = bool(ready)
+
+    def on_epoch(self, epoch: int) -> None:
+        self.factory.on_epoch(epoch)
+
+    def add_mistakes(self, points: list[dict]) -> None:
+        for p in points:
+            self.factory.mistakes.add(p)
+
+
+@ray.remote
+class LearnerActor:
+    def __init__(self, spec: RunSpec, tracking_uri: str | None, run_id: str | None, task_server):
+        import torch
+
+        torch.set_num_threads(max(1, spec.cluster.learner_threads))
+        sink = MlflowSink(client(tracking_uri), run_id) if run_id else _NullSink()
+        self.sink = sink
+        self.session = RunSession(spec, sink)
+        self.task_server = task_server
+
+    def eval_time_limit_s(self) -> float:
+        return self.session.factory.eval_time_limit_s
+
+    def add_chunk(self, transitions, car_steps: int, reports, timers) -> None:
+        self.session.trainer.add(transitions, car_steps)
+        self.session.handle_reports(reports)
+        self.session.add_timers(timers)
+        points = [p for r in reports for p in r.mistakes]
+        if points:
+            self.task_server.add_mistakes.remote(points)
+
+    def train(self, max_updates: int) -> dict:
+        out = self.session.trainer.train(max_updates)
+        if out["updates"] == 0:
+            time.sleep(0.05)  # nothing owed yet: let the workers push data
+        snapshot = False
+        if out["epoch_ended"]:
+            _, snapshot = self.session.end_epoch()
+        else:
+            self.session.log_training()
+        return {**out, "snapshot": snapshot, "state": self.session.state(), "stop": self.session.should_stop()}
+
+    def weights(self) -> dict:
+        return self.session.trainer.learner.policy_weights()
+
+    def finish(self, stopped_by: str) -> RunResult:
+        self.session.write_checkpoint()
+        self.session.log_training(force=True)
+        self.sink.flush()
+        return self.session.result(stopped_by)
+
+    def replay_positions(self):
+        from sophy.learner.trainer import replay_positions
+
+        return replay_positions(self.session.trainer, self.session.feature_spec.slices()["progress"])
+
+
+@ray.remote
+class RolloutActor:
+    def __init__(self, spec: RunSpec, worker_id: int, task_server, learner):
+        import torch
+
+        torch.set_num_threads(1)
+        from sophy.env.features import FeatureSpec
+        from sophy.scenarios.opponents import Population
+
+        obs_dim = FeatureSpec.default(spec.env.features, spec.car).size
+        self.worker = build_worker(spec, Population(spec.opponents, obs_dim, spec.algo), worker_id)
+        self.worker_id = worker_id
+        self.task_server, self.learner = task_server, learner
+        self._pending = None
+
+    def set_weights(self, weights: dict, version: int) -> None:
+        self.worker.set_weights(weights, version)
+
+    def add_snapshot(self, epoch: int, weights: dict) -> None:
+        self.worker.population.add_snapshot(epoch, weights)
+
+    def run_chunk(self, n_steps: int) -> int:
+        chunk = self.worker.collect(n_steps, lambda wid: ray.get(self.task_server.next_task.remote(wid)))
+        if self._pending is not None:
+            ray.get(self._pending)  # back-pressure: one chunk in flight per worker
+        self._pending = self.learner.add_chunk.remote(chunk.transitions, chunk.car_steps, chunk.reports, chunk.timers)
+        return chunk.car_steps
+
+    def pid(self) -> int:
+        import os
+
+        return os.getpid()
+
+
+class RayRun:
+    """The driver loop; ``session`` is used for its spec and its progress callback only."""
+
+    def __init__(self, session: RunSession, tracking_uri: str | None = None, run_id: str | None = None):
+        self.session = session
+        spec = session.spec
+        c = spec.cluster
+        self.task_server = TaskServerActor.options(num_cpus=0).remote(spec, session.factory.eval_time_limit_s)
+        self.learner = LearnerActor.options(num_cpus=c.cpus_learner).remote(spec, tracking_uri, run_id, self.task_server)
+        self.workers = [
+            RolloutActor.options(num_cpus=c.cpus_per_worker, max_restarts=c.max_restarts, max_task_retries=0).remote(
+                spec, i, self.task_server, self.learner)
+            for i in range(c.rollout_workers)
+        ]
+        self.weights_ref = self.learner.weights.remote()
+        self.version = 0
+        self.restarts = 0
+
+    def _start(self, w) -> ray.ObjectRef:
+        w.set_weights.remote(self.weights_ref, self.version)
+        return w.run_chunk.remote(self.session.spec.trainer.chunk_steps)
+
+    def run(self) -> RunResult:
+        pending = {self._start(w): w for w in self.workers}
+        train_ref = self.learner.train.remote(TRAIN_BATCH)
+        stopped_by = None
+        try:
+            while stopped_by is None:
+                ready, _ = ray.wait([train_ref, *pending], num_returns=1, timeout=2.0)
+                for ref in ready:
+                    if ref == train_ref:
+                        out = ray.get(ref)
+                        self.task_server.set_ready.remote(out["state"]["ready"])
+                        self.session.progress(out["state"])
+                        if out["epoch_ended"]:
+                            self.weights_ref = self.learner.weights.remote()
+                            self.version = out["state"]["updates"]
+                            self.task_server.on_epoch.remote(out["state"]["epoch"])
+                            for w in self.workers:
+                                w.set_weights.remote(self.weights_ref, self.version)
+                                if out["snapshot"]:
+                                    w.add_snapshot.remote(out["state"]["epoch"], self.weights_ref)
+                        stopped_by = out["stop"]
+                        train_ref = self.learner.train.remote(TRAIN_BATCH)
+                    else:
+                        w = pending.pop(ref)
+                        try:
+                            ray.get(ref)
+                        except RayActorError:
+                            self.restarts += 1  # Ray restarts the actor; give it the weights again
+                        pending[self._start(w)] = w
+        except KeyboardInterrupt:
+            stopped_by = "interrupted"
+        ray.wait(list(pending), num_returns=len(pending), timeout=30.0)
+        result = ray.get(self.learner.finish.remote(stopped_by))
+        self.replay_hist = ray.get(self.learner.replay_positions.remote())
+        for w in self.workers:
+            ray.kill(w)
+        ray.kill(self.task_server)
+        ray.kill(self.learner)
+        return result
+
+
+def run_ray(session: RunSession, tracking_uri: str | None = None, run_id: str | None = None) -> RunResult:
+    return RayRun(session, tracking_uri, run_id).run()

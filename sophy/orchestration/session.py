@@ -1,0 +1,231 @@
+"""One training run's pieces and bookkeeping, shared by the in-process and the Ray runners.
+
+:class:`RunSpec` is the validated config as objects. :class:`RunSession` builds the track, the
+task factory and the trainer, turns task reports into metrics, and decides epochs, checkpoints,
+snapshots and the end of the run. The runners only move data: in-process they call the worker
+and the trainer in turn; on Ray they are actors and the data goes through the object store.
+Metrics leave through ``sink(metrics, step)``; the CLI wires it to MLflow.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sophy.agent.config import QRSACConfig
+from sophy.env.config import EnvConfig
+from sophy.env.features import FeatureSpec
+from sophy.env.rewards import RewardConfig
+from sophy.learner.trainer import Trainer, TrainerConfig
+from sophy.orchestration.config import ClusterConfig
+from sophy.replay import ReplayConfig
+from sophy.rollout.worker import RolloutWorker, TaskReport
+from sophy.scenarios.opponents import OpponentsConfig, Population
+from sophy.scenarios.spec import ScenarioMix
+from sophy.scenarios.tasks import EVAL, TaskFactory
+from sophy.sim.car import CarParams
+from sophy.sim.limit import reference_lap
+from sophy.sim.track import Track
+
+Sink = Callable[[dict[str, float], int], None]
+
+
+@dataclass
+class RunSpec:
+    track: Track
+    car: CarParams
+    reward: RewardConfig
+    mix: ScenarioMix
+    algo: QRSACConfig
+    replay: ReplayConfig
+    trainer: TrainerConfig
+    opponents: OpponentsConfig
+    cluster: ClusterConfig
+    env: EnvConfig
+    run_dir: Path
+    seed: int = 0
+    resume: Path | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RunResult:
+    epochs: int
+    updates: int
+    car_steps: int
+    wall_s: float
+    best_lap_s: float
+    reference_lap_s: float
+    first_clean_lap_min: float | None
+    checkpoint: Path | None
+    stopped_by: str
+    evals: list[dict] = field(default_factory=list)
+
+
+def build_worker(spec: RunSpec, population: Population, worker_id: int) -> RolloutWorker:
+    c = spec.cluster
+    return RolloutWorker(
+        worker_id, spec.track, spec.car, spec.reward, spec.env, spec.mix, population, spec.algo,
+        c.worlds_per_worker, c.cars_per_world, ai_pace=tuple(spec.opponents.builtin_ai.pace),
+        mistake_lookback_s=spec.trainer.mistake_lookback_s, warmup_speed_mph=tuple(spec.trainer.warmup_speed_mph),
+        seed=spec.seed * 1000 + worker_id * 97,
+    )
+
+
+class RunSession:
+    def __init__(self, spec: RunSpec, sink: Sink | None = None, progress: Callable[[dict], None] | None = None,
+                 build_trainer: bool = True):
+        self.spec = spec
+        self.sink = sink or (lambda metrics, step: None)
+        self.progress = progress or (lambda state: None)
+        spec.mix.check_sections(spec.track.section_names())
+        self.ref = reference_lap(spec.track, spec.car)
+        self.feature_spec = FeatureSpec.default(spec.env.features, spec.car)
+        self.obs_dim = self.feature_spec.size
+        # The Ray driver keeps no replay: only the learner actor builds the trainer.
+        self.trainer = Trainer(self.obs_dim, spec.algo, spec.replay, spec.mix.shares, spec.trainer, spec.run_dir) if build_trainer else None
+        laps = 1 + spec.trainer.eval_laps
+        self.factory = TaskFactory(
+            spec.mix, spec.trainer.eval_every_epochs, spec.trainer.mistake_slots, spec.trainer.mistake_share,
+            eval_time_limit_s=laps * self.ref.standing_lap_time_s * 1.25 + 10.0, seed=spec.seed,
+        )
+        self.population = Population(spec.opponents, self.obs_dim, spec.algo)
+        self.t0 = time.perf_counter()
+        self.best_lap_s = math.inf
+        self.first_clean_lap_min: float | None = None
+        self.evals: list[dict] = []
+        self.stop_requested: str | None = None
+        self.last_checkpoint: Path | None = None
+        self._last_log_updates = 0
+        self._last_log_time = time.perf_counter()
+        self._last_log_car_steps = 0
+        self._reward_sums: dict[str, float] = {}
+        self._reward_n = 0
+        self.rollout_timers: dict[str, float] = {}
+        if spec.resume is not None and build_trainer:
+            extra = self.trainer.restore(spec.resume)
+            self.population.load_state(extra.get("population", {}))
+            for p in extra.get("mistakes", []):
+                self.factory.mistakes.add(p)
+            self.best_lap_s = float(extra.get("best_lap_s", math.inf))
+            self.factory.epoch = self.trainer.epoch
+
+    # ------------------------------------------------------------------ workers
+    def make_worker(self, worker_id: int) -> RolloutWorker:
+        return build_worker(self.spec, self.population, worker_id)
+
+    def next_task(self, worker_id: int):
+        return self.factory.next_task(worker_id, self.spec.cluster.rollout_workers, self.trainer.ready())
+
+    @property
+    def wall_s(self) -> float:
+        return self.trainer.wall_s_before + time.perf_counter() - self.t0
+
+    # ------------------------------------------------------------------ reports
+    def handle_reports(self, reports: list[TaskReport]) -> None:
+        step = self.trainer.learner.updates
+        for r in reports:
+            if r.kind == EVAL:
+                self._eval(r, step)
+                for p in r.mistakes:
+                    self.factory.mistakes.add(p)
+            elif r.metrics:
+                for k, v in r.metrics.items():
+                    self._reward_sums[k] = self._reward_sums.get(k, 0.0) + v
+                self._reward_n += 1
+
+    def _eval(self, r: TaskReport, step: int) -> None:
+        m = r.metrics
+        ref = self.ref.lap_time_s
+        best = m.get("best_lap_s", float("nan"))
+        out = {f"eval/{k}": v for k, v in m.items() if np.isfinite(v)}
+        if np.isfinite(best):
+            out["eval/best_lap_ratio"] = best / ref
+            if best < self.best_lap_s:
+                self.best_lap_s = best
+            if self.first_clean_lap_min is None:
+                self.first_clean_lap_min = self.wall_s / 60.0
+        if np.isfinite(self.best_lap_s):
+            out["eval/best_lap_so_far_s"] = self.best_lap_s
+            out["eval/best_lap_so_far_ratio"] = self.best_lap_s / ref
+        out["eval/policy_version"] = float(r.policy_version)
+        out["time/minutes"] = self.wall_s / 60.0
+        self.sink(out, step)
+        self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step, **m})
+
+    def add_timers(self, timers: dict[str, float]) -> None:
+        for k, v in timers.items():
+            self.rollout_timers[k] = self.rollout_timers.get(k, 0.0) + v
+
+    # ------------------------------------------------------------------ learner side
+    def log_training(self, force: bool = False) -> None:
+        t = self.trainer
+        updates = t.learner.updates
+        if not force and updates - self._last_log_updates < self.spec.trainer.log_every_updates:
+            return
+        now = time.perf_counter()
+        dt = max(now - self._last_log_time, 1e-9)
+        out = {f"train/{k}": v for k, v in t.pop_metrics().items()}
+        out["train/updates_per_s"] = (updates - self._last_log_updates) / dt
+        out["rollout/car_steps_per_s"] = (t.car_steps - self._last_log_car_steps) / dt
+        out["rollout/car_steps"] = float(t.car_steps)
+        out["train/epoch"] = float(t.epoch)
+        out["time/minutes"] = self.wall_s / 60.0
+        if self._reward_n:
+            out.update({f"reward/{k.removeprefix('reward_')}": v / self._reward_n for k, v in self._reward_sums.items()})
+            self._reward_sums, self._reward_n = {}, 0
+        for k, v in {**t.timers, **self.rollout_timers}.items():
+            out[f"timers/{k}_s"] = v
+        self.sink(out, updates)
+        self._last_log_updates, self._last_log_time, self._last_log_car_steps = updates, now, t.car_steps
+        self.progress(self.state())
+
+    def state(self) -> dict[str, Any]:
+        t = self.trainer
+        return {
+            "epoch": t.epoch, "updates": t.learner.updates, "car_steps": t.car_steps,
+            "best_lap_s": self.best_lap_s, "reference_lap_s": self.ref.lap_time_s,
+            "minutes": self.wall_s / 60.0, "replay": len(t.replay), "ready": t.ready(),
+        }
+
+    def end_epoch(self) -> tuple[dict, bool]:
+        """Bookkeeping after an epoch: checkpoint, snapshot, evals due. Returns (weights, snapshot?)."""
+        t, cfg = self.trainer, self.spec.trainer
+        self.factory.on_epoch(t.epoch)
+        weights = t.learner.policy_weights()
+        snapshot = t.epoch % max(1, self.spec.opponents.snapshots.every_epochs) == 0
+        if snapshot:
+            self.population.add_snapshot(t.epoch, weights)
+        if t.epoch % cfg.checkpoint_every_epochs == 0:
+            self.write_checkpoint()
+        self.log_training(force=True)
+        return weights, snapshot
+
+    def write_checkpoint(self) -> Path:
+        self.last_checkpoint = self.trainer.checkpoint({
+            "wall_s": self.wall_s, "population": self.population.state(),
+            "mistakes": list(self.factory.mistakes.points), "best_lap_s": self.best_lap_s,
+            "config": self.spec.config, "track": self.spec.track.name, "car": self.spec.car.name,
+        })
+        return self.last_checkpoint
+
+    def should_stop(self) -> str | None:
+        if self.stop_requested:
+            return self.stop_requested
+        cfg = self.spec.trainer
+        if self.trainer.epoch >= cfg.max_epochs:
+            return "max_epochs"
+        if cfg.max_minutes > 0 and self.wall_s >= cfg.max_minutes * 60.0:
+            return "max_minutes"
+        return None
+
+    def result(self, stopped_by: str) -> RunResult:
+        t = self.trainer
+        return RunResult(t.epoch, t.learner.updates, t.car_steps, self.wall_s, self.best_lap_s, self.ref.lap_time_s,
+                         self.first_clean_lap_min, self.last_checkpoint, stopped_by, self.evals)

@@ -1,0 +1,76 @@
+"""MLflow wiring: the embedded SQLite store under runs/, experiments, and a batched metric sink.
+
+The default tracking URI is ``sqlite:///<runs>/mlflow.db`` with artifacts under
+``<runs>/mlartifacts/<experiment>``; ``mlflow.tracking_uri`` points at a shared server instead.
+Metrics are buffered and sent with ``log_batch`` (about 50x faster than one call per metric).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+from sophy.core.paths import runs_dir
+
+
+def tracking_uri(configured: str | None = None) -> str:
+    if configured:
+        return configured
+    root = runs_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{root / 'mlflow.db'}"
+
+
+def client(uri: str):
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
+    mlflow.set_tracking_uri(uri)
+    return MlflowClient(tracking_uri=uri)
+
+
+def ensure_experiment(mlflow_client, name: str) -> str:
+    """The experiment id, created (with its artifacts under runs/) if missing."""
+    exp = mlflow_client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    location = (runs_dir() / "mlartifacts" / name).resolve().as_uri()
+    return mlflow_client.create_experiment(name, artifact_location=location)
+
+
+class MlflowSink:
+    """``sink(metrics, step)``: finite values buffered, flushed as one ``log_batch``."""
+
+    def __init__(self, mlflow_client, run_id: str, flush_every: int = 10):
+        self.client, self.run_id = mlflow_client, run_id
+        self.flush_every = flush_every
+        self._buffer: list = []
+        self._calls = 0
+
+    def __call__(self, metrics: dict[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        for key, value in metrics.items():
+            value = float(value)
+            if math.isfinite(value):
+                self._buffer.append(Metric(key.replace("/", "."), value, now, int(step)))
+        self._calls += 1
+        if self._calls % self.flush_every == 0:
+            self.flush()
+
+    def flush(self) -> None:
+        while self._buffer:
+            part, self._buffer = self._buffer[:1000], self._buffer[1000:]
+            self.client.log_batch(self.run_id, metrics=part)
+
+    def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
+        self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_params(self, params: dict[str, str]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k, v) for k, v in params.items()]
+        for i in range(0, len(items), 100):
+            self.client.log_batch(self.run_id, params=items[i : i + 100])

@@ -1,0 +1,357 @@
+"""The rollout worker: worlds of up to 20 cars, each world running its own task.
+
+Each step drives every agent car with one batched policy forward pass (sampled actions in
+training tasks, the squashed mean in evals, uniform random in the warm-up) and every opponent
+with its driver. N-step transitions go to the replay table of the world's scenario; eval worlds
+produce no training data, only a report (lap times, off-course and wall time, collisions,
+passes) and, on a loss of control, the launch point recorded shortly before it.
+
+The loop that uses it (in-process or inside a Ray actor)::
+
+    worker.set_weights(weights, version)
+    chunk = worker.collect(n_steps, next_task)   # next_task(worker_id) -> Task, per world
+    replay.add(table, batch) for table, batch in chunk.transitions.items()
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sophy.agent.config import QRSACConfig
+from sophy.agent.policy import Policy
+from sophy.core.batch import TransitionBatch
+from sophy.env.batched import BatchedRace
+from sophy.env.config import EnvConfig
+from sophy.env.rewards import COMPONENTS, RewardConfig
+from sophy.replay.nstep import NStepWriter
+from sophy.scenarios.launch import WorldLaunch, plan_eval, plan_from_points, plan_scenario, plan_warmup
+from sophy.scenarios.opponents import MixedDriver, Population
+from sophy.scenarios.spec import ScenarioMix
+from sophy.scenarios.tasks import EVAL, MISTAKE, TRAIN, WARMUP, Task
+from sophy.sim.car import CarParams
+from sophy.sim.limit import reference_lap
+from sophy.sim.track import Track
+from sophy.sim.world import STEP_DT
+
+LOSS_OF_CONTROL_RAD = 0.8  # heading this far from the centre line counts as a spin
+
+
+@dataclass
+class TaskReport:
+    kind: str
+    scenario: str
+    epoch: int
+    policy_version: int
+    car_steps: int
+    metrics: dict[str, float] = field(default_factory=dict)
+    mistakes: list[dict] = field(default_factory=list)
+
+
+@dataclass
+class Chunk:
+    transitions: dict[str, TransitionBatch]
+    car_steps: int
+    reports: list[TaskReport]
+    timers: dict[str, float]
+
+
+class _Idle:
+    def __init__(self, shape):
+        self.zeros = np.zeros(shape)
+
+    def actions(self):
+        return self.zeros
+
+
+def _concat(batches: list[TransitionBatch]) -> TransitionBatch:
+    return TransitionBatch(*[np.concatenate([getattr(b, f) for b in batches]) for f in TransitionBatch._fields[:-1]])
+
+
+class RolloutWorker:
+    def __init__(
+        self,
+        worker_id: int,
+        track: Track,
+        car: CarParams,
+        reward: RewardConfig,
+        env: EnvConfig,
+        mix: ScenarioMix,
+        population: Population | None,
+        algo: QRSACConfig,
+        n_worlds: int,
+        n_cars: int,
+        pid_speed_default: float = 0.85,
+        ai_pace: tuple[float, float] = (0.85, 0.97),
+        mistake_lookback_s: float = 2.0,
+        warmup_speed_mph: tuple[float, float] = (0.0, 60.0),
+        seed: int = 0,
+    ):
+        self.worker_id = worker_id
+        self.track, self.car, self.mix, self.env = track, car, mix, env
+        self.ref = reference_lap(track, car)
+        self.race = BatchedRace(track, car, n_worlds, n_cars, np.zeros((n_worlds, n_cars), bool), reward,
+                                features=env.features, delay=env.delay, opponents=_Idle((n_worlds, n_cars, 2)),
+                                time_limit_s=1e9, seed=seed)
+        self.world = self.race.world
+        self.driver = MixedDriver(self.world, self.ref, self.race.features, seed=seed + 11)
+        self.race.opponents = self.driver
+        self.population = population
+        self.obs_dim = self.race.obs_dim
+        self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
+        self.writer = NStepWriter(self.world.n, self.obs_dim, 2, algo.n_step, algo.gamma)
+        self.rng = np.random.default_rng(seed + 17)
+        self.ai_pace = ai_pace
+        self.warmup_speed_mph = warmup_speed_mph
+        n, w = self.world.n, n_worlds
+        self.obs = np.zeros((n, self.obs_dim), np.float32)
+        self.tasks: list[Task | None] = [None] * w
+        self.task_time = np.zeros(w)
+        self.task_steps = np.zeros(w, np.int64)
+        self.start_distance = np.zeros(n)
+        self.lookback = max(1, int(round(mistake_lookback_s / STEP_DT)))
+        self.history = np.zeros((self.lookback, n, 4))  # s, lateral, speed, heading_rel
+        self._stats: list[dict] = [{} for _ in range(w)]
+        self.car_steps_total = 0
+        self._t = 0
+
+    # ------------------------------------------------------------------ control
+    def set_weights(self, weights: dict, version: int) -> None:
+        self.policy.load_weights(weights, version)
+
+    @property
+    def version(self) -> int:
+        return self.policy.version
+
+    def _launch(self, w: int, task: Task) -> None:
+        c = self.world.n_cars
+        cars = w * c + np.arange(c)
+        rng = np.random.default_rng(task.seed)
+        spec = None
+        if task.kind == WARMUP:
+            plan = plan_warmup(self.track, c, rng, self.warmup_speed_mph)
+        elif task.kind == EVAL:
+            n_agents = c if task.eval_opponents == 0 else c // (1 + task.eval_opponents)
+            plan = plan_eval(self.track, self.ref, c, n_agents, task.eval_opponents, rng)
+        elif task.kind == MISTAKE:
+            plan = plan_from_points(task.points, c)
+        else:
+            spec = self.mix.get(task.scenario)
+            plan = plan_scenario(spec, self.track, self.ref, c, rng)
+        self._apply(w, cars, plan, spec, rng, task)
+        self.tasks[w] = task
+        self.task_time[w] = 0.0
+        self.task_steps[w] = 0
+        self.start_distance[cars] = self.world.distance_m[cars]
+        self._stats[w] = {"reward": np.zeros(len(COMPONENTS) + 1), "steps": 0, "laps": [], "off": 0.0, "wall": 0.0,
+                          "contacts": 0, "passes": 0, "ahead": None, "lost_control": 0, "version": self.version}
+
+    def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task) -> None:
+        world = self.world
+        self.writer.clear(np.isin(np.arange(world.n), cars))
+        idle = cars[~plan.active]
+        grid = lambda v: _scatter(world.n, cars, v).reshape(world.n_worlds, world.n_cars)  # noqa: E731
+        world.reset(np.isin(np.arange(world.n), cars[plan.active]).reshape(world.n_worlds, world.n_cars),
+                    grid(plan.s), grid(plan.lateral), grid(plan.speed), grid(plan.heading))
+        if idle.size:
+            world.deactivate(np.isin(np.arange(world.n), idle))
+        self.race.delay.reset(np.isin(np.arange(world.n), cars))
+        mask = self.race.agent_mask.copy()
+        mask[w] = plan.agent
+        self.race.set_agents(mask)
+        self.driver.clear(cars)
+        opp = cars[plan.active & ~plan.agent]
+        if opp.size:
+            kind = "ai" if (task.kind == EVAL or spec is None) else spec.opponent_kind
+            if kind == "pid":
+                offsets = rng.choice(np.asarray(spec.pid_offsets_m, float), size=opp.size)
+                idx = (world.s[opp] / self.track.ds_m).astype(int) % self.track.n_points
+                self.driver.assign_pid(opp, offsets, spec.pid_speed_frac * self.ref.speed[idx])
+            elif kind == "population" and self.population is not None:
+                keys, probs = self.population.choices()
+                draws = rng.choice(len(keys), size=opp.size, p=probs)
+                ai = opp[np.array([keys[d] == "ai" for d in draws])]
+                if ai.size:
+                    self.driver.assign_ai(ai, rng.uniform(*self.ai_pace, ai.size))
+                for d in set(draws.tolist()) - {keys.index("ai")}:
+                    self.driver.assign_policy(opp[draws == d], self.population.policy(keys[d], seed=task.seed))
+            else:
+                self.driver.assign_ai(opp, rng.uniform(*self.ai_pace, opp.size))
+        self.obs[cars] = 0.0
+        agents = cars[plan.agent]
+        if agents.size:
+            self.obs[agents] = self.race.features(agents)
+        self.history[:, cars] = np.stack([world.s[cars], world.lateral[cars], world.speed()[cars],
+                                          np.zeros(cars.size)], axis=1)[None]
+
+    # ------------------------------------------------------------------ collect
+    def collect(self, n_steps: int, next_task) -> Chunk:
+        """Run ``n_steps`` steps of every world; ``next_task(worker_id)`` supplies new tasks."""
+        timers = {"rollout_policy": 0.0, "rollout_env": 0.0, "rollout_write": 0.0}
+        out_batches: dict[str, list[TransitionBatch]] = {}
+        reports: list[TaskReport] = []
+        world = self.world
+        c = world.n_cars
+        for w in range(world.n_worlds):
+            if self.tasks[w] is None:
+                self._launch(w, next_task(self.worker_id))
+        car_steps = 0
+        for _ in range(n_steps):
+            t0 = time.perf_counter()
+            cars = self.race.agent_cars
+            kinds = np.array([self.tasks[w].kind for w in range(world.n_worlds)])
+            car_kind = kinds[cars // c]
+            actions = np.zeros((cars.size, 2), np.float32)
+            explore = np.isin(car_kind, (TRAIN, MISTAKE))
+            exploit = car_kind == EVAL
+            warm = car_kind == WARMUP
+            if explore.any():
+                actions[explore] = self.policy.act(self.obs[cars[explore]], explore=True)
+            if exploit.any():
+                actions[exploit] = self.policy.act(self.obs[cars[exploit]], explore=False)
+            if warm.any():
+                actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
+            t1 = time.perf_counter()
+            step = self.race.step(actions)
+            self.task_time += STEP_DT
+            self.task_steps += 1
+            t2 = time.perf_counter()
+            done_world = self._task_done()
+            truncated = done_world[cars // c]
+            self._record(cars, car_kind, actions, step, truncated, out_batches)
+            self._observe_eval(cars, car_kind, step)
+            self.obs[cars] = step.obs
+            car_steps += cars.size
+            t3 = time.perf_counter()
+            timers["rollout_policy"] += t1 - t0
+            timers["rollout_env"] += t2 - t1
+            timers["rollout_write"] += t3 - t2
+            for w in np.flatnonzero(done_world):
+                reports.append(self._report(int(w)))
+                self._launch(int(w), next_task(self.worker_id))
+        self.car_steps_total += car_steps
+        return Chunk({k: _concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
+
+    def _task_done(self) -> np.ndarray:
+        done = np.zeros(self.world.n_worlds, bool)
+        for w, task in enumerate(self.tasks):
+            if self.task_time[w] >= task.time_limit_s - 1e-9:
+                done[w] = True
+            elif task.distance_limit_m is not None:
+                cars = self.race.agent_cars[self.race.agent_world == w]
+                driven = self.world.distance_m[cars] - self.start_distance[cars]
+                done[w] = bool(cars.size) and bool(np.all(driven >= task.distance_limit_m))
+        return done
+
+    def _record(self, cars, car_kind, actions, step, truncated, out_batches) -> None:
+        world = self.world
+        n = world.n
+        training = np.isin(car_kind, (TRAIN, MISTAKE, WARMUP))
+        if not training.any():
+            return
+        active = np.zeros(n, bool)
+        active[cars[training]] = True
+        delayed = np.zeros(n, bool)
+        delayed[cars] = step.info["delayed"]
+        if self.env.filter_delayed and delayed.any():
+            self.writer.clear(delayed)  # windows holding a delayed step are dropped
+            active &= ~delayed
+        full = lambda rows, width=None: _scatter_rows(n, cars, rows, width)  # noqa: E731
+        trunc = np.zeros(n, bool)
+        trunc[cars] = truncated
+        batch = self.writer.add(full(self.obs[cars]), full(actions), _scatter(n, cars, step.reward),
+                                full(step.obs), np.zeros(n, bool), trunc, active)
+        if len(batch) == 0:
+            return
+        streams = self.writer.last_streams
+        tables = np.array([self.tasks[w].scenario for w in range(world.n_worlds)])[streams // world.n_cars]
+        for name in np.unique(tables):
+            rows = tables == name
+            out_batches.setdefault(str(name), []).append(TransitionBatch(*[getattr(batch, f)[rows] for f in TransitionBatch._fields[:-1]]))
+        # reward components of training worlds, for the logs
+        for w in np.unique(cars[training] // world.n_cars):
+            sel = (cars // world.n_cars) == w
+            st = self._stats[w]
+            st["reward"][:-1] += [float(step.components[k][sel].sum()) for k in COMPONENTS]
+            st["reward"][-1] += float(step.reward[sel].sum())
+            st["steps"] += int(sel.sum())
+
+    def _observe_eval(self, cars, car_kind, step) -> None:
+        world = self.world
+        c = world.n_cars
+        state = np.stack([world.s, world.lateral, world.speed(),
+                          np.angle(np.exp(1j * (world.state.yaw - world.track_heading)))], axis=1)
+        slot = self._t % self.lookback  # the ring holds the last `lookback` steps of every car
+        oldest = self.history[slot].copy()
+        self.history[slot] = state
+        self._t += 1
+        ev = car_kind == EVAL
+        if not ev.any():
+            return
+        for w in np.unique(cars[ev] // c):
+            sel = (cars // c) == w
+            agents = cars[sel]
+            st = self._stats[w]
+            info = step.info
+            laps = info["lap_completed"][sel] & info["lap_valid"][sel]
+            st["laps"].extend(info["last_lap_time"][sel][laps].tolist())
+            st["invalid_laps"] = st.get("invalid_laps", 0) + int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
+            st["off"] = float(info["off_course_time"][sel].sum())
+            st["wall"] = float(info["wall_time"][sel].sum())
+            st["contacts"] += int(info["car_contact"][sel].sum())
+            others = w * c + np.arange(c)
+            others = others[world.active[others] & ~np.isin(others, agents)]
+            if others.size:
+                ahead = (world.distance_m[others][None, :] > world.distance_m[agents][:, None]).sum(axis=1)
+                if st["ahead"] is not None and len(st["ahead"]) == len(ahead):
+                    st["passes"] += int(np.maximum(st["ahead"] - ahead, 0).sum())
+                st["ahead"] = ahead
+            lost = info["off_course"][sel] | info["wall_contact"][sel] | (np.abs(state[agents, 3]) > LOSS_OF_CONTROL_RAD)
+            flagged = st.setdefault("flagged", set())
+            for k in np.flatnonzero(lost):
+                car = int(agents[k])
+                if car not in flagged and self.task_steps[w] > self.lookback:
+                    flagged.add(car)
+                    s, lat, v, hdg = oldest[car]
+                    st.setdefault("mistakes", []).append({"s": float(s), "lateral": float(lat), "speed": float(v), "heading": float(hdg)})
+
+    def _report(self, w: int) -> TaskReport:
+        task, st = self.tasks[w], self._stats[w]
+        agents = self.race.agent_cars[self.race.agent_world == w]
+        metrics: dict[str, float] = {}
+        if task.kind == EVAL:
+            laps = st["laps"]
+            metrics.update({
+                "laps": float(len(laps)),
+                "best_lap_s": float(min(laps)) if laps else float("nan"),
+                "mean_lap_s": float(np.mean(laps)) if laps else float("nan"),
+                "invalid_laps": float(st.get("invalid_laps", 0)),
+                "off_course_s": st["off"] / max(len(agents), 1),
+                "wall_s": st["wall"] / max(len(agents), 1),
+                "collisions": float(st["contacts"]) / max(len(agents), 1),
+                "passes": float(st["passes"]) / max(len(agents), 1),
+                "distance_m": float(np.mean(self.world.distance_m[agents] - self.start_distance[agents])) if agents.size else 0.0,
+                "opponents": float(task.eval_opponents),
+                "lost_control": float(len(st.get("mistakes", []))),
+            })
+        elif st["steps"]:
+            for i, k in enumerate(COMPONENTS):
+                metrics[f"reward_{k}"] = float(st["reward"][i] / st["steps"])
+            metrics["reward"] = float(st["reward"][-1] / st["steps"])
+        return TaskReport(task.kind, task.scenario, task.epoch, st["version"], int(self.task_steps[w] * max(len(agents), 1)),
+                          metrics, st.get("mistakes", []))
+
+
+def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
+    out = np.zeros(n)
+    out[cars] = values
+    return out
+
+
+def _scatter_rows(n: int, cars: np.ndarray, rows: np.ndarray, width=None) -> np.ndarray:
+    rows = np.asarray(rows, np.float32)
+    out = np.zeros((n, rows.shape[1]), np.float32)
+    out[cars] = rows
+    return out
