@@ -7,8 +7,9 @@ policy_dropout: 0.1
 policy_lr: 3.0e-4
 critic_lr: 3.0e-4
 gamma: 0.99
-n_step: 3
+n_step: 5
 tau: 0.005
+reward_scale: 0.1
 alpha: 0.01
 auto_alpha: false
 target_entropy: null

@@ -9,6 +9,7 @@ critic_lr: 5.0e-5
 gamma: 0.9896
 n_step: 7
 tau: 0.005
+reward_scale: 1.0
 alpha: 0.01
 auto_alpha: false
 target_entropy: null

@@ -8,4 +8,4 @@ cars_per_world: 20
 cpus_per_worker: 1.0
 cpus_learner: 1.0
 max_restarts: 3
-learner_threads: 1
+learner_threads: 2          # torch threads; the learner is the bottleneck on 2 cores

@@ -17,6 +17,7 @@ trainer:
   chunk_steps: 10
   car_steps_per_update: 8
   eval_every_epochs: 1
+  eval_time_limit_s: 20.0
   log_every_updates: 20
 cluster:
   rollout_workers: 1

@@ -5,7 +5,8 @@ max_minutes: 30.0           # 0 = no time limit
 car_steps_per_update: 64    # fresh data: one update per 64 collected car-steps (CALIBRATION.md)
 chunk_steps: 25             # env steps a worker collects between weight refreshes / hand-offs
 eval_every_epochs: 2
-eval_laps: 1                # an eval task drives this many flying laps (or its time limit)
+eval_laps: 1                # an eval task lasts long enough for this many timed laps
+eval_time_limit_s: null     # or a fixed length (s)
 checkpoint_every_epochs: 1
 warmup_speed_mph: [0.0, 60.0]
 mistake_slots: 8            # launch points kept from eval losses of control

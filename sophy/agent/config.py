@@ -24,6 +24,8 @@ class QRSACConfig:
     #: Per-step discount gamma and the N of the N-step return (paper: 0.9896 and 7).
     gamma: float = 0.99
     n_step: int = 3
+    #: Rewards are multiplied by this in the update (the CPU preset's small nets like Q near 10-100).
+    reward_scale: float = 1.0
     #: Polyak factor for the target critics, applied after every update (paper: 0.005).
     tau: float = 0.005
     #: Entropy temperature (paper: fixed 0.01). With ``auto_alpha`` it is only the start value.
@@ -56,6 +58,7 @@ class QRSACConfig:
             (self.alpha >= 0.0, "alpha must be >= 0"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
+            (self.reward_scale > 0, "reward_scale must be > 0"),
         ]
         for ok, message in checks:
             if not ok:

@@ -88,7 +88,7 @@ class QRSACLearner:
         t0 = time.perf_counter()
         obs = torch.as_tensor(batch.obs, dtype=torch.float32)
         act = torch.as_tensor(batch.action, dtype=torch.float32)
-        reward = torch.as_tensor(batch.reward, dtype=torch.float32).reshape(-1, 1)
+        reward = torch.as_tensor(batch.reward, dtype=torch.float32).reshape(-1, 1) * cfg.reward_scale
         next_obs = torch.as_tensor(batch.next_obs, dtype=torch.float32)
         done = torch.as_tensor(batch.done, dtype=torch.float32).reshape(-1, 1)
         discount = torch.as_tensor(batch.discount, dtype=torch.float32).reshape(-1, 1)

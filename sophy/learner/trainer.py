@@ -35,6 +35,8 @@ class TrainerConfig:
     chunk_steps: int = 25
     eval_every_epochs: int = 2
     eval_laps: int = 1
+    #: Eval task length; null: (1 + eval_laps) standing reference laps x 1.25 + 10 s.
+    eval_time_limit_s: float | None = None
     checkpoint_every_epochs: int = 1
     warmup_speed_mph: list[float] = field(default_factory=lambda: [0.0, 60.0])
     mistake_slots: int = 8

@@ -22,6 +22,7 @@ from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_wo
 from sophy.reports.mlflow_store import MlflowSink, client
 
 TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
+MAX_OWED = 4 * TRAIN_BATCH  # workers wait while the learner owes more updates than this
 
 
 class _NullSink:
@@ -163,14 +164,21 @@ class RayRun:
 
     def run(self) -> RunResult:
         pending = {self._start(w): w for w in self.workers}
+        held: list = []  # workers paused so the data stays at car_steps_per_update per update
         train_ref = self.learner.train.remote(TRAIN_BATCH)
         stopped_by = None
+        owed = 0.0
         try:
             while stopped_by is None:
+                if held and owed <= MAX_OWED:
+                    for w in held:
+                        pending[w.run_chunk.remote(self.session.spec.trainer.chunk_steps)] = w
+                    held = []
                 ready, _ = ray.wait([train_ref, *pending], num_returns=1, timeout=2.0)
                 for ref in ready:
                     if ref == train_ref:
                         out = ray.get(ref)
+                        owed = out["state"]["owed"]
                         self.task_server.set_ready.remote(out["state"]["ready"])
                         self.session.progress(out["state"])
                         if out["epoch_ended"]:
@@ -189,7 +197,12 @@ class RayRun:
                             ray.get(ref)
                         except RayActorError:
                             self.restarts += 1  # Ray restarts the actor; give it the weights again
-                        pending[self._start(w)] = w
+                            pending[self._start(w)] = w
+                            continue
+                        if owed > MAX_OWED:
+                            held.append(w)
+                        else:
+                            pending[w.run_chunk.remote(self.session.spec.trainer.chunk_steps)] = w
         except KeyboardInterrupt:
             stopped_by = "interrupted"
         ray.wait(list(pending), num_returns=len(pending), timeout=30.0)

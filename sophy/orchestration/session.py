@@ -93,7 +93,8 @@ class RunSession:
         laps = 1 + spec.trainer.eval_laps
         self.factory = TaskFactory(
             spec.mix, spec.trainer.eval_every_epochs, spec.trainer.mistake_slots, spec.trainer.mistake_share,
-            eval_time_limit_s=laps * self.ref.standing_lap_time_s * 1.25 + 10.0, seed=spec.seed,
+            eval_time_limit_s=spec.trainer.eval_time_limit_s or laps * self.ref.standing_lap_time_s * 1.25 + 10.0,
+            seed=spec.seed,
         )
         self.population = Population(spec.opponents, self.obs_dim, spec.algo)
         self.t0 = time.perf_counter()
@@ -191,7 +192,7 @@ class RunSession:
         return {
             "epoch": t.epoch, "updates": t.learner.updates, "car_steps": t.car_steps,
             "best_lap_s": self.best_lap_s, "reference_lap_s": self.ref.lap_time_s,
-            "minutes": self.wall_s / 60.0, "replay": len(t.replay), "ready": t.ready(),
+            "minutes": self.wall_s / 60.0, "replay": len(t.replay), "ready": t.ready(), "owed": t.owed,
         }
 
     def end_epoch(self) -> tuple[dict, bool]:

@@ -140,6 +140,11 @@ class RolloutWorker:
         else:
             spec = self.mix.get(task.scenario)
             plan = plan_scenario(spec, self.track, self.ref, c, rng)
+        # 1v0 worlds (time trials, warm-up, evals without opponents, mistake replays) are ghosts:
+        # the cars sharing the world never touch or draft each other.
+        alone = task.kind in (WARMUP, MISTAKE) or (task.kind == EVAL and task.eval_opponents == 0) or (
+            spec is not None and spec.opponents == 0)
+        self.world.ghost[w] = alone
         self._apply(w, cars, plan, spec, rng, task)
         self.tasks[w] = task
         self.task_time[w] = 0.0

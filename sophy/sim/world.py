@@ -58,6 +58,8 @@ class World:
         self.rng = np.random.default_rng(seed)
         self.state = CarState.zeros(n)
         self.active = np.zeros(n, bool)
+        #: Worlds whose cars pass through each other (time-trial ghosts): no contacts, no slipstream.
+        self.ghost = np.zeros(n_worlds, bool)
         # Track-relative state
         self.s = np.zeros(n)
         self.lateral = np.zeros(n)
@@ -329,6 +331,7 @@ class World:
         reach = np.sqrt(self._broad_r2) + 1.5 * STEP_DT * (v[:, :, None] + v[:, None, :]) + 1.0
         act = self.grid(self.active)
         near = (dx * dx + dy * dy < reach * reach) & self._upper & act[:, :, None] & act[:, None, :]
+        near &= ~self.ghost[:, None, None]
         self._candidates = np.nonzero(near)
 
     def _contacts(self) -> None:
@@ -444,6 +447,7 @@ class World:
         fast = np.clip(lead_speed / SLIP_FULL_SPEED_MPS, 0.0, 1.0) ** 2
         act = self.grid(self.active)
         valid = (behind > -self.car.length_m * 0.5) & act[:, :, None] & act[:, None, :] & self._pair_mask
+        valid &= ~self.ghost[:, None, None]
         cut = np.where(valid, SLIP_MAX_CUT * depth * width * fast, 0.0).sum(axis=2)
         self.slipstream[:] = np.minimum(cut, SLIP_MAX_CUT).reshape(-1)
 

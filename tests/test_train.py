@@ -1,0 +1,138 @@
+"""sophy train: config composition, bad input, in-process and Ray smoke runs, resume, multirun."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from sophy.cli.schema import build_run_spec
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import CONF_DIR
+
+GROUPS = ["track", "car", "reward", "scenarios", "algo", "replay", "trainer", "opponents", "cluster", "mlflow", "env", "experiment"]
+SMOKE = ["experiment=smoke", "cluster.runner=inprocess"]
+
+
+def options(group):
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def composed(overrides):
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return OmegaConf.to_container(compose("train", overrides=overrides), resolve=True)
+
+
+@pytest.mark.parametrize("group", GROUPS)
+def test_every_config_group_option_composes_and_builds(group):
+    assert options(group), group
+    for option in options(group):
+        cfg = composed([f"{group}={option}"])
+        spec, _ = build_run_spec(cfg, Path("/dev/null"))
+        assert spec.track.name == cfg["track"]["name"]
+
+
+def test_track_picks_car_reward_and_scenarios_and_each_can_be_overridden():
+    cfg = composed(["track=sarthe"])
+    assert (cfg["car"]["name"], cfg["reward"]["name"], cfg["scenarios"]["name"]) == ("x2019", "sarthe", "sarthe")
+    cfg = composed(["track=sarthe", "reward=maggiore", "car=gt3"])
+    assert (cfg["car"]["name"], cfg["reward"]["name"], cfg["scenarios"]["name"]) == ("gt3", "maggiore", "sarthe")
+    assert composed(["experiment=time_trial"])["scenarios"]["name"] == "time_trial"
+    assert composed(["reward.weights.collision=8"])["reward"]["weights"]["collision"] == 8
+
+
+def test_typos_and_bad_values_are_input_errors():
+    cfg = composed([])
+    cfg["trainer"]["epoch_lenght"] = 5
+    with pytest.raises(SophyInputError, match="epoch_lenght"):
+        build_run_spec(cfg, Path("/dev/null"))
+    cfg = composed(["algo.gamma=2"])
+    with pytest.raises(SophyInputError, match="gamma"):
+        build_run_spec(cfg, Path("/dev/null"))
+
+
+def sophy(args, runs, timeout=300):
+    env = {**os.environ, "SOPHY_RUNS_DIR": str(runs)}
+    return subprocess.run([sys.executable, "-m", "sophy.cli.main", *args], capture_output=True, text=True, env=env, timeout=timeout)
+
+
+def mlflow_runs(runs, experiment="oval"):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(f"sqlite:///{runs / 'mlflow.db'}")
+    exp = client.get_experiment_by_name(experiment)
+    return client, ([] if exp is None else client.search_runs([exp.experiment_id]))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["algo.gama=3"], "algo.gama"),
+    (["track=nowhere"], "track/nowhere"),
+    (["algo.gamma=2"], "gamma"),
+    (["+trainer.epoch_lenght=3"], "epoch_lenght"),
+    (["-m", "reward.weights.collision=2,oops"], "collision"),
+    (["resume=/no/such/run"], "resume"),
+])
+def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, args, message):
+    proc = sophy(["train", *args], tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and message in proc.stderr
+    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "train").exists()
+
+
+def only_run_dir(runs):
+    dirs = list((runs / "train").iterdir())
+    assert len(dirs) == 1
+    return dirs[0]
+
+
+def test_smoke_training_in_process_then_resume(tmp_path):
+    proc = sophy(["train", *SMOKE, "trainer.max_epochs=3"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "MLflow run:" in proc.stdout
+    run_dir = only_run_dir(tmp_path)
+    ckpt = run_dir / "checkpoints" / "latest" / "checkpoint.pt"
+    assert ckpt.is_file() and (run_dir / "checkpoints" / "epoch_0003" / "checkpoint.pt").is_file()
+    import torch
+
+    first = torch.load(ckpt, weights_only=False)
+    assert first["extra"]["epoch"] == 3 and first["counters"]["updates"] >= 3 * 150
+    client, runs = mlflow_runs(tmp_path)
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED"
+    metrics = runs[0].data.metrics
+    for key in ("train.loss_critic", "train.critic_grad_norm", "train.q_mean", "rollout.car_steps_per_s", "reward.progress", "eval.off_course_s"):
+        assert key in metrics, key
+    artifacts = {a.path for a in client.list_artifacts(runs[0].info.run_id)}
+    assert {"config.yaml", "plots", "checkpoints", "summary.json"} <= artifacts
+    # resume from the run folder: the counters continue and the same MLflow run goes on
+    proc = sophy(["train", *SMOKE, f"resume={run_dir}", "trainer.max_epochs=4"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    second = torch.load(ckpt, weights_only=False)
+    assert second["extra"]["epoch"] == 4 and second["counters"]["updates"] > first["counters"]["updates"]
+    assert second["extra"]["car_steps"] > first["extra"]["car_steps"]
+    _, runs = mlflow_runs(tmp_path)
+    assert len(runs) == 1
+    assert json.loads((run_dir / "run.json").read_text())["mlflow_run_id"] == runs[0].info.run_id
+
+
+def test_multirun_gives_nested_runs_under_one_parent(tmp_path):
+    proc = sophy(["train", "-m", *SMOKE, "trainer.max_epochs=1", "reward.weights.collision=2,4"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    _, runs = mlflow_runs(tmp_path)
+    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
+    parents = {r.info.run_id for r in runs} - {r.info.run_id for r in children}
+    assert len(children) == 2 and len(parents) == 1
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == parents
+    assert sorted(r.data.params["reward.weights.collision"] for r in children) == ["2", "4"]
+
+
+def test_ray_smoke_local_cluster_one_worker(tmp_path):
+    proc = sophy(["train", "experiment=smoke", "cluster.runner=ray", "trainer.max_epochs=2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_dir = only_run_dir(tmp_path)
+    assert (run_dir / "checkpoints" / "latest" / "checkpoint.pt").is_file()
+    _, runs = mlflow_runs(tmp_path)
+    assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
