@@ -27,7 +27,10 @@ bench: install
 	$(BIN)/python -m pip install -q -e '.[test,bench]'
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
+# The main job on the embedded defaults: a short training (local Ray cluster, SQLite MLflow
+# under runs/), then the track report.
 demo: install
+	$(BIN)/sophy train trainer.max_minutes=6
 	$(BIN)/sophy tracks show maggiore
 
 clean:

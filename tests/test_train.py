@@ -136,3 +136,33 @@ def test_ray_smoke_local_cluster_one_worker(tmp_path):
     assert (run_dir / "checkpoints" / "latest" / "checkpoint.pt").is_file()
     _, runs = mlflow_runs(tmp_path)
     assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
+
+
+@pytest.mark.slow
+def test_run_survives_a_rollout_worker_killed_mid_run(tmp_path, monkeypatch):
+    import threading
+    import time
+
+    import ray
+
+    from sophy.orchestration.ray_runner import RayRun
+    from sophy.orchestration.session import RunSession
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    cfg = composed(["experiment=smoke", "trainer.max_epochs=4", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5"])
+    spec, _ = build_run_spec(cfg, tmp_path / "run")
+    ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True)
+    try:
+        run = RayRun(RunSession(spec, build_trainer=False))
+        victim = run.workers[1]
+
+        def kill_later():
+            time.sleep(8.0)
+            ray.kill(victim, no_restart=False)
+
+        threading.Thread(target=kill_later, daemon=True).start()
+        result = run.run()
+        assert result.epochs >= 4 and result.stopped_by == "max_epochs"
+        assert run.restarts >= 1
+    finally:
+        ray.shutdown()

@@ -20,6 +20,7 @@ commands:
   env describe [--track T] the observation features (name, slice, range) and the reward table
   train [overrides]        mixed-scenario QR-SAC training (Hydra: -m sweeps, --cfg job, --help)
                            e.g. sophy train track=sarthe | experiment=smoke | resume=<run dir or id>
+  ui [--port P]            the MLflow UI on the local store (runs/mlflow.db)
 """
 
 
@@ -36,6 +37,10 @@ def main(argv: list[str] | None = None) -> int:
             return run(rest)
         if command == "train":
             from sophy.cli.train import run
+
+            return run(rest)
+        if command == "ui":
+            from sophy.cli.ui import run
 
             return run(rest)
         if command == "env":
