@@ -31,7 +31,9 @@ def composed(overrides):
 def test_every_config_group_option_composes_and_builds(group):
     assert options(group), group
     for option in options(group):
-        cfg = composed([f"{group}={option}"])
+        # a section-based mix needs its own track (a mix naming another track's sections is an error)
+        track = [f"track={option}"] if group == "scenarios" and option in options("track") else []
+        cfg = composed([*track, f"{group}={option}"])
         spec, _ = build_run_spec(cfg, Path("/dev/null"))
         assert spec.track.name == cfg["track"]["name"]
 
@@ -43,6 +45,11 @@ def test_track_picks_car_reward_and_scenarios_and_each_can_be_overridden():
     assert (cfg["car"]["name"], cfg["reward"]["name"], cfg["scenarios"]["name"]) == ("gt3", "maggiore", "sarthe")
     assert composed(["experiment=time_trial"])["scenarios"]["name"] == "time_trial"
     assert composed(["reward.weights.collision=8"])["reward"]["weights"]["collision"] == 8
+
+
+def test_a_mix_with_another_tracks_sections_is_an_input_error():
+    with pytest.raises(SophyInputError, match="no section 'mulsanne_1'"):
+        build_run_spec(composed(["scenarios=sarthe"]), Path("/dev/null"))
 
 
 def test_typos_and_bad_values_are_input_errors():
