@@ -74,6 +74,7 @@ def build_worker(spec: RunSpec, population: Population, worker_id: int) -> Rollo
         worker_id, spec.track, spec.car, spec.reward, spec.env, spec.mix, population, spec.algo,
         c.worlds_per_worker, c.cars_per_world, ai_pace=tuple(spec.opponents.builtin_ai.pace),
         mistake_lookback_s=spec.trainer.mistake_lookback_s, warmup_speed_mph=tuple(spec.trainer.warmup_speed_mph),
+        stuck_reset_s=spec.trainer.stuck_reset_s, eval_laps=spec.trainer.eval_laps,
         seed=spec.seed * 1000 + worker_id * 97,
     )
 

@@ -87,9 +87,13 @@ class RolloutWorker:
         ai_pace: tuple[float, float] = (0.85, 0.97),
         mistake_lookback_s: float = 2.0,
         warmup_speed_mph: tuple[float, float] = (0.0, 60.0),
+        stuck_reset_s: float = 5.0,
+        eval_laps: int = 1,
         seed: int = 0,
     ):
         self.worker_id = worker_id
+        self.stuck_reset_s = stuck_reset_s
+        self.eval_laps = eval_laps
         self.track, self.car, self.mix, self.env = track, car, mix, env
         self.ref = reference_lap(track, car)
         self.race = BatchedRace(track, car, n_worlds, n_cars, np.zeros((n_worlds, n_cars), bool), reward,
@@ -116,6 +120,7 @@ class RolloutWorker:
         self._stats: list[dict] = [{} for _ in range(w)]
         self.car_steps_total = 0
         self._t = 0
+        self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
 
     # ------------------------------------------------------------------ control
     def set_weights(self, weights: dict, version: int) -> None:
@@ -223,11 +228,15 @@ class RolloutWorker:
             self.task_time += STEP_DT
             self.task_steps += 1
             t2 = time.perf_counter()
+            self._update_stuck(cars)
             done_world = self._task_done()
             truncated = done_world[cars // c]
-            self._record(cars, car_kind, actions, step, truncated, out_batches)
+            relaunch = self._relaunch_mask(cars, car_kind) & ~truncated
+            self._record(cars, car_kind, actions, step, truncated | relaunch, out_batches)
             self._observe_eval(cars, car_kind, step)
             self.obs[cars] = step.obs
+            if relaunch.any():
+                self._relaunch(cars[relaunch])
             car_steps += cars.size
             t3 = time.perf_counter()
             timers["rollout_policy"] += t1 - t0
@@ -239,15 +248,52 @@ class RolloutWorker:
         self.car_steps_total += car_steps
         return Chunk({k: _concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
 
+    def _update_stuck(self, cars: np.ndarray) -> None:
+        world = self.world
+        bad = world.off_course[cars] | (world.speed()[cars] < 3.0)
+        self.stuck_s[cars] = np.where(bad, self.stuck_s[cars] + STEP_DT, 0.0)
+
+    def _relaunch_mask(self, cars: np.ndarray, car_kind: np.ndarray) -> np.ndarray:
+        """Training cars stuck off course or stopped for ``stuck_reset_s`` in ghost (1v0) worlds:
+        their trajectory is cut (it still bootstraps) and they restart elsewhere."""
+        if self.stuck_reset_s <= 0:
+            return np.zeros(cars.size, bool)
+        ghost = self.world.ghost[cars // self.world.n_cars]
+        return ghost & np.isin(car_kind, (TRAIN, WARMUP, MISTAKE)) & (self.stuck_s[cars] >= self.stuck_reset_s)
+
+    def _relaunch(self, cars: np.ndarray) -> None:
+        world, k = self.world, cars.size
+        s = self.rng.uniform(0, self.track.length_m, k)
+        idx = (s / self.track.ds_m).astype(int) % self.track.n_points
+        mask = np.zeros(world.n, bool)
+        mask[cars] = True
+        grid = lambda v: _scatter(world.n, cars, v).reshape(world.n_worlds, world.n_cars)  # noqa: E731
+        world.reset(mask.reshape(world.n_worlds, world.n_cars), grid(s), grid(self.ref.offset[idx] + self.rng.uniform(-1, 1, k)),
+                    grid(self.rng.uniform(0.3, 0.9, k) * self.ref.speed[idx]), grid(self.rng.normal(0, 0.02, k)))
+        self.race.delay.reset(mask)
+        self.writer.clear(mask)
+        self.obs[cars] = self.race.features(cars)
+        self.stuck_s[cars] = 0.0
+        self.start_distance[cars] = world.distance_m[cars]
+
     def _task_done(self) -> np.ndarray:
         done = np.zeros(self.world.n_worlds, bool)
         for w, task in enumerate(self.tasks):
             if self.task_time[w] >= task.time_limit_s - 1e-9:
                 done[w] = True
+                continue
+            cars = self.race.agent_cars[self.race.agent_world == w]
+            if not cars.size:
+                continue
+            stuck = self.stuck_s[cars] >= max(self.stuck_reset_s, 1e-9)
+            if task.kind == EVAL:
+                # an eval ends early once every agent car has its laps or is stuck for good
+                done[w] = bool(np.all(stuck | (self.world.laps_completed[cars] >= self.eval_laps)))
+            elif not self.world.ghost[w] and self.stuck_reset_s > 0 and np.all(stuck):
+                done[w] = True  # every agent of a race world is stuck: the task ends
             elif task.distance_limit_m is not None:
-                cars = self.race.agent_cars[self.race.agent_world == w]
                 driven = self.world.distance_m[cars] - self.start_distance[cars]
-                done[w] = bool(cars.size) and bool(np.all(driven >= task.distance_limit_m))
+                done[w] = bool(np.all(driven >= task.distance_limit_m))
         return done
 
     def _record(self, cars, car_kind, actions, step, truncated, out_batches) -> None:
