@@ -13,6 +13,7 @@ car: x2019
 reward: sarthe
 scenarios: sarthe
 ai_pace: 0.85  # the built-in AI fraction of the reference speed (the X2019 is twitchy at 0.9)
+double_points: true  # the exhibition counted Sarthe double in team scoring
 description: Le Mans, 13.6 km, Mulsanne straight with two chicanes, standing grid start
 stated_length_m: 13626
 # Reward masks (section names) read by the reward layer: the off-course penalty is doubled and

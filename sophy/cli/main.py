@@ -20,6 +20,9 @@ commands:
   env describe [--track T] the observation features (name, slice, range) and the reward table
   train [overrides]        mixed-scenario QR-SAC training (Hydra: -m sweeps, --cfg job, --help)
                            e.g. sophy train track=sarthe | experiment=smoke | resume=<run dir or id>
+  select [--round-robin] [overrides]
+                           Pareto filter, n-athlon, round robin; the champion alias in MLflow
+                           e.g. sophy select --round-robin experiment=smoke
   ui [--port P]            the MLflow UI on the local store (runs/mlflow.db)
 """
 
@@ -37,6 +40,10 @@ def main(argv: list[str] | None = None) -> int:
             return run(rest)
         if command == "train":
             from sophy.cli.train import run
+
+            return run(rest)
+        if command == "select":
+            from sophy.cli.select import run
 
             return run(rest)
         if command == "ui":

@@ -1,0 +1,214 @@
+"""``sophy select [--round-robin] [overrides]``: choose the champion among training checkpoints.
+
+Stages (PAPER_NOTES §7): the single-race filter to the Pareto frontier, the n-athlon of skill
+tests in one ranked table, the committee's include/exclude lists, and (with ``--round-robin``)
+a policy-v-policy tournament with team scoring. Everything lands in one MLflow run of the
+track's experiment: the tables (CSV and HTML), the plots, and a registered model version per
+candidate with the alias ``champion`` on the winner. Load the champion with::
+
+    import mlflow
+    from sophy.agent.policy import Policy
+    path = mlflow.artifacts.download_artifacts("models:/sophy-<track>@champion")
+    policy = Policy.from_checkpoint(path)          # path holds checkpoint.pt
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import CONF_DIR
+
+FRIENDLY = {"--round-robin": "select.round_robin=true"}
+HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i"}
+
+
+def _features_of(cands):
+    from sophy.agent.learning import load_checkpoint
+    from sophy.core.config import from_mapping
+    from sophy.env.features import FeatureConfig
+
+    configs = {}
+    for c in cands:
+        extra = load_checkpoint(c.path).get("extra", {})
+        feats = ((extra.get("config") or {}).get("env") or {}).get("features")
+        configs[c.name] = from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
+    return configs
+
+
+def build(container: dict):
+    from sophy.core.config import from_mapping
+    from sophy.env.rewards import RewardConfig
+    from sophy.selection.config import SelectConfig
+    from sophy.sim.car import car_from_dict
+    from sophy.sim.track import build_track
+
+    track_cfg = dict(container["track"])
+    track_cfg.pop("defaults", None)
+    track = build_track(track_cfg, track_cfg.get("name"))
+    car = car_from_dict(dict(container["car"]), container["car"].get("name"))
+    reward = RewardConfig.from_dict(dict(container["reward"]))
+    cfg = from_mapping(SelectConfig, container["select"], "select")
+    double = cfg.double_points if cfg.double_points is not None else bool(track_cfg.get("double_points", False))
+    return track, car, reward, cfg, double
+
+
+def validate(overrides: list[str]) -> None:
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    plain = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
+        try:
+            container = OmegaConf.to_container(compose("select", overrides=plain), resolve=True)
+        except (HydraException, OmegaConfBaseException) as exc:
+            raise SophyInputError(str(exc).strip().splitlines()[0]) from None
+    build(container)
+
+
+def run_job(cfg) -> None:
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from sophy.reports import mlflow_store
+    from sophy.reports import selection_report as plots
+    from sophy.selection.candidates import discover, load_candidates
+    from sophy.selection.stages import Arena, committee, filter_stage, nathlon_stage, round_robin_stage
+
+    container = OmegaConf.to_container(cfg, resolve=True)
+    try:
+        track, car, reward, scfg, double = build(container)
+        uri = mlflow_store.tracking_uri(container["mlflow"].get("tracking_uri"))
+        experiment = scfg.experiment or container["mlflow"].get("experiment") or track.name
+        found = discover(scfg.sources, experiment, scfg.max_per_run, uri)
+    except SophyInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    cands = load_candidates(found)
+    feats = _features_of(cands)
+    if cands:
+        first = feats[cands[0].name]
+        keep = []
+        for c in cands:
+            if feats[c.name] != first:
+                print(f"skipped: {c.name}: trained with other features than {cands[0].name}", file=sys.stderr)
+            else:
+                keep.append(c)
+        cands = keep
+    if not cands:
+        print("error: no loadable candidate checkpoint", file=sys.stderr)
+        raise SystemExit(2)
+    out_dir = Path(HydraConfig.get().runtime.output_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cl = mlflow_store.client(uri)
+    exp_id = mlflow_store.ensure_experiment(cl, experiment)
+    run = cl.create_run(exp_id, run_name=f"select-{out_dir.name}", tags={"sophy.kind": "select", "sophy.select_dir": str(out_dir)})
+    run_id = run.info.run_id
+    sink = mlflow_store.MlflowSink(cl, run_id)
+    status = "FAILED"
+    try:
+        say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+        arena = Arena(track, car, reward, feats[cands[0].name])
+        by_name = {c.name: c for c in cands}
+        say(f"sophy select: {len(cands)} candidates on {track.name} / {car.name}")
+        filt = filter_stage(arena, cands, scfg, say)
+        frontier = [by_name[n] for n in filt.loc[filt["pareto"], "candidate"]]
+        if len(frontier) < scfg.top_k:  # a thin frontier is topped up with the next best filter results
+            rest = filt.loc[~filt["pareto"]].sort_values(scfg.filter.minimize, na_position="last")
+            frontier += [by_name[n] for n in rest["candidate"][: scfg.top_k - len(frontier)]]
+        extra = [by_name[n] for n in scfg.include if n in by_name and by_name[n] not in frontier]
+        ranked = nathlon_stage(arena, frontier + extra, scfg, say)
+        ranked = ranked.merge(filt, on="candidate", how="left")
+        chosen = committee(ranked, scfg)
+        tables = {"filter": filt, "nathlon": ranked}
+        winner = chosen[0] if chosen else ranked["candidate"].iloc[0]
+        plot_paths = [plots.pareto_scatter(filt, out_dir / "pareto.png"),
+                      plots.nathlon_heatmap(ranked, [t.name for t in scfg.nathlon], out_dir / "nathlon.png")]
+        if scfg.round_robin and len(chosen) >= 2:
+            qualifying = dict(zip(filt["candidate"], filt["best_lap_s"].fillna(1e9)))
+            starter = None
+            if scfg.starter.checkpoint:
+                starter = load_candidates([("starter", Path(scfg.starter.checkpoint), None)])[0]
+            rr = round_robin_stage(arena, by_name, chosen, scfg, qualifying, double, starter, say)
+            tables.update(standings=rr["standings"], cross=rr["cross"].reset_index(names="candidate"), races=rr["races"])
+            winner = rr["standings"]["candidate"].iloc[0]
+            last = rr["last_race"]
+            plot_paths += [plots.cross_table(rr["cross"], out_dir / "cross_table.png"),
+                           plots.gap_to_leader(last.gap_s, [f"{r.entry}@{r.grid}" for r in last.cars.itertuples()], out_dir / "gap_to_leader.png"),
+                           plots.passes_by_section(rr["passes"], out_dir / "passes_by_section.png")]
+            sink({f"round_robin.points.{_safe(n)}": float(p) for n, p in zip(rr["standings"]["candidate"], rr["standings"]["points"])}, 0)
+        for name, table in tables.items():
+            table.to_csv(out_dir / f"{name}.csv", index=False)
+            (out_dir / f"{name}.html").write_text(table.to_html(index=False, float_format=lambda v: f"{v:.3f}"))
+            sink.log_artifact(out_dir / f"{name}.csv", "tables")
+            sink.log_artifact(out_dir / f"{name}.html", "tables")
+        for p in plot_paths:
+            sink.log_artifact(p, "plots")
+        sink.log_params({"track": track.name, "car": car.name, "candidates": str(len(cands)),
+                         "round_robin": str(scfg.round_robin), "winner": winner})
+        versions = {}
+        if scfg.register:
+            versions = _register(cl, run_id, scfg.model_name or f"sophy-{track.name}", cands, winner, sink)
+        (out_dir / "selection.json").write_text(json.dumps({"winner": winner, "chosen": chosen, "run_id": run_id,
+                                                            "model_versions": versions}, indent=1))
+        sink.flush()
+        status = "FINISHED"
+    finally:
+        sink.flush()
+        cl.set_terminated(run_id, status)
+    print(ranked[["rank", "candidate", "overall", "best_lap_s", "off_course_s", "collisions"]].to_string(index=False))
+    if "standings" in tables:
+        print(tables["standings"].to_string(index=False))
+    print(f"champion: {winner}")
+    if versions:
+        model = scfg.model_name or f"sophy-{track.name}"
+        print(f"  registered as models:/{model}@champion (version {versions[winner]})")
+    print(f"  tables and plots: {out_dir}")
+    print(f"  MLflow run: {run_id} ({uri})")
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def _register(cl, run_id: str, model: str, cands, winner: str, sink) -> dict[str, str]:
+    """A model version per candidate (its checkpoint logged under candidates/), alias champion."""
+    try:
+        cl.get_registered_model(model)
+    except Exception:
+        cl.create_registered_model(model, description="sophy policies chosen by sophy select")
+    run = cl.get_run(run_id)
+    versions = {}
+    for c in cands:
+        sub = f"candidates/{_safe(c.name)}"
+        sink.log_artifact(c.path, sub)
+        mv = cl.create_model_version(model, source=f"{run.info.artifact_uri}/{sub}", run_id=run_id,
+                                     tags={"candidate": c.name, "checkpoint": str(c.path)})
+        versions[c.name] = mv.version
+    cl.set_registered_model_alias(model, "champion", versions[winner])
+    return versions
+
+
+def run(argv: list[str]) -> int:
+    import hydra
+
+    argv = [FRIENDLY.get(a, a) for a in argv]
+    if not any(a.split("=")[0] in HYDRA_FLAGS for a in argv):
+        validate([a for a in argv if not a.startswith("-")])
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="select", version_base="1.3")
+    def select_main(cfg) -> None:
+        run_job(cfg)
+
+    old = sys.argv
+    sys.argv = ["sophy select", *argv]
+    try:
+        select_main()
+    finally:
+        sys.argv = old
+    return 0
