@@ -11,3 +11,25 @@ def tracks():
     from sophy.sim.track import get_track
 
     return {name: get_track(name) for name in ("oval", "seaside", "maggiore", "sarthe")}
+
+
+SMOKE_FEATURES = {"n_course_points": 20, "max_nearby": 2}
+
+
+def make_tiny_run(root, n=3):
+    """A run folder with n random-init epoch checkpoints (tiny networks, smoke features)."""
+    from sophy.agent.config import QRSACConfig
+    from sophy.agent.learning import QRSACLearner
+    from sophy.env.features import FeatureConfig, FeatureSpec
+
+    dim = FeatureSpec.default(FeatureConfig(**SMOKE_FEATURES)).size
+    for k in range(1, n + 1):
+        learner = QRSACLearner(dim, 2, QRSACConfig(hidden=[16, 16], batch_size=8, seed=k))
+        learner.save(root / "checkpoints" / f"epoch_{k:04d}" / "checkpoint.pt",
+                     extra={"epoch": k, "config": {"env": {"features": SMOKE_FEATURES}}})
+    return root
+
+
+@pytest.fixture
+def tiny_run():
+    return make_tiny_run

@@ -49,3 +49,16 @@ def test_env_describe_bad_track_exits_2():
     proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", "env", "describe", "--track", "nowhere"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown track" in proc.stderr
+
+
+def test_race_command_writes_results_replay_and_plots(tmp_path, monkeypatch, tiny_run):
+    import pandas as pd
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    run = tiny_run(tmp_path / "run", 1)
+    ckpt = run / "checkpoints" / "epoch_0001" / "checkpoint.pt"
+    assert main(["race", "--track", "oval", "ai", str(ckpt), "--no-video"]) == 0
+    out = next((tmp_path / "race").iterdir())
+    results = pd.read_csv(out / "results.csv")
+    assert sorted(results["place"]) == [1, 2] and (out / "replay.npz").is_file() and (out / "gap_to_leader.png").is_file()
+    assert main(["race", "--track", "oval", str(tmp_path / "missing.pt")]) == 2

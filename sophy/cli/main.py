@@ -23,6 +23,8 @@ commands:
   select [--round-robin] [overrides]
                            Pareto filter, n-athlon, round robin; the champion alias in MLflow
                            e.g. sophy select --round-robin experiment=smoke
+  race ENTRY... [--track T] [--laps N]
+                           race checkpoints and the built-in AI ('ai'); replay, GIF and plots
   ui [--port P]            the MLflow UI on the local store (runs/mlflow.db)
 """
 
@@ -44,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
             return run(rest)
         if command == "select":
             from sophy.cli.select import run
+
+            return run(rest)
+        if command == "race":
+            from sophy.cli.race import run
 
             return run(rest)
         if command == "ui":

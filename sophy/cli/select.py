@@ -141,6 +141,11 @@ def run_job(cfg) -> None:
             plot_paths += [plots.cross_table(rr["cross"], out_dir / "cross_table.png"),
                            plots.gap_to_leader(last.gap_s, [f"{r.entry}@{r.grid}" for r in last.cars.itertuples()], out_dir / "gap_to_leader.png"),
                            plots.passes_by_section(rr["passes"], out_dir / "passes_by_section.png")]
+            from sophy.reports.race_video import race_gif, save_replay
+
+            labels = [f"{r.entry}@{r.grid}" for r in last.cars.itertuples()]
+            save_replay(out_dir / "final_race.npz", last.trace, labels, track.name)
+            plot_paths.append(race_gif(track, last.trace, list(last.cars["entry"]), out_dir / "final_race.gif", every=10))
             sink({f"round_robin.points.{_safe(n)}": float(p) for n, p in zip(rr["standings"]["candidate"], rr["standings"]["points"])}, 0)
         for name, table in tables.items():
             table.to_csv(out_dir / f"{name}.csv", index=False)

@@ -210,13 +210,14 @@ def round_robin_stage(arena: Arena, cands: dict[str, Candidate], names: list[str
     races = []
     last = None
     passes = {sec.name: 0 for sec in arena.track.sections}
-    for i, slot in enumerate(schedule(names, cfg.races_per_pair, cfg.team_size, qualifying)):
+    slots = schedule(names, cfg.races_per_pair, cfg.team_size, qualifying)
+    for i, slot in enumerate(slots):
         entries = [Entry(n, cands[n].policy) for n in slot.grid]
         switch = None
         if starter is not None:
             entries[0] = Entry(slot.grid[0], starter.policy)
             switch = (cands[slot.grid[0]].policy, cfg.starter.switch_m)
-        res = arena.race(entries, laps=cfg.laps, seed=cfg.seed + i, switch=switch, record=False)
+        res = arena.race(entries, laps=cfg.laps, seed=cfg.seed + i, switch=switch, record=i == len(slots) - 1)
         order = res.cars.sort_values("place")
         car_ids = [f"{r.entry}@{r.grid}" for r in order.itertuples()]
         team_of = {f"{r.entry}@{r.grid}": r.entry for r in res.cars.itertuples()}

@@ -1,0 +1,69 @@
+"""``sophy race``: race any mix of checkpoints and the built-in AI on a track.
+
+    sophy race --track oval ai ai runs/train/<stamp>/checkpoints/latest --laps 2
+
+Entries take the grid in the order given (``ai`` is the built-in AI; a path is a checkpoint file
+or folder). Writes the results table, the replay trace (npz), a top-down GIF and a gap-to-leader
+plot under ``runs/race/<stamp>/``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from sophy.cli.args import Parser
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import runs_dir
+
+
+def run(argv: list[str]) -> int:
+    from sophy.agent.learning import load_checkpoint
+    from sophy.agent.policy import Policy
+    from sophy.core.config import from_mapping
+    from sophy.env.features import FeatureConfig
+    from sophy.env.rewards import load_reward
+    from sophy.reports.race_video import race_gif, save_replay
+    from sophy.reports.selection_report import gap_to_leader
+    from sophy.selection.race import Entry, run_race
+    from sophy.sim.car import get_car
+    from sophy.sim.track import get_track
+
+    p = Parser(prog="sophy race")
+    p.add_argument("entries", nargs="+", help="'ai' or a checkpoint path, one per car, pole first")
+    p.add_argument("--track", default="maggiore")
+    p.add_argument("--car", default=None)
+    p.add_argument("--laps", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-video", action="store_true")
+    args = p.parse_args(argv)
+    if not 1 <= len(args.entries) <= 20:
+        raise SophyInputError("a race takes 1 to 20 entries")
+    track = get_track(args.track)
+    car = get_car(args.car or track.default_car)
+    entries, features, cache = [], None, {}
+    for e in args.entries:
+        if e == "ai":
+            entries.append(Entry("builtin_ai"))
+            continue
+        if e not in cache:
+            cache[e] = Policy.from_checkpoint(e)
+            feats = ((load_checkpoint(e).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
+            fc = from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
+            if features is not None and fc != features:
+                raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
+            features = fc
+        entries.append(Entry(Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name, cache[e]))
+    res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
+                   features=features, seed=args.seed, record=True)
+    out = runs_dir() / "race" / time.strftime("%Y-%m-%d_%H-%M-%S")
+    out.mkdir(parents=True, exist_ok=True)
+    labels = [f"{e.name}@{k + 1}" for k, e in enumerate(entries)]
+    res.cars.to_csv(out / "results.csv", index=False)
+    save_replay(out / "replay.npz", res.trace, labels, track.name)
+    gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
+    if not args.no_video:
+        race_gif(track, res.trace, [e.name for e in entries], out / "race.gif")
+    print(res.cars.sort_values("place").to_string(index=False))
+    print(f"race files: {out}")
+    return 0
