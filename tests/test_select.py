@@ -51,13 +51,13 @@ QUICK = ["select.filter.seeds=[0]", "select.nathlon_seeds=[0]", "select.races_pe
          "select.nathlon=[{name: tt, kind: time_trial}, {name: grid, kind: grid_start}]"]
 
 
-@pytest.mark.parametrize("flag", ["--round-robin", "select.round_robin=true"])
+@pytest.mark.parametrize("flag", ["--round-robin", "select.round_robin=true select.parallel=true"])
 def test_select_end_to_end_on_three_tiny_checkpoints(tmp_path, flag, tiny_run):
     run = tiny_run(tmp_path / "run", 3)
     (tmp_path / "run" / "checkpoints" / "epoch_0004").mkdir()
     (tmp_path / "run" / "checkpoints" / "epoch_0004" / "checkpoint.pt").write_bytes(b"truncated")
     runs = tmp_path / "runs"
-    proc = sophy(["select", flag, "experiment=smoke", f"select.sources=[{run}]", "select.max_per_run=4", *QUICK], runs)
+    proc = sophy(["select", *flag.split(), "experiment=smoke", f"select.sources=[{run}]", "select.max_per_run=4", *QUICK], runs)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "skipped:" in proc.stderr and "epoch_0004" in proc.stderr
     out_dir = next((runs / "select").iterdir())

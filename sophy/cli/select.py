@@ -116,13 +116,14 @@ def run_job(cfg) -> None:
         arena = Arena(track, car, reward, feats[cands[0].name])
         by_name = {c.name: c for c in cands}
         say(f"sophy select: {len(cands)} candidates on {track.name} / {car.name}")
-        filt = filter_stage(arena, cands, scfg, say)
+        mapper = _mapper(scfg)
+        filt = filter_stage(arena, cands, scfg, say, mapper)
         frontier = [by_name[n] for n in filt.loc[filt["pareto"], "candidate"]]
         if len(frontier) < scfg.top_k:  # a thin frontier is topped up with the next best filter results
             rest = filt.loc[~filt["pareto"]].sort_values(scfg.filter.minimize, na_position="last")
             frontier += [by_name[n] for n in rest["candidate"][: scfg.top_k - len(frontier)]]
         extra = [by_name[n] for n in scfg.include if n in by_name and by_name[n] not in frontier]
-        ranked = nathlon_stage(arena, frontier + extra, scfg, say)
+        ranked = nathlon_stage(arena, frontier + extra, scfg, say, mapper)
         ranked = ranked.merge(filt, on="candidate", how="left")
         chosen = committee(ranked, scfg)
         tables = {"filter": filt, "nathlon": ranked}
@@ -175,6 +176,18 @@ def run_job(cfg) -> None:
         print(f"  registered as models:/{model}@champion (version {versions[winner]})")
     print(f"  tables and plots: {out_dir}")
     print(f"  MLflow run: {run_id} ({uri})")
+
+
+def _mapper(scfg):
+    """Races in-process, or spread over Ray workers with ``select.parallel=true``."""
+    if not scfg.parallel:
+        return lambda fn, items: [fn(x) for x in items]
+    import os
+
+    from sophy.orchestration.parallel import ray_map
+
+    return lambda fn, items: ray_map(fn, items, num_cpus=None if os.environ.get("RAY_ADDRESS") else 2,
+                                     address=os.environ.get("RAY_ADDRESS"))
 
 
 def _safe(name: str) -> str:

@@ -74,30 +74,36 @@ class Arena:
 
 
 # ---------------------------------------------------------------------- filter
-def filter_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None) -> pd.DataFrame:
+def _filter_row(arena: Arena, c: Candidate, cfg: SelectConfig) -> dict:
+    per_seed = []
+    for seed in cfg.filter.seeds:
+        entries = [Entry("builtin_ai") for _ in range(cfg.filter.opponents)] + [Entry(c.name, c.policy)]
+        per_seed.append(arena.race(entries, laps=cfg.filter.laps, seed=seed).cars.iloc[-1])
+    df = pd.DataFrame(per_seed)
+    return {
+        "candidate": c.name,
+        "best_lap_s": float(df["best_lap_s"].min()) if df["best_lap_s"].notna().any() else np.nan,
+        "mean_lap_s": float((df["race_time_s"] / cfg.filter.laps).mean()) if df["finished"].all() else np.nan,
+        "off_course_s": float(df["off_course_s"].mean()),
+        "wall_s": float(df["wall_s"].mean()),
+        "collisions": float(df["collisions"].mean()),
+        "at_fault_collisions": float(df["at_fault_collisions"].mean()),
+        "place": float(df["place"].mean()),
+    }
+
+
+def _serial(fn, items):
+    return [fn(x) for x in items]
+
+
+def filter_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None,
+                 mapper=_serial) -> pd.DataFrame:
     """Each candidate races the common eval race (from the back of a grid of built-in AI) over
-    the configured seeds; the table holds the means and the Pareto flag."""
-    rows = []
-    for c in cands:
-        per_seed = []
-        for seed in cfg.filter.seeds:
-            entries = [Entry("builtin_ai") for _ in range(cfg.filter.opponents)] + [Entry(c.name, c.policy)]
-            res = arena.race(entries, laps=cfg.filter.laps, seed=seed)
-            me = res.cars.iloc[-1]
-            per_seed.append(me)
-        df = pd.DataFrame(per_seed)
-        rows.append({
-            "candidate": c.name,
-            "best_lap_s": float(df["best_lap_s"].min()) if df["best_lap_s"].notna().any() else np.nan,
-            "mean_lap_s": float((df["race_time_s"] / cfg.filter.laps).mean()) if df["finished"].all() else np.nan,
-            "off_course_s": float(df["off_course_s"].mean()),
-            "wall_s": float(df["wall_s"].mean()),
-            "collisions": float(df["collisions"].mean()),
-            "at_fault_collisions": float(df["at_fault_collisions"].mean()),
-            "place": float(df["place"].mean()),
-        })
-        if progress:
-            progress(f"filter: {c.name}")
+    the configured seeds; the table holds the means and the Pareto flag. ``mapper(fn, items)``
+    runs the per-candidate races (in order; on Ray workers with ``select.parallel``)."""
+    rows = mapper(lambda c: _filter_row(arena, c, cfg), cands)
+    if progress:
+        progress(f"filter: {len(rows)} candidates raced")
     table = pd.DataFrame(rows)
     if not table.empty:
         table["pareto"] = pareto_front(table, cfg.filter.minimize)
@@ -160,16 +166,19 @@ def rank_score(values: pd.Series) -> pd.Series:
     return (n - ranks) / (n - 1)
 
 
-def nathlon_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None) -> pd.DataFrame:
+def _nathlon_row(arena: Arena, c: Candidate, cfg: SelectConfig) -> dict:
+    row = {"candidate": c.name}
+    for test in cfg.nathlon:
+        row[test.name] = float(np.mean([skill_score(arena, c, test, seed) for seed in cfg.nathlon_seeds]))
+    return row
+
+
+def nathlon_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None,
+                  mapper=_serial) -> pd.DataFrame:
     """One row per candidate: each test's mean score over the seeds, the overall score, the rank."""
-    rows = []
-    for c in cands:
-        row = {"candidate": c.name}
-        for test in cfg.nathlon:
-            row[test.name] = float(np.mean([skill_score(arena, c, test, seed) for seed in cfg.nathlon_seeds]))
-        rows.append(row)
-        if progress:
-            progress(f"n-athlon: {c.name}")
+    rows = mapper(lambda c: _nathlon_row(arena, c, cfg), cands)
+    if progress:
+        progress(f"n-athlon: {len(rows)} candidates tested")
     table = pd.DataFrame(rows)
     if table.empty:
         return table
