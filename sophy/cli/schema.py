@@ -48,11 +48,17 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     mix = ScenarioMix.from_dict(dict(cfg["scenarios"]))
     mix.check_sections(track.section_names())
     algo = QRSACConfig.from_dict(dict(cfg["algo"]))
+    opponents = from_mapping(OpponentsConfig, cfg["opponents"], "opponents")
+    if opponents.policies:
+        from sophy.reports.mlflow_store import local_path
+
+        tracking = (cfg.get("mlflow") or {}).get("tracking_uri")
+        opponents.policies = [{**p, "path": local_path(str(p["uri"]), tracking)} for p in opponents.policies]
     spec = RunSpec(
         track=track, car=car, reward=reward, mix=mix, algo=algo,
         replay=from_mapping(ReplayConfig, cfg["replay"], "replay"),
         trainer=from_mapping(TrainerConfig, cfg["trainer"], "trainer"),
-        opponents=from_mapping(OpponentsConfig, cfg["opponents"], "opponents"),
+        opponents=opponents,
         cluster=from_mapping(ClusterConfig, cfg["cluster"], "cluster"),
         env=from_mapping(EnvConfig, cfg["env"], "env"),
         run_dir=run_dir, seed=int(cfg.get("seed", 0)), resume=resume, config=cfg,

@@ -20,7 +20,6 @@ from sophy.core.paths import CONF_DIR
 
 HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
 _PARENT_RUNS: dict[str, str] = {}  # experiment id -> parent run of this multirun
-_RAY = {"started": False}
 
 
 # ---------------------------------------------------------------------- validation
@@ -176,9 +175,9 @@ def _train(spec, sink, uri: str):
     session = RunSession(spec, sink, progress, build_trainer=not ray_mode)
     with live:
         if ray_mode:
-            from sophy.orchestration.ray_runner import RayRun
+            from sophy.orchestration.ray_runner import RayRun, start_ray
 
-            _start_ray(spec.cluster)
+            start_ray(spec.cluster)
             sink.flush()
             run = RayRun(session, uri, sink.run_id)
             result = run.run()
@@ -188,21 +187,6 @@ def _train(spec, sink, uri: str):
 
             result = run_inprocess(session)
     return result, session
-
-
-def _start_ray(cluster) -> None:
-    if _RAY["started"]:
-        return
-    import os
-
-    import ray
-
-    address = cluster.address or os.environ.get("RAY_ADDRESS")
-    if address:
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    else:
-        ray.init(num_cpus=cluster.num_cpus, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
-    _RAY["started"] = True
 
 
 def _artifacts(session, sink, result, run_dir: Path) -> None:

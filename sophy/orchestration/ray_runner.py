@@ -215,5 +215,19 @@ class RayRun:
         return result
 
 
+def start_ray(cluster) -> None:
+    """Join ``cluster.address`` (or ``$RAY_ADDRESS``), or start a local cluster with explicit CPUs.
+    Once per process: a multirun reuses it."""
+    import os
+
+    if ray.is_initialized():
+        return
+    address = cluster.address or os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
+
+
 def run_ray(session: RunSession, tracking_uri: str | None = None, run_id: str | None = None) -> RunResult:
     return RayRun(session, tracking_uri, run_id).run()

@@ -74,3 +74,18 @@ class MlflowSink:
         items = [Param(k, v) for k, v in params.items()]
         for i in range(0, len(items), 100):
             self.client.log_batch(self.run_id, params=items[i : i + 100])
+
+
+def local_path(uri: str, tracking: str | None = None) -> str:
+    """A local path for a checkpoint path or an MLflow URI (``models:/name@alias``, ``runs:/...``)."""
+    if "://" in uri or uri.startswith(("models:/", "runs:/")):
+        import mlflow
+
+        mlflow.set_tracking_uri(tracking_uri(tracking))
+        try:
+            return mlflow.artifacts.download_artifacts(artifact_uri=uri)
+        except Exception as exc:
+            from sophy.core.errors import CheckpointError
+
+            raise CheckpointError(f"{uri}: cannot download ({type(exc).__name__})") from None
+    return uri

@@ -53,15 +53,6 @@ class OpponentsConfig:
             raise SophyInputError("opponents: weights must be >= 0")
 
 
-def resolve_policy_uri(uri: str) -> str:
-    """A local checkpoint path for a path or an MLflow model URI (``models:/name@alias``, ``runs:/...``)."""
-    if "://" in uri or uri.startswith(("models:/", "runs:/")):
-        import mlflow
-
-        return mlflow.artifacts.download_artifacts(artifact_uri=uri)
-    return uri
-
-
 class Population:
     """Frozen opponents by key: ``snapshot:<epoch>`` or ``named:<index>``, with draw weights."""
 
@@ -71,7 +62,8 @@ class Population:
         self.snapshots: list[tuple[int, dict]] = []
         self.named: list[Policy] = []
         for i, entry in enumerate(config.policies):
-            policy = Policy.from_checkpoint(resolve_policy_uri(str(entry["uri"])))
+            # MLflow URIs were resolved to local paths by the caller (reports.mlflow_store.local_path)
+            policy = Policy.from_checkpoint(str(entry.get("path") or entry["uri"]))
             if policy.obs_dim != obs_dim:
                 raise SophyInputError(
                     f"opponents.policies[{i}]: {entry['uri']} sees {policy.obs_dim} features, this run has {obs_dim}")
