@@ -20,10 +20,8 @@ import sys
 from pathlib import Path
 
 from sophy.core.errors import SophyInputError
-from sophy.core.paths import CONF_DIR
 
 FRIENDLY = {"--round-robin": "select.round_robin=true"}
-HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i"}
 
 
 def _features_of(cands):
@@ -57,18 +55,9 @@ def build(container: dict):
 
 
 def validate(overrides: list[str]) -> None:
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    from sophy.cli.hydra_entry import compose_checked
 
-    plain = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
-        try:
-            container = OmegaConf.to_container(compose("select", overrides=plain), resolve=True)
-        except (HydraException, OmegaConfBaseException) as exc:
-            raise SophyInputError(str(exc).strip().splitlines()[0]) from None
-    build(container)
+    build(compose_checked("select", [overrides])[0])
 
 
 def run_job(cfg) -> None:
@@ -213,20 +202,9 @@ def _register(cl, run_id: str, model: str, cands, winner: str, sink) -> dict[str
 
 
 def run(argv: list[str]) -> int:
-    import hydra
+    from sophy.cli.hydra_entry import passthrough, run_hydra
 
     argv = [FRIENDLY.get(a, a) for a in argv]
-    if not any(a.split("=")[0] in HYDRA_FLAGS for a in argv):
+    if not passthrough(argv):
         validate([a for a in argv if not a.startswith("-")])
-
-    @hydra.main(config_path=str(CONF_DIR), config_name="select", version_base="1.3")
-    def select_main(cfg) -> None:
-        run_job(cfg)
-
-    old = sys.argv
-    sys.argv = ["sophy select", *argv]
-    try:
-        select_main()
-    finally:
-        sys.argv = old
-    return 0
+    return run_hydra("select", "sophy select", argv, run_job)

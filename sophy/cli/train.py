@@ -16,9 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from sophy.core.errors import CheckpointError, SophyInputError
-from sophy.core.paths import CONF_DIR
 
-HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
 _PARENT_RUNS: dict[str, str] = {}  # experiment id -> parent run of this multirun
 
 
@@ -41,27 +39,18 @@ def _sweep_combinations(overrides: list[str], multirun: bool, limit: int = 32) -
 
 def validate_overrides(overrides: list[str], multirun: bool) -> None:
     """Compose and build every run the overrides describe; raise SophyInputError on any problem."""
-    from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
 
+    from sophy.cli.hydra_entry import compose_checked
     from sophy.cli.schema import build_run_spec
 
-    plain = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
     try:
-        combos = _sweep_combinations(plain, multirun)
+        combos = _sweep_combinations(overrides, multirun)
     except HydraException as exc:
-        raise SophyInputError(str(exc).splitlines()[0]) from None
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
-        for combo in combos:
-            try:
-                cfg = compose("train", overrides=combo)
-                container = OmegaConf.to_container(cfg, resolve=True)
-            except (HydraException, OmegaConfBaseException) as exc:
-                raise SophyInputError(_first_line(exc)) from None
-            resolve_resume(container.get("resume"))
-            build_run_spec(container, Path("/dev/null"), None)
+        raise SophyInputError(_first_line(exc)) from None
+    for container in compose_checked("train", combos):
+        resolve_resume(container.get("resume"))
+        build_run_spec(container, Path("/dev/null"), None)
 
 
 def _first_line(exc: Exception) -> str:
@@ -229,22 +218,8 @@ def _summary(spec, result, run_id: str, uri: str) -> None:
 
 # ---------------------------------------------------------------------- entry
 def run(argv: list[str]) -> int:
-    import hydra
+    from sophy.cli.hydra_entry import passthrough, run_hydra
 
-    multirun = any(a in ("-m", "--multirun") for a in argv)
-    passthrough = any(a.split("=")[0] in HYDRA_FLAGS for a in argv)
-    if not passthrough:
-        overrides = [a for a in argv if not a.startswith("-")]
-        validate_overrides(overrides, multirun)
-
-    @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
-    def train_main(cfg) -> float:
-        return run_job(cfg)
-
-    old = sys.argv
-    sys.argv = ["sophy train", *argv]
-    try:
-        train_main()
-    finally:
-        sys.argv = old
-    return 0
+    if not passthrough(argv):
+        validate_overrides([a for a in argv if not a.startswith("-")], any(a in ("-m", "--multirun") for a in argv))
+    return run_hydra("train", "sophy train", argv, run_job)

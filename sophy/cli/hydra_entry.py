@@ -1,0 +1,54 @@
+"""Running a ``@hydra.main`` job from the dispatcher, and composing a config to check overrides."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import CONF_DIR
+
+#: Hydra's own flags: with one of these the dispatcher validates nothing and lets Hydra answer.
+HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
+
+
+def passthrough(argv: list[str]) -> bool:
+    return any(a.split("=")[0] in HYDRA_FLAGS for a in argv)
+
+
+def compose_checked(config_name: str, combos: list[list[str]]) -> list[dict[str, Any]]:
+    """Each override list composed and resolved; a Hydra or OmegaConf error becomes a
+    one-line :class:`SophyInputError`. ``hydra.*`` overrides are left to Hydra."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    out = []
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
+        for combo in combos:
+            plain = [o for o in combo if not o.lstrip("+~").startswith("hydra.")]
+            try:
+                out.append(OmegaConf.to_container(compose(config_name, overrides=plain), resolve=True))
+            except (HydraException, OmegaConfBaseException) as exc:
+                text = str(exc).strip().splitlines()
+                raise SophyInputError(text[0] if text else type(exc).__name__) from None
+    return out
+
+
+def run_hydra(config_name: str, prog: str, argv: list[str], job: Callable[[Any], Any]) -> int:
+    """Call ``job(cfg)`` under ``@hydra.main`` with ``argv`` as Hydra's command line."""
+    import hydra
+
+    @hydra.main(config_path=str(CONF_DIR), config_name=config_name, version_base="1.3")
+    def main(cfg) -> Any:
+        return job(cfg)
+
+    old = sys.argv
+    sys.argv = [prog, *argv]
+    try:
+        main()
+    finally:
+        sys.argv = old
+    return 0
