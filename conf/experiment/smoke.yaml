@@ -18,6 +18,7 @@ trainer:
   car_steps_per_update: 8
   eval_every_epochs: 1
   eval_time_limit_s: 20.0
+  max_task_s: 15.0
   log_every_updates: 20
 cluster:
   rollout_workers: 1

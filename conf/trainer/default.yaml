@@ -12,5 +12,6 @@ warmup_speed_mph: [0.0, 60.0]
 mistake_slots: 8            # launch points kept from eval losses of control
 mistake_share: 0.1          # share of training tasks launched from them
 mistake_lookback_s: 2.0
+max_task_s: null            # caps every training task (s); null: each scenario's own limit
 stuck_reset_s: 5.0          # a 1v0 training car off course or stopped this long restarts elsewhere
 log_every_updates: 100

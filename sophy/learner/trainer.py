@@ -42,6 +42,8 @@ class TrainerConfig:
     mistake_slots: int = 8
     mistake_share: float = 0.1
     mistake_lookback_s: float = 2.0
+    #: Caps every training task's time limit (s); null keeps each scenario's own (150 s base).
+    max_task_s: float | None = None
     #: A training car off course or below 3 m/s this long restarts elsewhere (1v0 worlds), or
     #: ends its race task when every agent car of the world is stuck; 0 disables.
     stuck_reset_s: float = 5.0

@@ -40,7 +40,7 @@ class TaskServerActor:
 
         t = spec.trainer
         self.factory = TaskFactory(spec.mix, t.eval_every_epochs, t.mistake_slots, t.mistake_share,
-                                   eval_time_limit_s=eval_time_limit_s, seed=spec.seed)
+                                   eval_time_limit_s=eval_time_limit_s, max_task_s=t.max_task_s, seed=spec.seed)
         self.n_workers = spec.cluster.rollout_workers
         self.ready = False
 

@@ -95,7 +95,7 @@ class RunSession:
         self.factory = TaskFactory(
             spec.mix, spec.trainer.eval_every_epochs, spec.trainer.mistake_slots, spec.trainer.mistake_share,
             eval_time_limit_s=spec.trainer.eval_time_limit_s or laps * self.ref.standing_lap_time_s * 1.25 + 10.0,
-            seed=spec.seed,
+            max_task_s=spec.trainer.max_task_s, seed=spec.seed,
         )
         self.population = Population(spec.opponents, self.obs_dim, spec.algo)
         self.t0 = time.perf_counter()

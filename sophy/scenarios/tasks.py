@@ -65,8 +65,10 @@ class TaskFactory:
         eval_time_limit_s: float = 150.0,
         warmup_time_limit_s: float = 20.0,
         mistake_table: str | None = None,
+        max_task_s: float | None = None,
         seed: int = 0,
     ):
+        self.max_task_s = max_task_s
         self.mix = mix
         self.names = [s.name for s in mix.scenarios]
         shares = np.array([s.share for s in mix.scenarios], float)
@@ -104,7 +106,8 @@ class TaskFactory:
             points = self.mistakes.sample(20, self.rng)
             return self._count(Task(MISTAKE, self.mistake_table, seed, 15.0, epoch=self.epoch, points=points))
         spec = self.mix.scenarios[int(self.rng.choice(len(self.names), p=self.probs))]
-        return self._count(Task(TRAIN, spec.name, seed, spec.time_limit_s, spec.distance_limit_m, epoch=self.epoch))
+        limit = spec.time_limit_s if self.max_task_s is None else min(spec.time_limit_s, self.max_task_s)
+        return self._count(Task(TRAIN, spec.name, seed, limit, spec.distance_limit_m, epoch=self.epoch))
 
     def _count(self, task: Task) -> Task:
         key = task.kind if task.kind != TRAIN else task.scenario
