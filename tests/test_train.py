@@ -173,3 +173,26 @@ def test_run_survives_a_rollout_worker_killed_mid_run(tmp_path, monkeypatch):
         assert run.restarts >= 1
     finally:
         ray.shutdown()
+
+
+def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
+    import signal
+    import time
+
+    env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=100000",
+                             "trainer.max_minutes=5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(tmp_path.glob("train/*/checkpoints/epoch_0002")):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    assert "stopped by interrupted" in out
+    _, runs = mlflow_runs(tmp_path)
+    assert runs[0].info.status == "KILLED"
+    import torch
+
+    run_dir = only_run_dir(tmp_path)
+    latest = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
+    assert latest["extra"]["epoch"] >= 2

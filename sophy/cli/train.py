@@ -130,6 +130,7 @@ def run_job(cfg) -> float:
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
     if not resume_run:
         sink.log_params(flat_params(container))
+    _interrupt_on_signals()
     status = "FAILED"
     try:
         result, session = _train(spec, sink, uri)
@@ -142,6 +143,18 @@ def run_job(cfg) -> float:
     _summary(spec, result, run_id, uri)
     ratio = result.best_lap_s / result.reference_lap_s
     return ratio if ratio == ratio and ratio != float("inf") else 1e9
+
+
+def _interrupt_on_signals() -> None:
+    """Ctrl-C (also when started in the background, where SIGINT starts ignored) and SIGTERM
+    stop the run cleanly: the runners catch KeyboardInterrupt and write a final checkpoint."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
 
 
 def _train(spec, sink, uri: str):
