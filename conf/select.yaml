@@ -42,3 +42,6 @@ hydra:
     dir: ${oc.env:SOPHY_RUNS_DIR,runs}/select/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+    name: select
+  help:
+    app_name: sophy select

@@ -23,3 +23,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+    name: train
+  help:
+    app_name: sophy train
