@@ -121,6 +121,7 @@ class RolloutWorker:
         self.car_steps_total = 0
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
+        self._prev_contact = np.zeros(n, bool)
 
     # ------------------------------------------------------------------ control
     def set_weights(self, weights: dict, version: int) -> None:
@@ -190,6 +191,7 @@ class RolloutWorker:
             else:
                 self.driver.assign_ai(opp, rng.uniform(*self.ai_pace, opp.size))
         self.obs[cars] = 0.0
+        self._prev_contact[cars] = False
         agents = cars[plan.agent]
         if agents.size:
             self.obs[agents] = self.race.features(agents)
@@ -351,7 +353,10 @@ class RolloutWorker:
             st["invalid_laps"] = st.get("invalid_laps", 0) + int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
             st["off"] = float(info["off_course_time"][sel].sum())
             st["wall"] = float(info["wall_time"][sel].sum())
-            st["contacts"] += int(info["car_contact"][sel].sum())
+            touching = info["car_contact"][sel]
+            before = self._prev_contact[agents]
+            st["contacts"] += int((touching & ~before).sum())  # contact onsets, not contact steps
+            self._prev_contact[agents] = touching
             others = w * c + np.arange(c)
             others = others[world.active[others] & ~np.isin(others, agents)]
             if others.size:
