@@ -28,9 +28,12 @@ bench: install
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 # The main job on the embedded defaults: a short training (local Ray cluster, SQLite MLflow
-# under runs/), then the track report.
+# under runs/), selection with a round robin (the champion alias), a race of the champion
+# against the built-in AI (GIF under runs/race/), then the track report.
 demo: install
 	$(BIN)/sophy train trainer.max_minutes=6
+	$(BIN)/sophy select --round-robin
+	$(BIN)/sophy race --track maggiore champion ai ai ai
 	$(BIN)/sophy tracks show maggiore
 
 clean:

@@ -1,9 +1,11 @@
 """``sophy race``: race any mix of checkpoints and the built-in AI on a track.
 
     sophy race --track oval ai ai runs/train/<stamp>/checkpoints/latest --laps 2
+    sophy race --track maggiore champion ai ai ai
 
-Entries take the grid in the order given (``ai`` is the built-in AI; a path is a checkpoint file
-or folder). Writes the results table, the replay trace (npz), a top-down GIF and a gap-to-leader
+Entries take the grid in the order given (``ai`` is the built-in AI; ``champion`` is the
+track's MLflow champion, ``models:/sophy-<track>@champion``; any other entry is a checkpoint
+file or folder, or an MLflow model URI). Writes the results table, the replay trace (npz), a top-down GIF and a gap-to-leader
 plot under ``runs/race/<stamp>/``.
 """
 
@@ -42,18 +44,25 @@ def run(argv: list[str]) -> int:
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
     entries, features, cache = [], None, {}
+    from sophy.reports.mlflow_store import local_path
+
     for e in args.entries:
         if e == "ai":
             entries.append(Entry("builtin_ai"))
             continue
+        label = e
+        if e == "champion":
+            e = f"models:/sophy-{track.name}@champion"
         if e not in cache:
-            cache[e] = Policy.from_checkpoint(e)
-            feats = ((load_checkpoint(e).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
+            path = local_path(e)
+            cache[e] = Policy.from_checkpoint(path)
+            feats = ((load_checkpoint(path).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
             fc = from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
             if features is not None and fc != features:
                 raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
             features = fc
-        entries.append(Entry(Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name, cache[e]))
+        name = label if "/" not in label else (Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name)
+        entries.append(Entry(name, cache[e]))
     res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
                    features=features, seed=args.seed, record=True)
     out = runs_dir() / "race" / time.strftime("%Y-%m-%d_%H-%M-%S")
