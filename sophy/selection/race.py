@@ -106,7 +106,9 @@ def run_race(
         k = np.flatnonzero(pid)
         driver.assign_pid(k, np.array([entries[i].pid_offset_m for i in k]), np.array([entries[i].pid_speed_mps for i in k]))
     world = race.world
-    finish_m = world.distance_m.max() + laps * track.length_m  # the leader's line, `laps` laps on
+    # The finish is the start/finish line `laps` laps after the first line crossing ahead of the
+    # leader, so every car's last lap is a timed lap.
+    finish_m = (np.floor(world.distance_m.max() / track.length_m) + 1 + laps) * track.length_m
     limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
     steps = int(limit / STEP_DT)
     by_policy: dict[int, tuple[Policy, np.ndarray]] = {}
