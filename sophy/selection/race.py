@@ -120,10 +120,13 @@ def run_race(
     agent_index = {int(c): i for i, c in enumerate(race.agent_cars)}
     obs = race.observe()
     finished_at = np.full(n, np.nan)
-    contacts = np.zeros(n)  # contact onsets (a touch lasting several steps counts once)
+    # A collision is a contact after at least 1 s without one (rubbing that flickers from step to
+    # step counts once); the same for at-fault collisions.
+    contacts = np.zeros(n)
     at_fault = np.zeros(n)
-    prev_contact = np.zeros(n, bool)
-    prev_fault = np.zeros(n, bool)
+    last_contact = np.full(n, -1e9)
+    last_fault = np.full(n, -1e9)
+    quiet = int(round(1.0 / STEP_DT))
     gaps, trace = [], {"x": [], "y": [], "yaw": []}
     section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
     order_prev = np.argsort(-world.distance_m)
@@ -142,12 +145,12 @@ def run_race(
         out = race.step(actions)
         obs = out.obs
         contact_any = world.contact[0].any(axis=1)
-        contacts += contact_any & ~prev_contact
-        prev_contact = contact_any
+        contacts += contact_any & (t - last_contact > quiet)
+        last_contact[contact_any] = t
         fault = np.zeros(n, bool)
         fault[race.agent_cars] = (out.components["rear_end"] < 0) | (out.components["unsporting"] < 0)
-        at_fault += fault & ~prev_fault
-        prev_fault = fault
+        at_fault += fault & (t - last_fault > quiet)
+        last_fault[fault] = t
         dist = world.distance_m.copy()
         newly = np.isnan(finished_at) & (dist >= finish_m)
         finished_at[newly] = (t + 1) * STEP_DT
