@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sophy.core.errors import SophyInputError
@@ -66,11 +66,9 @@ class QRSACConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "QRSACConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known - {"name"})
-        if unknown:
-            raise SophyInputError(f"algo: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**{k: v for k, v in values.items() if k in known})
+        from sophy.core.config import from_mapping
+
+        return from_mapping(cls, {k: v for k, v in values.items() if k != "name"}, "algo")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -311,7 +311,7 @@ class RolloutWorker:
         if self.env.filter_delayed and delayed.any():
             self.writer.clear(delayed)  # windows holding a delayed step are dropped
             active &= ~delayed
-        full = lambda rows, width=None: _scatter_rows(n, cars, rows, width)  # noqa: E731
+        full = lambda rows: _scatter_rows(n, cars, rows)  # noqa: E731
         trunc = np.zeros(n, bool)
         trunc[cars] = truncated
         batch = self.writer.add(full(self.obs[cars]), full(actions), _scatter(n, cars, step.reward),
@@ -406,7 +406,7 @@ def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _scatter_rows(n: int, cars: np.ndarray, rows: np.ndarray, width=None) -> np.ndarray:
+def _scatter_rows(n: int, cars: np.ndarray, rows: np.ndarray) -> np.ndarray:
     rows = np.asarray(rows, np.float32)
     out = np.zeros((n, rows.shape[1]), np.float32)
     out[cars] = rows

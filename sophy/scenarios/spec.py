@@ -8,7 +8,7 @@ groups share one 20-car world, spread evenly around the lap (or all before one s
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sophy.core.errors import SophyInputError
@@ -73,13 +73,11 @@ class ScenarioSpec:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "ScenarioSpec":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise SophyInputError(f"scenario {values.get('name', '?')!r}: unknown key(s) {', '.join(unknown)}")
+        from sophy.core.config import from_mapping
+
         if "name" not in values:
             raise SophyInputError("every scenario needs a name")
-        return cls(**values)
+        return from_mapping(cls, values, f"scenario {values['name']!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
