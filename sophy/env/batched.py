@@ -22,7 +22,7 @@ import numpy as np
 
 from sophy.env.delay import ActionDelay, DelayConfig
 from sophy.env.features import FeatureComputer, FeatureConfig
-from sophy.env.rewards import COMPONENTS, RaceSnapshot, RewardComputer, RewardConfig
+from sophy.env.rewards import RaceSnapshot, RewardComputer, RewardConfig
 from sophy.sim.car import CarParams
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT, World
@@ -145,4 +145,4 @@ class BatchedRace:
         return RaceStep(obs, reward, np.zeros(len(cars), bool), truncated, components, info)
 
 
-__all__ = ["BatchedRace", "RaceStep", "COMPONENTS"]
+__all__ = ["BatchedRace", "RaceStep"]

@@ -332,6 +332,9 @@ class RolloutWorker:
             st["steps"] += int(sel.sum())
 
     def _observe_eval(self, cars, car_kind, step) -> None:
+        ev = car_kind == EVAL
+        if not ev.any():
+            return  # the lookback ring only serves evals; a launch fills it for the new cars
         world = self.world
         c = world.n_cars
         state = np.stack([world.s, world.lateral, world.speed(),
@@ -340,9 +343,6 @@ class RolloutWorker:
         oldest = self.history[slot].copy()
         self.history[slot] = state
         self._t += 1
-        ev = car_kind == EVAL
-        if not ev.any():
-            return
         for w in np.unique(cars[ev] // c):
             sel = (cars // c) == w
             agents = cars[sel]
