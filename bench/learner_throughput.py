@@ -15,14 +15,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.agent.config import QRSACConfig  # noqa: E402
 from sophy.agent.learning import QRSACLearner  # noqa: E402
 from sophy.core.batch import TransitionBatch  # noqa: E402
-from sophy.core.paths import CONF_DIR  # noqa: E402
 
 ACT_DIM = 2
 
@@ -37,7 +35,7 @@ def obs_dim() -> int:
 
 
 def preset(name: str) -> QRSACConfig:
-    return QRSACConfig.from_dict(yaml.safe_load((CONF_DIR / "algo" / f"{name}.yaml").read_text()))
+    return QRSACConfig.preset(name)
 
 
 def ours(cfg: QRSACConfig, dim: int, steps: int) -> float:

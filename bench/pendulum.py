@@ -11,12 +11,10 @@ import sys
 from pathlib import Path
 
 import torch
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.agent.config import QRSACConfig  # noqa: E402
-from sophy.core.paths import CONF_DIR  # noqa: E402
 from sophy.learner.gym_loop import train_gym  # noqa: E402
 
 
@@ -24,7 +22,7 @@ def main() -> None:
     threads = int(sys.argv[1]) if len(sys.argv) > 1 else 2
     seed = int(sys.argv[2]) if len(sys.argv) > 2 else 0
     torch.set_num_threads(threads)
-    algo = QRSACConfig.from_dict({**yaml.safe_load((CONF_DIR / "algo" / "qr_sac.yaml").read_text()), "seed": seed})
+    algo = QRSACConfig.preset("qr_sac", seed)
     result = train_gym("Pendulum-v1", total_steps=20_000, algo=algo, target_return=-250.0, seed=seed,
                        log=lambda m, s: print(s, {k: round(v, 3) for k, v in m.items()}, flush=True))
     print(json.dumps({

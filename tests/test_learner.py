@@ -5,14 +5,12 @@ import copy
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from sophy.agent.config import QRSACConfig
 from sophy.agent.learning import QRSACLearner, load_checkpoint
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import CheckpointError, SophyInputError
-from sophy.core.paths import CONF_DIR
 
 
 def tiny(**kw):
@@ -118,7 +116,7 @@ def test_missing_and_corrupt_checkpoints_raise_one_line_errors(tmp_path):
 
 @pytest.mark.parametrize("preset", ["qr_sac", "qr_sac_paper"])
 def test_algo_presets_load(preset):
-    cfg = QRSACConfig.from_dict(yaml.safe_load((CONF_DIR / "algo" / f"{preset}.yaml").read_text()))
+    cfg = QRSACConfig.preset(preset)
     if preset == "qr_sac_paper":
         assert cfg.hidden == [2048] * 4 and cfg.batch_size == 1024
         assert (cfg.policy_lr, cfg.critic_lr, cfg.gamma, cfg.n_step) == (2.5e-5, 5e-5, 0.9896, 7)

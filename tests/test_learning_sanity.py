@@ -1,16 +1,14 @@
 """Learning sanity (slow): the CPU QR-SAC preset solves Pendulum-v1 within 20,000 env steps."""
 
 import pytest
-import yaml
 
 from sophy.agent.config import QRSACConfig
-from sophy.core.paths import CONF_DIR
 from sophy.learner.gym_loop import train_gym
 
 
 @pytest.mark.slow
 def test_cpu_preset_solves_pendulum():
-    algo = QRSACConfig.from_dict(yaml.safe_load((CONF_DIR / "algo" / "qr_sac.yaml").read_text()))
+    algo = QRSACConfig.preset("qr_sac")
     result = train_gym("Pendulum-v1", total_steps=20_000, algo=algo, target_return=-250.0, seed=0)
     assert result.solved, result.evals
     assert result.best_return >= -250.0

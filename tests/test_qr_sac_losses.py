@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import torch
 
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy, squashed_log_prob
@@ -159,3 +160,53 @@ def test_batched_quantile_loss_matches_per_critic_and_target_gradient():
         else:
             total_rt = total_rt + rt
     torch.testing.assert_close(gt, total_rt)
+
+
+def test_layer_norm_critics_match_separate_linear_layernorm_relu_stacks():
+    """The batched LayerNorm critics against K plain nn.Sequential(Linear, LayerNorm, ReLU, ...)."""
+    torch.manual_seed(0)
+    zc = QuantileCritics(4, 2, [8, 6], n_quantiles=5, n_critics=2, layer_norm=True)
+    with torch.no_grad():  # non-trivial gains and biases, so a wrong index would show
+        for g, b in zip(zc.norm_gains, zc.norm_biases):
+            g.uniform_(0.5, 1.5)
+            b.uniform_(-0.3, 0.3)
+    obs, act = torch.randn(7, 4), torch.randn(7, 2)
+    out = zc(obs, act)
+    for k in range(2):
+        layers = []
+        for i, (w, b) in enumerate(zip(zc.weights, zc.biases)):
+            lin = torch.nn.Linear(w.shape[1], w.shape[2])
+            with torch.no_grad():
+                lin.weight.copy_(w[k].T)
+                lin.bias.copy_(b[k, 0])
+            layers.append(lin)
+            if i < len(zc.weights) - 1:
+                norm = torch.nn.LayerNorm(w.shape[2])
+                with torch.no_grad():
+                    norm.weight.copy_(zc.norm_gains[i][k, 0])
+                    norm.bias.copy_(zc.norm_biases[i][k, 0])
+                layers += [norm, torch.nn.ReLU()]
+        reference = torch.nn.Sequential(*layers)(torch.cat([obs, act], 1))
+        torch.testing.assert_close(out[k], reference)
+    # the normalised hidden layers make the output invariant to a rescaled first layer
+    with torch.no_grad():
+        zc.weights[0].mul_(10.0)
+        zc.biases[0].mul_(10.0)
+    torch.testing.assert_close(zc(obs, act), out, rtol=1e-4, atol=1e-4)
+
+
+def test_layer_norm_option_reaches_the_learner_and_its_gradients():
+    from sophy.agent.config import QRSACConfig
+    from sophy.agent.learning import QRSACLearner
+    from sophy.core.batch import TransitionBatch
+
+    learner = QRSACLearner(4, 2, QRSACConfig(hidden=[8, 8], n_quantiles=4, batch_size=8, critic_layer_norm=True))
+    assert learner.critics.layer_norm and len(learner.critics.norm_gains) == 2
+    r = np.random.default_rng(0)
+    batch = TransitionBatch(r.normal(size=(8, 4)).astype(np.float32), r.uniform(-1, 1, (8, 2)).astype(np.float32),
+                            r.normal(size=(8, 1)).astype(np.float32), r.normal(size=(8, 4)).astype(np.float32),
+                            np.zeros((8, 1), np.float32), np.full((8, 1), 0.97, np.float32))
+    before = [g.detach().clone() for g in learner.critics.norm_gains]
+    learner.update(batch)
+    assert any(not torch.equal(b, g) for b, g in zip(before, learner.critics.norm_gains))
+    assert not QRSACLearner(4, 2, QRSACConfig(hidden=[8, 8], n_quantiles=4)).critics.norm_gains

@@ -173,3 +173,22 @@ def test_replay_waits_for_min_fill_then_follows_the_ratio():
     assert replay.sampled == 20
     with pytest.raises(KeyError):
         replay.add("nowhere", batches[0])
+
+
+def test_new_shares_apply_from_the_next_batch_and_a_decayed_table_is_a_last_resort():
+    tables = {n: ReplayTable(n, 50, 2, 1) for n in ("demo", "time_trial")}
+    fill(tables["demo"], 20, 0.0)
+    sampler = StratifiedSampler(tables, {"demo": 0.5, "time_trial": 0.5}, 40)
+    sampler.sample()
+    assert sampler.last_counts == {"demo": 40, "time_trial": 0}  # the short table's share moves on
+    sampler.set_shares({"demo": 0.0, "time_trial": 1.0})
+    sampler.sample()  # only the zero-share table holds data: sample it rather than stop
+    assert sampler.last_counts == {"demo": 40, "time_trial": 0}
+    fill(tables["time_trial"], 5, 1.0)
+    batch = sampler.sample()
+    assert sampler.last_counts == {"demo": 0, "time_trial": 40} and np.all(batch.reward == 1.0)
+    sampler.set_shares({"demo": 0.25, "time_trial": 0.75})
+    sampler.sample()
+    assert sampler.last_counts == {"demo": 10, "time_trial": 30}
+    with pytest.raises(ValueError, match="do not match"):
+        sampler.set_shares({"demo": 1.0})

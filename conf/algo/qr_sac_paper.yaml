@@ -16,6 +16,7 @@ target_entropy: null
 alpha_lr: 3.0e-4
 critic_clip_norm: 10.0
 huber_kappa: 1.0
+critic_layer_norm: false   # LayerNorm in the critic MLPs (BRO / SimBa)
 batch_size: 1024
 threads: 0
-seed: 0
+seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -7,4 +7,4 @@ min_fill: 5000
 samples_per_insert: 4.0       # the gym loop's limiter; sophy train uses trainer.car_steps_per_update
 tolerance: 10000.0
 min_table_rows: 1
-seed: 0
+seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -6,4 +6,4 @@ min_fill: 40000
 samples_per_insert: 0.0
 tolerance: 0.0
 min_table_rows: 1
-seed: 0
+seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -38,6 +38,8 @@ class QRSACConfig:
     critic_clip_norm: float | None = 10.0
     #: Huber threshold kappa of the quantile loss (paper: 1).
     huber_kappa: float = 1.0
+    #: LayerNorm after every hidden layer of the critics (BRO / SimBa / RLPD; paper: none).
+    critic_layer_norm: bool = False
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: Torch intra-op threads for the learner; 0 keeps torch's default.
@@ -69,6 +71,18 @@ class QRSACConfig:
         from sophy.core.config import from_mapping
 
         return from_mapping(cls, {k: v for k, v in values.items() if k != "name"}, "algo")
+
+    @classmethod
+    def preset(cls, name: str, seed: int = 0) -> "QRSACConfig":
+        """``conf/algo/<name>.yaml`` outside Hydra; its ``seed`` interpolates the run seed there."""
+        import yaml
+
+        from sophy.core.paths import CONF_DIR
+
+        path = CONF_DIR / "algo" / f"{name}.yaml"
+        if not path.is_file():
+            raise SophyInputError(f"algo: no preset {name!r} in {path.parent}")
+        return cls.from_dict({**yaml.safe_load(path.read_text()), "seed": int(seed)})
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

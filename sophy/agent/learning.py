@@ -53,7 +53,8 @@ class QRSACLearner:
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
         self.policy = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
-        self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics)
+        self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics,
+                                       config.critic_layer_norm)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
         self.policy_opt = torch.optim.Adam(self.policy.parameters(), lr=config.policy_lr)
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)

@@ -6,7 +6,10 @@
   ``log_std = min + (max - min) * (tanh(raw) + 1) / 2``, so gradients never die at a hard clip.
 - :class:`QuantileCritics`: ``K`` critics ``Z_k(s, a)`` with ``M`` quantiles each, evaluated in
   one batched call: each layer holds the weights of all critics stacked, ``[K, in, out]``, and
-  runs as one ``torch.baddbmm``.
+  runs as one ``torch.baddbmm``. With ``layer_norm`` every hidden layer is Linear, LayerNorm
+  (over the features, with a gain and bias per critic), ReLU: the critic regulariser of
+  BRO / SimBa / RLPD, which keeps Q from running away on out-of-distribution actions and
+  lets a small critic learn faster from few updates.
 """
 
 from __future__ import annotations
@@ -80,7 +83,8 @@ class SquashedGaussianPolicy(nn.Module):
 class QuantileCritics(nn.Module):
     """``n_critics`` quantile critics in one module; ``forward`` returns ``[K, B, M]``."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], n_quantiles: int = 32, n_critics: int = 2):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], n_quantiles: int = 32, n_critics: int = 2,
+                 layer_norm: bool = False):
         super().__init__()
         sizes = [obs_dim + act_dim, *hidden, n_quantiles]
         self.weights = nn.ParameterList()
@@ -89,6 +93,10 @@ class QuantileCritics(nn.Module):
             bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default initialisation, per critic
             self.weights.append(nn.Parameter(torch.empty(n_critics, fan_in, fan_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(n_critics, 1, fan_out).uniform_(-bound, bound)))
+        # LayerNorm gain and bias per critic and hidden layer, [K, 1, width] (empty without it)
+        self.norm_gains = nn.ParameterList([nn.Parameter(torch.ones(n_critics, 1, h)) for h in hidden] if layer_norm else [])
+        self.norm_biases = nn.ParameterList([nn.Parameter(torch.zeros(n_critics, 1, h)) for h in hidden] if layer_norm else [])
+        self.layer_norm = layer_norm
         self.n_critics = n_critics
         self.n_quantiles = n_quantiles
 
@@ -98,5 +106,7 @@ class QuantileCritics(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = torch.baddbmm(b, x, w)
             if i < last:
+                if self.layer_norm:
+                    x = nn.functional.layer_norm(x, x.shape[-1:]) * self.norm_gains[i] + self.norm_biases[i]
                 x = torch.relu(x)
         return x

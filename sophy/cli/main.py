@@ -25,6 +25,8 @@ commands:
                            e.g. sophy select --round-robin experiment=smoke
   race ENTRY... [--track T] [--laps N]
                            race checkpoints and the built-in AI ('ai'); replay, GIF and plots
+  compare PARENT | RUN RUN... [--at 10,20,30]
+                           runs side by side: differing params against eval figures, and curves
   ui [--port P]            the MLflow UI on the local store (runs/mlflow.db)
 """
 
@@ -50,6 +52,10 @@ def main(argv: list[str] | None = None) -> int:
             return run(rest)
         if command == "race":
             from sophy.cli.race import run
+
+            return run(rest)
+        if command == "compare":
+            from sophy.cli.compare import run
 
             return run(rest)
         if command == "ui":

@@ -24,6 +24,7 @@ from sophy.agent.learning import QRSACLearner, load_checkpoint
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import SophyInputError
 from sophy.replay import MultiTableReplay, ReplayConfig
+from sophy.scenarios.tasks import DEMO_TABLE
 
 
 @dataclass
@@ -48,6 +49,14 @@ class TrainerConfig:
     #: ends its race task when every agent car of the world is stuck; 0 disables.
     stuck_reset_s: float = 5.0
     log_every_updates: int = 100
+    #: Demonstration table (RLPD-style; 0 = off, the paper's pure-RL path): its share of every
+    #: batch at the first update, decaying linearly to 0 over ``demo_decay_updates``. While it
+    #: lasts, ``demo_task_share`` of the tasks are 1v0 worlds driven by the built-in AI at a pace
+    #: drawn from ``demo_pace`` (fractions of the reference speed), whose transitions fill it.
+    demo_share: float = 0.0
+    demo_decay_updates: int = 20000
+    demo_task_share: float = 0.34
+    demo_pace: list[float] = field(default_factory=lambda: [0.9, 1.0])
 
     def __post_init__(self) -> None:
         for key in ("epoch_updates", "max_epochs", "chunk_steps", "eval_every_epochs", "checkpoint_every_epochs", "log_every_updates"):
@@ -59,6 +68,27 @@ class TrainerConfig:
             raise SophyInputError("trainer.max_minutes must be >= 0 (0: no limit)")
         if not 0 <= self.mistake_share <= 1:
             raise SophyInputError("trainer.mistake_share must be in [0, 1]")
+        if not (0 <= self.demo_share < 1 and 0 <= self.demo_task_share <= 1 and self.demo_decay_updates >= 1):
+            raise SophyInputError("trainer.demo_share must be in [0, 1), demo_task_share in [0, 1], demo_decay_updates >= 1")
+        if len(self.demo_pace) != 2 or not 0.1 <= min(self.demo_pace) <= max(self.demo_pace) <= 1.05:
+            raise SophyInputError("trainer.demo_pace must be [lo, hi] within [0.1, 1.05]")
+
+    @property
+    def demo(self) -> bool:
+        return self.demo_share > 0
+
+    def demo_epochs(self) -> int:
+        """Epochs during which the demo table is sampled (and demo tasks are issued)."""
+        return -(-self.demo_decay_updates // self.epoch_updates) if self.demo else 0
+
+    def batch_shares(self, shares: dict[str, float], updates: int) -> dict[str, float]:
+        """The tables' batch shares at ``updates``: the demo share decays linearly to 0 and the
+        scenario tables keep their proportions in the rest."""
+        if not self.demo:
+            return dict(shares)
+        demo = self.demo_share * max(0.0, 1.0 - updates / self.demo_decay_updates)
+        total = sum(shares.values())
+        return {**{k: (1.0 - demo) * v / total for k, v in shares.items()}, DEMO_TABLE: demo}
 
 
 class Trainer:
@@ -66,7 +96,11 @@ class Trainer:
                  config: TrainerConfig, run_dir: str | Path):
         self.config = config
         self.learner = QRSACLearner(obs_dim, 2, algo)
-        self.replay = MultiTableReplay(replay, shares, obs_dim, 2, algo.batch_size)
+        self.shares = dict(shares)
+        tables = config.batch_shares(self.shares, 0)
+        if config.demo:  # the demo table's capacity as if it kept its first share
+            tables = {**dict(shares), DEMO_TABLE: config.demo_share * sum(shares.values()) / (1 - config.demo_share)}
+        self.replay = MultiTableReplay(replay, tables, obs_dim, 2, algo.batch_size)
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
         self.replay.limiter.samples_per_insert = 0.0
         self.run_dir = Path(run_dir)
@@ -105,6 +139,8 @@ class Trainer:
         limit = int(self.owed) if max_updates is None else min(int(self.owed), max_updates)
         limit = min(limit, self.config.epoch_updates - self.updates_in_epoch)
         while done < limit and self.ready():
+            if self.config.demo:
+                self.replay.set_shares(self.config.batch_shares(self.shares, self.learner.updates))
             t0 = time.perf_counter()
             batch = self.replay.sample()
             t1 = time.perf_counter()

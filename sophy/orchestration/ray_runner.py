@@ -18,7 +18,7 @@ import time
 import ray
 from ray.exceptions import RayActorError
 
-from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_worker
+from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
 from sophy.reports.mlflow_store import MlflowSink, client
 
 TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
@@ -36,11 +36,7 @@ class _NullSink:
 @ray.remote
 class TaskServerActor:
     def __init__(self, spec: RunSpec, eval_time_limit_s: float):
-        from sophy.scenarios.tasks import TaskFactory
-
-        t = spec.trainer
-        self.factory = TaskFactory(spec.mix, t.eval_every_epochs, t.mistake_slots, t.mistake_share,
-                                   eval_time_limit_s=eval_time_limit_s, max_task_s=t.max_task_s, seed=spec.seed)
+        self.factory = build_task_factory(spec, eval_time_limit_s)
         self.n_workers = spec.cluster.rollout_workers
         self.ready = False
 

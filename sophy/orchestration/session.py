@@ -28,7 +28,7 @@ from sophy.replay import ReplayConfig
 from sophy.rollout.worker import RolloutWorker, TaskReport
 from sophy.scenarios.opponents import OpponentsConfig, Population
 from sophy.scenarios.spec import ScenarioMix
-from sophy.scenarios.tasks import EVAL, TaskFactory
+from sophy.scenarios.tasks import DEMO, EVAL, TaskFactory
 from sophy.sim.car import CarParams
 from sophy.sim.limit import reference_lap
 from sophy.sim.track import Track
@@ -74,8 +74,18 @@ def build_worker(spec: RunSpec, population: Population, worker_id: int) -> Rollo
         worker_id, spec.track, spec.car, spec.reward, spec.env, spec.mix, population, spec.algo,
         c.worlds_per_worker, c.cars_per_world, ai_pace=tuple(spec.opponents.builtin_ai.pace),
         mistake_lookback_s=spec.trainer.mistake_lookback_s, warmup_speed_mph=tuple(spec.trainer.warmup_speed_mph),
+        demo_pace=tuple(spec.trainer.demo_pace),
         stuck_reset_s=spec.trainer.stuck_reset_s, eval_laps=spec.trainer.eval_laps,
         seed=spec.seed * 1000 + worker_id * 97,
+    )
+
+
+def build_task_factory(spec: RunSpec, eval_time_limit_s: float) -> TaskFactory:
+    t = spec.trainer
+    return TaskFactory(
+        spec.mix, t.eval_every_epochs, t.mistake_slots, t.mistake_share, eval_time_limit_s=eval_time_limit_s,
+        max_task_s=t.max_task_s, seed=spec.seed, demo_task_share=t.demo_task_share if t.demo else 0.0,
+        demo_until_epoch=t.demo_epochs(),
     )
 
 
@@ -92,11 +102,8 @@ class RunSession:
         # The Ray driver keeps no replay: only the learner actor builds the trainer.
         self.trainer = Trainer(self.obs_dim, spec.algo, spec.replay, spec.mix.shares, spec.trainer, spec.run_dir) if build_trainer else None
         laps = 1 + spec.trainer.eval_laps
-        self.factory = TaskFactory(
-            spec.mix, spec.trainer.eval_every_epochs, spec.trainer.mistake_slots, spec.trainer.mistake_share,
-            eval_time_limit_s=spec.trainer.eval_time_limit_s or laps * self.ref.standing_lap_time_s * 1.25 + 10.0,
-            max_task_s=spec.trainer.max_task_s, seed=spec.seed,
-        )
+        self.factory = build_task_factory(
+            spec, spec.trainer.eval_time_limit_s or laps * self.ref.standing_lap_time_s * 1.25 + 10.0)
         self.population = Population(spec.opponents, self.obs_dim, spec.algo)
         self.t0 = time.perf_counter()
         self.best_lap_s = math.inf
@@ -137,6 +144,8 @@ class RunSession:
                 self._eval(r, step)
                 for p in r.mistakes:
                     self.factory.mistakes.add(p)
+            elif r.kind == DEMO:
+                continue  # the built-in AI's rewards are not the agent's
             elif r.metrics:
                 for k, v in r.metrics.items():
                     self._reward_sums[k] = self._reward_sums.get(k, 0.0) + v
@@ -157,6 +166,7 @@ class RunSession:
             out["eval/best_lap_so_far_s"] = self.best_lap_s
             out["eval/best_lap_so_far_ratio"] = self.best_lap_s / ref
         out["eval/policy_version"] = float(r.policy_version)
+        out["eval/minutes"] = self.wall_s / 60.0
         out["time/minutes"] = self.wall_s / 60.0
         self.sink(out, step)
         self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step, **m})

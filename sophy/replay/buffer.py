@@ -84,6 +84,10 @@ class MultiTableReplay:
     def sample(self) -> TransitionBatch:
         return self.sampler.sample()
 
+    def set_shares(self, shares: Mapping[str, float]) -> None:
+        """New batch shares for the same tables (a decaying demonstration share, say)."""
+        self.sampler.set_shares(shares)
+
     def batches(self, limit: int | None = None) -> Iterator[TransitionBatch]:
         """Stratified batches while the limiter allows, up to ``limit`` of them."""
         count = 0

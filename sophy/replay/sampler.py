@@ -51,17 +51,28 @@ class StratifiedSampler:
             raise ValueError(f"replay shares and tables differ: missing {missing}, unknown {extra}")
         self.tables = dict(tables)
         self.names = list(self.tables)
-        self.shares = np.array([float(shares[n]) for n in self.names])
-        largest_remainder(1, self.shares)  # validates the shares
+        self.set_shares(shares)
         self.batch_size = int(batch_size)
         self.min_table_rows = max(1, int(min_table_rows))
         self.rng = np.random.default_rng(seed)
         self.last_counts: dict[str, int] = {}
 
+    def set_shares(self, shares: Mapping[str, float]) -> None:
+        """Each table's share of every batch from now on; the tables stay the same."""
+        if set(shares) != set(self.tables):
+            raise ValueError(f"replay shares {sorted(shares)} do not match the tables {sorted(self.tables)}")
+        values = np.array([float(shares[n]) for n in self.names])
+        largest_remainder(1, values)  # validates the shares
+        self.shares = values
+
     def counts(self) -> np.ndarray:
         """Rows per table for the next batch (short tables get 0, their share moves on)."""
         ready = np.array([len(self.tables[n]) >= self.min_table_rows for n in self.names])
         weights = np.where(ready, self.shares, 0.0)
+        if weights.sum() <= 0 and ready.any():
+            # every table with a share is short (the only data so far is in a table whose share
+            # has decayed to 0): sample the ready tables by their rows rather than stop
+            weights = np.array([len(self.tables[n]) if r else 0 for n, r in zip(self.names, ready)], float)
         if weights.sum() <= 0:
             raise ValueError("no replay table with a positive share is ready to sample")
         return largest_remainder(self.batch_size, weights)

@@ -27,16 +27,18 @@ from sophy.env.batched import BatchedRace
 from sophy.env.config import EnvConfig
 from sophy.env.rewards import COMPONENTS, RewardConfig
 from sophy.replay.nstep import NStepWriter
-from sophy.scenarios.launch import WorldLaunch, plan_eval, plan_from_points, plan_scenario, plan_warmup
+from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_points, plan_scenario, plan_warmup
 from sophy.scenarios.opponents import MixedDriver, Population
 from sophy.scenarios.spec import ScenarioMix
-from sophy.scenarios.tasks import EVAL, MISTAKE, TRAIN, WARMUP, Task
+from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
 from sophy.sim.car import CarParams
+from sophy.sim.drivers import BuiltinAI
 from sophy.sim.limit import reference_lap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT
 
 LOSS_OF_CONTROL_RAD = 0.8  # heading this far from the centre line counts as a spin
+LEARNING_KINDS = (TRAIN, MISTAKE, WARMUP, DEMO)  # tasks whose transitions go to the replay
 
 
 @dataclass
@@ -89,6 +91,7 @@ class RolloutWorker:
         warmup_speed_mph: tuple[float, float] = (0.0, 60.0),
         stuck_reset_s: float = 5.0,
         eval_laps: int = 1,
+        demo_pace: tuple[float, float] = (0.9, 1.0),
         seed: int = 0,
     ):
         self.worker_id = worker_id
@@ -102,6 +105,10 @@ class RolloutWorker:
         self.world = self.race.world
         self.driver = MixedDriver(self.world, self.ref, self.race.features, seed=seed + 11)
         self.race.opponents = self.driver
+        # Demonstrations: the built-in AI drives agent cars of demo worlds (their transitions are
+        # recorded like the policy's); a separate instance, so opponents keep their own paces.
+        self.demo_ai = BuiltinAI(self.world, ref=self.ref, seed=seed + 19)
+        self.demo_pace = demo_pace
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
@@ -143,12 +150,14 @@ class RolloutWorker:
             plan = plan_eval(self.track, self.ref, c, n_agents, task.eval_opponents, rng)
         elif task.kind == MISTAKE:
             plan = plan_from_points(task.points, c)
+        elif task.kind == DEMO:
+            plan = plan_demo(self.track, self.ref, c, rng)
         else:
             spec = self.mix.get(task.scenario)
             plan = plan_scenario(spec, self.track, self.ref, c, rng)
         # 1v0 worlds (time trials, warm-up, evals without opponents, mistake replays) are ghosts:
         # the cars sharing the world never touch or draft each other.
-        alone = task.kind in (WARMUP, MISTAKE) or (task.kind == EVAL and task.eval_opponents == 0) or (
+        alone = task.kind in (WARMUP, MISTAKE, DEMO) or (task.kind == EVAL and task.eval_opponents == 0) or (
             spec is not None and spec.opponents == 0)
         self.world.ghost[w] = alone
         self._apply(w, cars, plan, spec, rng, task)
@@ -157,7 +166,8 @@ class RolloutWorker:
         self.task_steps[w] = 0
         self.start_distance[cars] = self.world.distance_m[cars]
         self._stats[w] = {"reward": np.zeros(len(COMPONENTS) + 1), "steps": 0, "laps": [], "off": 0.0, "wall": 0.0,
-                          "contacts": 0, "passes": 0, "ahead": None, "lost_control": 0, "version": self.version}
+                          "contacts": 0, "passes": 0, "ahead": None, "lost_control": 0, "version": self.version,
+                          "clean_cars": set()}
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task) -> None:
         world = self.world
@@ -173,6 +183,9 @@ class RolloutWorker:
         mask[w] = plan.agent
         self.race.set_agents(mask)
         self.driver.clear(cars)
+        if task.kind == DEMO:
+            self.demo_ai.resample(np.isin(np.arange(world.n), cars))
+            self.demo_ai.pace[cars] = rng.uniform(*self.demo_pace, cars.size)
         opp = cars[plan.active & ~plan.agent]
         if opp.size:
             kind = "ai" if (task.kind == EVAL or spec is None) else spec.opponent_kind
@@ -219,12 +232,15 @@ class RolloutWorker:
             explore = np.isin(car_kind, (TRAIN, MISTAKE))
             exploit = car_kind == EVAL
             warm = car_kind == WARMUP
+            demo = car_kind == DEMO
             if explore.any():
                 actions[explore] = self.policy.act(self.obs[cars[explore]], explore=True)
             if exploit.any():
                 actions[exploit] = self.policy.act(self.obs[cars[exploit]], explore=False)
             if warm.any():
                 actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
+            if demo.any():
+                actions[demo] = self.demo_ai.actions().reshape(-1, 2)[cars[demo]]
             t1 = time.perf_counter()
             step = self.race.step(actions)
             self.task_time += STEP_DT
@@ -261,7 +277,7 @@ class RolloutWorker:
         if self.stuck_reset_s <= 0:
             return np.zeros(cars.size, bool)
         ghost = self.world.ghost[cars // self.world.n_cars]
-        return ghost & np.isin(car_kind, (TRAIN, WARMUP, MISTAKE)) & (self.stuck_s[cars] >= self.stuck_reset_s)
+        return ghost & np.isin(car_kind, LEARNING_KINDS) & (self.stuck_s[cars] >= self.stuck_reset_s)
 
     def _relaunch(self, cars: np.ndarray) -> None:
         world, k = self.world, cars.size
@@ -301,7 +317,7 @@ class RolloutWorker:
     def _record(self, cars, car_kind, actions, step, truncated, out_batches) -> None:
         world = self.world
         n = world.n
-        training = np.isin(car_kind, (TRAIN, MISTAKE, WARMUP))
+        training = np.isin(car_kind, LEARNING_KINDS)
         if not training.any():
             return
         active = np.zeros(n, bool)
@@ -350,6 +366,7 @@ class RolloutWorker:
             info = step.info
             laps = info["lap_completed"][sel] & info["lap_valid"][sel]
             st["laps"].extend(info["last_lap_time"][sel][laps].tolist())
+            st["clean_cars"].update(agents[laps].tolist())
             st["invalid_laps"] = st.get("invalid_laps", 0) + int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
             st["off"] = float(info["off_course_time"][sel].sum())
             st["wall"] = float(info["wall_time"][sel].sum())
@@ -381,6 +398,9 @@ class RolloutWorker:
             laps = st["laps"]
             metrics.update({
                 "laps": float(len(laps)),
+                "cars": float(len(agents)),
+                # consistency: the share of the eval's agent cars with at least one clean lap
+                "clean_share": len(st["clean_cars"]) / max(len(agents), 1),
                 "best_lap_s": float(min(laps)) if laps else float("nan"),
                 "mean_lap_s": float(np.mean(laps)) if laps else float("nan"),
                 "invalid_laps": float(st.get("invalid_laps", 0)),

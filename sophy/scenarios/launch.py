@@ -97,6 +97,20 @@ def plan_warmup(track: Track, n_cars: int, rng: np.random.Generator, speed_mph: 
     return plan
 
 
+def plan_demo(track: Track, ref: ReferenceLap, n_cars: int, rng: np.random.Generator) -> WorldLaunch:
+    """Demonstration launch: every slot a car of a 1v0 world, spread over the lap near the racing
+    line at 30-90 % of the reference speed (the built-in AI drives them; their data is agent data)."""
+    plan = WorldLaunch.empty(n_cars)
+    L = track.length_m
+    s = np.mod(rng.uniform(0, L) + np.arange(n_cars) * (L / n_cars) + rng.uniform(-5, 5, n_cars), L)
+    plan.active[:] = plan.agent[:] = True
+    plan.s[:] = s
+    plan.lateral[:] = _lateral(track, ref, s, rng.uniform(-1.5, 1.5, n_cars))
+    plan.speed[:] = rng.uniform(0.3, 0.9, n_cars) * ref.speed[_index(track, s)]
+    plan.heading[:] = rng.normal(0.0, 0.02, n_cars)
+    return plan
+
+
 def plan_eval(track: Track, ref: ReferenceLap, n_cars: int, n_agents: int, opponents: int, rng: np.random.Generator) -> WorldLaunch:
     """Eval launch: ``n_agents`` cars spread over the lap, each 150 m before a point it will pass at
     speed, with ``opponents`` AI cars ahead of each (0 for a time trial)."""

@@ -6,9 +6,12 @@ In order (PAPER_NOTES §6):
    0-60 mph with jitter, uniformly random actions;
 2. **eval** when one is due (every ``eval_every_epochs`` epochs): exploit actions, no training
    data; with two or more workers, worker 0 takes the evals and trains only when none is due;
-3. **mistake** with probability ``mistake_share`` once launch points exist: agent cars launched
+3. **demo** with probability ``demo_task_share`` while the demonstration phase lasts (epochs
+   below ``demo_until_epoch``, warm-up included): the built-in AI drives a 1v0 world and its
+   transitions go to the ``demo`` replay table (RLPD-style symmetric sampling; off by default);
+4. **mistake** with probability ``mistake_share`` once launch points exist: agent cars launched
    from states recorded shortly before a loss of control in an eval;
-4. otherwise a **scenario** drawn by its share.
+5. otherwise a **scenario** drawn by its share.
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ import numpy as np
 
 from sophy.scenarios.spec import ScenarioMix
 
-WARMUP, EVAL, MISTAKE, TRAIN = "warmup", "eval", "mistake", "train"
+WARMUP, EVAL, MISTAKE, TRAIN, DEMO = "warmup", "eval", "mistake", "train", "demo"
+DEMO_TABLE = "demo"
+DEMO_TASK_S = 150.0
 
 
 @dataclass
@@ -67,7 +72,11 @@ class TaskFactory:
         mistake_table: str | None = None,
         max_task_s: float | None = None,
         seed: int = 0,
+        demo_task_share: float = 0.0,
+        demo_until_epoch: int = 0,
     ):
+        self.demo_task_share = float(demo_task_share)
+        self.demo_until_epoch = int(demo_until_epoch)
         self.max_task_s = max_task_s
         self.mix = mix
         self.names = [s.name for s in mix.scenarios]
@@ -94,6 +103,9 @@ class TaskFactory:
 
     def next_task(self, worker_id: int, n_workers: int, replay_ready: bool) -> Task:
         seed = int(self.rng.integers(2**31))
+        if self.demo_active and self.rng.uniform() < self.demo_task_share and (not replay_ready or not self.evals_due):
+            limit = DEMO_TASK_S if self.max_task_s is None else min(DEMO_TASK_S, self.max_task_s)
+            return self._count(Task(DEMO, DEMO_TABLE, seed, limit, epoch=self.epoch))
         if not replay_ready:
             return self._count(Task(WARMUP, self.names[0], seed, self.warmup_time_limit_s, epoch=self.epoch))
         evaluator = n_workers == 1 or worker_id == 0
@@ -108,6 +120,10 @@ class TaskFactory:
         spec = self.mix.scenarios[int(self.rng.choice(len(self.names), p=self.probs))]
         limit = spec.time_limit_s if self.max_task_s is None else min(spec.time_limit_s, self.max_task_s)
         return self._count(Task(TRAIN, spec.name, seed, limit, spec.distance_limit_m, epoch=self.epoch))
+
+    @property
+    def demo_active(self) -> bool:
+        return self.demo_task_share > 0 and self.epoch < self.demo_until_epoch
 
     def _count(self, task: Task) -> Task:
         key = task.kind if task.kind != TRAIN else task.scenario
