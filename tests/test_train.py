@@ -125,15 +125,37 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     assert json.loads((run_dir / "run.json").read_text())["mlflow_run_id"] == runs[0].info.run_id
 
 
-def test_multirun_gives_nested_runs_under_one_parent(tmp_path):
-    proc = sophy(["train", "-m", *SMOKE, "trainer.max_epochs=1", "reward.weights.collision=2,4"], tmp_path)
+def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_path):
+    proc = sophy(["train", "-m", *SMOKE, "trainer.max_epochs=3", "reward.weights.collision=2,4"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    _, runs = mlflow_runs(tmp_path)
+    client, runs = mlflow_runs(tmp_path)
     children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
     parents = {r.info.run_id for r in runs} - {r.info.run_id for r in children}
     assert len(children) == 2 and len(parents) == 1
     assert {r.data.tags["mlflow.parentRunId"] for r in children} == parents
     assert sorted(r.data.params["reward.weights.collision"] for r in children) == ["2", "4"]
+    # sophy compare <parent>: the differing param against the eval figures, logged to the parent
+    parent = parents.pop()
+    proc = sophy(["compare", parent, "--at", "1,2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    header = proc.stdout.splitlines()[0].split()
+    for column in ("reward.weights.collision", "first_clean_lap_min", "ratio_at_1", "ratio_at_2", "consistency", "updates_per_s"):
+        assert column in header, (column, header)
+    assert "seed" not in header  # only the params that differ
+    table = next((tmp_path / "compare").iterdir()) / "compare.csv"
+    import pandas as pd
+
+    frame = pd.read_csv(table)
+    assert sorted(frame["reward.weights.collision"]) == [2, 4] and (frame["evals"] >= 1).all()
+    assert (frame["updates_per_s"] > 0).all()
+    logged = {a.path for a in client.list_artifacts(parent, "compare")}
+    assert {"compare/compare.csv", "compare/compare.png", "compare/compare.md"} <= logged
+    # the same two runs given by id; a bad id is a one-line error with exit code 2
+    ids = [c.info.run_id for c in children]
+    assert sophy(["compare", *ids], tmp_path).returncode == 0
+    for bad in (["0" * 32], [ids[0]], [ids[0], "nosuchrun"], [parent, "--at", "x"]):
+        proc = sophy(["compare", *bad], tmp_path)
+        assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "error:" in proc.stderr, (bad, proc.stderr)
 
 
 def test_ray_smoke_local_cluster_one_worker(tmp_path):
