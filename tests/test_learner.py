@@ -128,3 +128,32 @@ def test_bad_algo_values_are_input_errors():
         QRSACConfig(gamma=1.5)
     with pytest.raises(SophyInputError, match="unknown key"):
         QRSACConfig.from_dict({"hiden": [4]})
+
+
+def test_acting_policy_is_the_exponential_moving_average_of_the_trained_policy(tmp_path):
+    tau = 0.3
+    learner = QRSACLearner(5, 2, tiny(seed=5, policy_ema_tau=tau))
+    assert learner.acting_policy is not learner.policy
+    # loop reference: ema_k = (1 - tau) ema_{k-1} + tau policy_k, from ema_0 = policy_0
+    ema = {k: v.clone() for k, v in learner.policy.state_dict().items()}
+    for i in range(4):
+        learner.update(batch(i))
+        for k, v in learner.policy.state_dict().items():
+            ema[k] = (1 - tau) * ema[k] + tau * v
+    for k, v in learner.acting_policy.state_dict().items():
+        torch.testing.assert_close(v, ema[k])
+        assert not torch.equal(v, learner.policy.state_dict()[k])  # it lags the trained policy
+    weights = learner.policy_weights()
+    for k, v in weights.items():
+        torch.testing.assert_close(v, ema[k])
+    # checkpoints keep both; the acting policy is what Policy loads and what a restore resumes
+    learner.save(tmp_path / "checkpoint.pt")
+    obs = np.random.default_rng(2).normal(size=(3, 5)).astype(np.float32)
+    np.testing.assert_array_equal(Policy.from_checkpoint(tmp_path).act(obs, explore=False), learner.act(obs, explore=False))
+    restored = QRSACLearner.restore(tmp_path / "checkpoint.pt")
+    for a, b in zip(restored.acting_policy.parameters(), learner.acting_policy.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    plain = QRSACLearner(5, 2, tiny(seed=5))
+    assert plain.acting_policy is plain.policy and plain.state_dict()["acting_policy"] is None
+    with pytest.raises(SophyInputError, match="policy_ema_tau"):
+        tiny(policy_ema_tau=1.5)

@@ -38,6 +38,11 @@ class QRSACConfig:
     critic_clip_norm: float | None = 10.0
     #: Huber threshold kappa of the quantile loss (paper: 1).
     huber_kappa: float = 1.0
+    #: Polyak factor of the acting policy, an exponential moving average of the trained policy's
+    #: weights updated after every step: what rollouts, evals and checkpoints drive with. Consecutive
+    #: policies of a fast-learning run differ a lot; their average drives far more consistently.
+    #: 0 acts with the trained policy itself (paper).
+    policy_ema_tau: float = 0.0
     #: LayerNorm after every hidden layer of the critics (BRO / SimBa / RLPD; paper: none).
     critic_layer_norm: bool = False
     #: Mini-batch size (paper: 1024).
@@ -57,6 +62,7 @@ class QRSACConfig:
             (0.0 < self.gamma <= 1.0, "gamma must be in (0, 1]"),
             (self.n_step >= 1, "n_step must be >= 1"),
             (0.0 < self.tau <= 1.0, "tau must be in (0, 1]"),
+            (0.0 <= self.policy_ema_tau <= 1.0, "policy_ema_tau must be in [0, 1]"),
             (self.alpha >= 0.0, "alpha must be >= 0"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),

@@ -56,6 +56,8 @@ class QRSACLearner:
         self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics,
                                        config.critic_layer_norm)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        # The acting policy: an EMA of the trained one (config.policy_ema_tau), or the policy itself.
+        self.acting_policy = copy.deepcopy(self.policy).requires_grad_(False) if config.policy_ema_tau > 0 else self.policy
         self.policy_opt = torch.optim.Adam(self.policy.parameters(), lr=config.policy_lr)
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)
         self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)
@@ -75,12 +77,12 @@ class QRSACLearner:
         with torch.no_grad():
             o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
             if explore:
-                return self.policy.sample(o)[0].numpy()
-            return self.policy.exploit(o).numpy()
+                return self.acting_policy.sample(o)[0].numpy()
+            return self.acting_policy.exploit(o).numpy()
 
     def policy_weights(self) -> dict[str, torch.Tensor]:
-        """A detached copy of the policy's parameters, for the rollout workers."""
-        return {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+        """A detached copy of the acting policy's parameters, for the rollout workers."""
+        return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
 
     # ------------------------------------------------------------------ update
     def update(self, batch: TransitionBatch) -> dict[str, float]:
@@ -132,6 +134,8 @@ class QRSACLearner:
             metrics["loss_alpha"] = float(loss_alpha.detach())
 
         polyak_update(self.target_critics, self.critics, cfg.tau)
+        if self.acting_policy is not self.policy:
+            polyak_update(self.acting_policy, self.policy, cfg.policy_ema_tau)
         self.updates += 1
         self.samples_seen += len(batch)
         metrics.update(
@@ -157,6 +161,7 @@ class QRSACLearner:
             "policy": self.policy.state_dict(),
             "critics": self.critics.state_dict(),
             "target_critics": self.target_critics.state_dict(),
+            "acting_policy": self.acting_policy.state_dict() if self.acting_policy is not self.policy else None,
             "policy_opt": self.policy_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
@@ -169,6 +174,8 @@ class QRSACLearner:
         self.policy.load_state_dict(state["policy"])
         self.critics.load_state_dict(state["critics"])
         self.target_critics.load_state_dict(state["target_critics"])
+        if self.acting_policy is not self.policy:
+            self.acting_policy.load_state_dict(state.get("acting_policy") or state["policy"])
         self.policy_opt.load_state_dict(state["policy_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         with torch.no_grad():

@@ -29,7 +29,8 @@ class Policy:
     def from_checkpoint(cls, path: str | os.PathLike, seed: int = 0) -> "Policy":
         state = load_checkpoint(path)
         policy = cls(state["obs_dim"], state["act_dim"], QRSACConfig.from_dict(state["config"]), seed)
-        policy.load_weights(state["policy"], version=int(state["counters"]["updates"]))
+        # the acting policy (an EMA of the trained one, algo.policy_ema_tau) when the run kept one
+        policy.load_weights(state.get("acting_policy") or state["policy"], version=int(state["counters"]["updates"]))
         return policy
 
     def load_weights(self, weights: dict[str, Any], version: int | None = None) -> None:

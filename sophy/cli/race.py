@@ -14,6 +14,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from sophy.cli.args import Parser
 from sophy.core.errors import SophyInputError
 from sophy.core.paths import runs_dir
@@ -28,6 +30,7 @@ def run(argv: list[str]) -> int:
     from sophy.reports.race_video import race_gif, save_replay
     from sophy.reports.selection_report import gap_to_leader
     from sophy.selection.race import Entry, run_race
+    from sophy.sim.limit import reference_lap
     from sophy.sim.car import get_car
     from sophy.sim.track import get_track
 
@@ -74,5 +77,12 @@ def run(argv: list[str]) -> int:
     if not args.no_video:
         race_gif(track, res.trace, [e.name for e in entries], out / "race.gif")
     print(res.cars.sort_values("place").to_string(index=False))
+    ref_s = reference_lap(track, car).lap_time_s
+    for label, entry, row in zip(labels, entries, res.cars.itertuples()):
+        if entry.policy is None:
+            continue
+        lap = f"{row.best_lap_s:.2f} s = {row.best_lap_s / ref_s:.3f}x" if np.isfinite(row.best_lap_s) else "none"
+        print(f"{label}: best clean lap {lap} (reference {ref_s:.2f} s), {row.off_course_s:.1f} s off course, "
+              f"{'finished' if row.finished else 'did not finish'}")
     print(f"race files: {out}")
     return 0
