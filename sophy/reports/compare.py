@@ -26,6 +26,8 @@ import pandas as pd
 from sophy.core.errors import SophyInputError
 
 SEED_PARAMS = ("seed", "algo.seed", "replay.seed")
+#: Params of a run's length rather than its setting: shown per run, not grouped by.
+LENGTH_PARAMS = ("trainer.max_minutes", "trainer.max_epochs")
 #: Params that differ between any two runs without being a setting.
 IGNORED_PARAMS = ("resume", "run_name")
 FIGURES_LOWER_BETTER = ("first_clean_lap_min", "best_ratio")
@@ -103,8 +105,11 @@ def figures(curves: RunCurves, updates_per_s: list[float], marks_min: tuple[floa
 
 
 def differing_params(runs) -> list[str]:
+    """Params with two or more values among the runs that logged them (a key that older runs
+    lack, with one value in the rest, is not a difference)."""
     keys = sorted(set().union(*(r.data.params for r in runs)))
-    return [k for k in keys if k not in IGNORED_PARAMS and len({r.data.params.get(k) for r in runs}) > 1]
+    return [k for k in keys if k not in IGNORED_PARAMS
+            and len({r.data.params[k] for r in runs if k in r.data.params}) > 1]
 
 
 def compare_runs(client, ids: list[str], marks_min: tuple[float, ...] = (10.0, 20.0, 30.0)) -> Comparison:
@@ -115,7 +120,8 @@ def compare_runs(client, ids: list[str], marks_min: tuple[float, ...] = (10.0, 2
         rid = r.info.run_id
         c = run_curves(client, rid)
         rates = [m.value for m in client.get_metric_history(rid, "train.updates_per_s")]
-        label = ", ".join(f"{k.split('.')[-1]}={r.data.params.get(k)}" for k in params) or rid[:8]
+        shown = [k for k in params if k not in SEED_PARAMS[1:]]  # the run seed stands for the derived ones
+        label = ", ".join(f"{k.split('.')[-1]}={r.data.params.get(k)}" for k in shown) or rid[:8]
         curves[rid], labels[rid] = c, label
         rows.append({"run": rid[:8], **{k: r.data.params.get(k) for k in params}, **figures(c, rates, marks_min)})
     table = pd.DataFrame(rows)
@@ -125,7 +131,7 @@ def compare_runs(client, ids: list[str], marks_min: tuple[float, ...] = (10.0, 2
 def by_setting(table: pd.DataFrame, params: list[str]) -> pd.DataFrame:
     """Medians over the seeds of each setting; NaN counts as worst (inf for lap figures, 0 for
     consistency), so a setting where one of two seeds never lapped shows its worse half."""
-    setting = [p for p in params if p not in SEED_PARAMS]
+    setting = [p for p in params if p not in SEED_PARAMS + LENGTH_PARAMS]
     figure_cols = [c for c in table.columns if c not in ("run", *params)]
     worst = table[figure_cols].copy()
     for c in figure_cols:
