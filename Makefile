@@ -29,9 +29,10 @@ bench: install
 
 # The main job on the embedded defaults: a short training (local Ray cluster, SQLite MLflow
 # under runs/), selection with a round robin (the champion alias), a race of the champion
-# against the built-in AI (GIF under runs/race/), then the track report.
+# against the built-in AI (GIF under runs/race/; it prints the champion's lap against the
+# reference), then the track report.
 demo: install
-	$(BIN)/sophy train trainer.max_minutes=6
+	$(BIN)/sophy train trainer.max_minutes=8
 	$(BIN)/sophy select --round-robin
 	$(BIN)/sophy race --track maggiore champion ai ai ai
 	$(BIN)/sophy tracks show maggiore

@@ -59,7 +59,8 @@ def seed_figures(summary: dict) -> dict:
     best = summary["best_lap_s"]
     return {
         "first_clean_lap_min": None if summary["first_clean_lap_min"] is None else round(summary["first_clean_lap_min"], 2),
-        **{f"ratio_at_{int(m)}": ratio_at(evals, ref, m) for m in MARKS_MIN},
+        # a mark past the run's end has no figure (a 10-minute run says nothing about minute 30)
+        **{f"ratio_at_{int(m)}": ratio_at(evals, ref, m) if summary["minutes"] >= m - 0.5 else None for m in MARKS_MIN},
         "best_ratio": round(best / ref, 4) if _finite(best) else None,
         "consistency": consistency(evals),
         "updates_per_s": updates_per_s(evals),
@@ -74,11 +75,11 @@ def median(values: list) -> float | None:
     if not values:
         return None
     keyed = sorted(values, key=lambda v: float("inf") if v is None else v)
-    m = keyed[len(keyed) // 2] if len(keyed) % 2 else None
-    if len(keyed) % 2 == 0:
-        a, b = keyed[len(keyed) // 2 - 1], keyed[len(keyed) // 2]
-        m = None if a is None or b is None else (a + b) / 2
-    return m
+    mid = len(keyed) // 2
+    if len(keyed) % 2:
+        return keyed[mid]
+    a, b = keyed[mid - 1], keyed[mid]
+    return None if a is None or b is None else (a + b) / 2
 
 
 def plot(curves: dict[int, dict], reference_s: float, path: Path) -> None:
@@ -101,6 +102,7 @@ def plot(curves: dict[int, dict], reference_s: float, path: Path) -> None:
     top.set_ylim(0.95, 1.6)
     top.legend(fontsize=8)
     bottom.set_yscale("symlog", linthresh=1.0)
+    bottom.set_ylim(bottom=0.0)
     bottom.set_ylabel("off-course s per eval car")
     bottom.set_xlabel("minutes")
     fig.tight_layout()

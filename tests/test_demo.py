@@ -76,3 +76,26 @@ def test_demo_worlds_are_driven_by_the_builtin_ai_into_the_demo_table():
     # the recorded actions are the AI's: full throttle or braking somewhere, steering both ways
     actions = chunk.transitions[DEMO_TABLE].action
     assert actions[:, 1].max() > 0.9 and actions[:, 0].min() < 0 < actions[:, 0].max()
+
+
+def test_smoke_run_with_demonstrations_fills_samples_and_retires_the_demo_table(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from mlflow.tracking import MlflowClient
+
+    args = ["train", "experiment=smoke", "cluster.runner=inprocess", "trainer.max_epochs=5", "trainer.eval_every_epochs=4",
+            "trainer.demo_share=0.5", "trainer.demo_decay_updates=300", "trainer.demo_task_share=0.5"]
+    proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", *args], capture_output=True, text=True,
+                          env={**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    run = client.search_runs([client.get_experiment_by_name("oval").experiment_id])[0]
+    size = [m.value for m in client.get_metric_history(run.info.run_id, "train.replay_size.demo")]
+    drawn = [(m.step, m.value) for m in client.get_metric_history(run.info.run_id, "train.replay_batch.demo")]
+    own = dict((m.step, m.value) for m in client.get_metric_history(run.info.run_id, "train.replay_size.time_trial"))
+    assert max(size) > 0
+    assert any(count > 0 for step, count in drawn if step < 150)  # sampled early on ...
+    late = [count for step, count in drawn if step > 300 and own.get(step, 0) > 0]
+    assert late and all(count == 0 for count in late)  # ... and not after its decay, once the agent has data

@@ -117,10 +117,14 @@ def test_missing_and_corrupt_checkpoints_raise_one_line_errors(tmp_path):
 @pytest.mark.parametrize("preset", ["qr_sac", "qr_sac_paper"])
 def test_algo_presets_load(preset):
     cfg = QRSACConfig.preset(preset)
-    if preset == "qr_sac_paper":
+    if preset == "qr_sac_paper":  # the paper's QR-SAC, untouched by the CPU study
         assert cfg.hidden == [2048] * 4 and cfg.batch_size == 1024
         assert (cfg.policy_lr, cfg.critic_lr, cfg.gamma, cfg.n_step) == (2.5e-5, 5e-5, 0.9896, 7)
-    assert cfg.alpha == 0.01 and not cfg.auto_alpha and cfg.tau == 0.005 and cfg.critic_clip_norm == 10
+        assert cfg.alpha == 0.01 and not cfg.auto_alpha
+        assert not cfg.critic_layer_norm and cfg.policy_ema_tau == 0.0
+    else:  # the CPU default the README's study chose
+        assert cfg.auto_alpha and cfg.n_step == 3 and cfg.critic_layer_norm and cfg.policy_ema_tau == 0.002
+    assert cfg.tau == 0.005 and cfg.critic_clip_norm == 10
 
 
 def test_bad_algo_values_are_input_errors():

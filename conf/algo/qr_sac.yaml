@@ -1,4 +1,5 @@
 # QR-SAC, CPU default: sizes that learn in minutes on 2 cores (PAPER_NOTES §5 for the paper's).
+# auto-alpha, N 3, LayerNorm critics and an EMA acting policy: the README's study picked them.
 name: qr_sac
 hidden: [256, 256]
 n_quantiles: 32
@@ -7,17 +8,17 @@ policy_dropout: 0.1
 policy_lr: 3.0e-4
 critic_lr: 3.0e-4
 gamma: 0.99
-n_step: 5
+n_step: 3
 tau: 0.005
 reward_scale: 0.1
 alpha: 0.01
-auto_alpha: false
+auto_alpha: true           # target entropy -2; a fixed 0.01 collapsed the entropy in minutes
 target_entropy: null
 alpha_lr: 3.0e-4
 critic_clip_norm: 10.0
 huber_kappa: 1.0
-critic_layer_norm: false   # LayerNorm in the critic MLPs (BRO / SimBa)
-policy_ema_tau: 0.0        # the acting policy: an EMA of the trained one (0: the policy itself)
+critic_layer_norm: true    # LayerNorm in the critic MLPs (BRO / SimBa)
+policy_ema_tau: 0.002      # the acting policy: an EMA of the trained one (0: the policy itself)
 batch_size: 256
 threads: 0
 seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -20,6 +20,7 @@ trainer:
   eval_time_limit_s: 20.0
   max_task_s: 15.0
   log_every_updates: 20
+  demo_share: 0.0           # the pure-RL path (tests/test_demo.py runs the smoke with demonstrations)
 cluster:
   rollout_workers: 1
   worlds_per_worker: 1

@@ -16,7 +16,7 @@ max_task_s: null            # caps every training task (s); null: each scenario'
 stuck_reset_s: 5.0          # a 1v0 training car off course or stopped this long restarts elsewhere
 log_every_updates: 100
 # Demonstration table (RLPD-style symmetric sampling; 0 = off, the paper's pure-RL path):
-demo_share: 0.0             # the demo table's share of every batch at the first update ...
+demo_share: 0.5             # the demo table's share of every batch at the first update ...
 demo_decay_updates: 20000   # ... decaying linearly to 0 over this many updates
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile

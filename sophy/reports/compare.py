@@ -164,6 +164,7 @@ def plot(comparison: Comparison, path: Path) -> Path:
     top.set_ylabel("best clean lap so far / reference")
     top.legend(fontsize=7)
     bottom.set_yscale("symlog", linthresh=1.0)
+    bottom.set_ylim(bottom=0.0)
     bottom.set_ylabel("off-course s per eval car")
     bottom.set_xlabel("minutes")
     fig.tight_layout()

@@ -99,7 +99,9 @@ class TaskFactory:
     def on_epoch(self, epoch: int) -> None:
         self.epoch = epoch
         if epoch % self.eval_every == 0:
-            self.evals_due += 1
+            # at most one eval waits: a backlog would only run late evals back to back and
+            # starve a small cluster's training worlds (one world evaluated without end)
+            self.evals_due = 1
 
     def next_task(self, worker_id: int, n_workers: int, replay_ready: bool) -> Task:
         seed = int(self.rng.integers(2**31))
