@@ -83,40 +83,17 @@ def median(values: list) -> float | None:
 
 
 def plot(curves: dict[int, dict], reference_s: float, path: Path) -> None:
-    import matplotlib
+    from sophy.reports.training_plots import competence_curves
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    runs = {}
     for seed, summary in curves.items():
         ev = summary["evals"]
-        m = [e["minutes"] for e in ev]
-        ratio = [e["best_lap_s"] / reference_s if _finite(e.get("best_lap_s")) else float("nan") for e in ev]
-        line, = top.plot(m, ratio, "o-", ms=3, label=f"seed {seed}")
-        top.plot(m, _running_min(ratio), "-", color=line.get_color(), alpha=0.4)
-        bottom.plot(m, [e.get("off_course_s", float("nan")) for e in ev], "o-", ms=3, color=line.get_color())
-    top.axhline(1.0, color="tab:red", ls="--", lw=1, label="reference lap")
-    top.axhline(GOALS["best_ratio"], color="tab:green", ls=":", lw=1, label="goal 1.03x")
-    top.set_ylabel("best clean lap / reference (faint: best so far)")
-    top.set_ylim(0.95, 1.6)
-    top.legend(fontsize=8)
-    bottom.set_yscale("symlog", linthresh=1.0)
-    bottom.set_ylim(bottom=0.0)
-    bottom.set_ylabel("off-course s per eval car")
-    bottom.set_xlabel("minutes")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def _running_min(values: list[float]) -> list[float]:
-    out, best = [], float("nan")
-    for v in values:
-        if v == v and not (best <= v):
-            best = v
-        out.append(best)
-    return out
+        runs[f"seed {seed}"] = {
+            "minutes": [e["minutes"] for e in ev],
+            "ratio": [e["best_lap_s"] / reference_s if _finite(e.get("best_lap_s")) else float("nan") for e in ev],
+            "off_course_s": [e.get("off_course_s", float("nan")) for e in ev],
+        }
+    competence_curves(runs, path, GOALS["best_ratio"])
 
 
 def run_seed(track: str, minutes: float, seed: int, extra: list[str], folder: Path) -> dict:

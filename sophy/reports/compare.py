@@ -36,6 +36,7 @@ FIGURES_LOWER_BETTER = ("first_clean_lap_min", "best_ratio")
 @dataclass
 class RunCurves:
     minutes: np.ndarray
+    ratio: np.ndarray  # each eval's best clean lap / reference (NaN: none)
     best_so_far_ratio: np.ndarray
     off_course_s: np.ndarray
     clean_share: np.ndarray
@@ -79,10 +80,12 @@ def run_curves(client, run_id: str) -> RunCurves:
     minutes = _history(client, run_id, "eval.minutes") or _history(client, run_id, "time.minutes")
     off = _history(client, run_id, "eval.off_course_s")
     keys = sorted((k for k in off if k in minutes), key=lambda k: minutes[k])
+    lap = _history(client, run_id, "eval.best_lap_ratio")
     ratio = _history(client, run_id, "eval.best_lap_so_far_ratio")
     share = _history(client, run_id, "eval.clean_share")
     return RunCurves(
         minutes=np.array([minutes[k] for k in keys]),
+        ratio=np.array([lap.get(k, np.nan) for k in keys]),
         best_so_far_ratio=np.array([ratio.get(k, np.nan) for k in keys]),
         off_course_s=np.array([off[k] for k in keys]),
         clean_share=np.array([share.get(k, np.nan) for k in keys]),
@@ -151,26 +154,11 @@ def by_setting(table: pd.DataFrame, params: list[str]) -> pd.DataFrame:
 
 
 def plot(comparison: Comparison, path: Path) -> Path:
-    import matplotlib
+    from sophy.reports.training_plots import competence_curves
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    for rid, c in comparison.curves.items():
-        line, = top.plot(c.minutes, c.best_so_far_ratio, "-", label=comparison.labels[rid])
-        bottom.plot(c.minutes, c.off_course_s, "o-", ms=2, color=line.get_color())
-    top.axhline(1.0, color="tab:red", ls="--", lw=1)
-    top.set_ylabel("best clean lap so far / reference")
-    top.legend(fontsize=7)
-    bottom.set_yscale("symlog", linthresh=1.0)
-    bottom.set_ylim(bottom=0.0)
-    bottom.set_ylabel("off-course s per eval car")
-    bottom.set_xlabel("minutes")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return competence_curves({comparison.labels[rid]: {"minutes": c.minutes, "ratio": c.ratio,
+                                                       "off_course_s": c.off_course_s}
+                              for rid, c in comparison.curves.items()}, path)
 
 
 def write(comparison: Comparison, folder: Path) -> list[Path]:

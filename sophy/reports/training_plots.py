@@ -44,3 +44,29 @@ def replay_by_position(hist: dict[str, np.ndarray], path: Path) -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def competence_curves(runs: dict[str, dict[str, np.ndarray]], path: Path, goal_ratio: float | None = None) -> Path:
+    """Runs overlaid, one colour each: per eval the best clean lap / reference (markers; faint,
+    the best so far) above the off-course seconds per eval car. ``runs[label]`` holds the arrays
+    ``minutes``, ``ratio`` (NaN for an eval without a clean lap) and ``off_course_s``."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for label, run in runs.items():
+        ratio = np.asarray(run["ratio"], float)
+        best = np.fmin.accumulate(np.where(np.isfinite(ratio), ratio, np.inf))
+        line, = top.plot(run["minutes"], ratio, "o-", ms=3, label=label)
+        top.plot(run["minutes"], np.where(np.isfinite(best), best, np.nan), "-", color=line.get_color(), alpha=0.4)
+        bottom.plot(run["minutes"], run["off_course_s"], "o-", ms=3, color=line.get_color())
+    top.axhline(1.0, color="tab:red", ls="--", lw=1, label="reference lap")
+    if goal_ratio is not None:
+        top.axhline(goal_ratio, color="tab:green", ls=":", lw=1, label=f"goal {goal_ratio:g}x")
+    top.set_ylabel("best clean lap / reference (faint: best so far)")
+    top.legend(fontsize=7)
+    bottom.set_yscale("symlog", linthresh=1.0)
+    bottom.set_ylim(bottom=0.0)
+    bottom.set_ylabel("off-course s per eval car")
+    bottom.set_xlabel("minutes")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
