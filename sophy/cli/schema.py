@@ -22,6 +22,7 @@ from sophy.orchestration.session import RunSpec
 from sophy.replay import ReplayConfig
 from sophy.scenarios.opponents import OpponentsConfig
 from sophy.scenarios.spec import ScenarioMix
+from sophy.scenarios.tasks import DEMO_TABLE
 from sophy.sim.car import car_from_dict
 from sophy.sim.track import build_track
 
@@ -63,6 +64,8 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
         env=from_mapping(EnvConfig, cfg["env"], "env"),
         run_dir=run_dir, seed=int(cfg.get("seed", 0)), resume=resume, config=cfg,
     )
+    if spec.trainer.demo and DEMO_TABLE in mix.shares:
+        raise SophyInputError(f"scenarios: a scenario may not be named {DEMO_TABLE!r} while trainer.demo_share > 0")
     if not isinstance(cfg.get("seed", 0), int):
         raise SophyInputError("seed must be an integer")
     return spec, from_mapping(MlflowConfig, cfg["mlflow"], "mlflow")

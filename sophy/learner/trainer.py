@@ -97,9 +97,9 @@ class Trainer:
         self.config = config
         self.learner = QRSACLearner(obs_dim, 2, algo)
         self.shares = dict(shares)
-        tables = config.batch_shares(self.shares, 0)
+        tables = dict(shares)
         if config.demo:  # the demo table's capacity as if it kept its first share
-            tables = {**dict(shares), DEMO_TABLE: config.demo_share * sum(shares.values()) / (1 - config.demo_share)}
+            tables[DEMO_TABLE] = config.demo_share * sum(shares.values()) / (1 - config.demo_share)
         self.replay = MultiTableReplay(replay, tables, obs_dim, 2, algo.batch_size)
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
         self.replay.limiter.samples_per_insert = 0.0
