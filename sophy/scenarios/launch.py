@@ -44,6 +44,12 @@ def _lateral(track: Track, ref: ReferenceLap, s: np.ndarray, jitter: np.ndarray)
     return np.clip(ref.offset[idx] + jitter, lo, hi)
 
 
+def _spread_over_lap(track: Track, n_cars: int, rng: np.random.Generator) -> np.ndarray:
+    """Arc lengths of ``n_cars`` evenly over the lap from a random origin, jittered by +-5 m."""
+    L = track.length_m
+    return np.mod(rng.uniform(0, L) + np.arange(n_cars) * (L / n_cars) + rng.uniform(-5, 5, n_cars), L)
+
+
 def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: int, rng: np.random.Generator) -> WorldLaunch:
     """Groups of one agent and ``spec.opponents`` opponents, spread over the lap or at a section."""
     plan = WorldLaunch.empty(n_cars)
@@ -85,8 +91,7 @@ def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: i
 def plan_warmup(track: Track, n_cars: int, rng: np.random.Generator, speed_mph: tuple[float, float]) -> WorldLaunch:
     """Every slot an agent car driving random actions, spread over the lap at 0-60 mph with jitter."""
     plan = WorldLaunch.empty(n_cars)
-    L = track.length_m
-    s = np.mod(rng.uniform(0, L) + np.arange(n_cars) * (L / n_cars) + rng.uniform(-5, 5, n_cars), L)
+    s = _spread_over_lap(track, n_cars, rng)
     idx = _index(track, s)
     plan.active[:] = True
     plan.agent[:] = True
@@ -101,8 +106,7 @@ def plan_demo(track: Track, ref: ReferenceLap, n_cars: int, rng: np.random.Gener
     """Demonstration launch: every slot a car of a 1v0 world, spread over the lap near the racing
     line at 30-90 % of the reference speed (the built-in AI drives them; their data is agent data)."""
     plan = WorldLaunch.empty(n_cars)
-    L = track.length_m
-    s = np.mod(rng.uniform(0, L) + np.arange(n_cars) * (L / n_cars) + rng.uniform(-5, 5, n_cars), L)
+    s = _spread_over_lap(track, n_cars, rng)
     plan.active[:] = plan.agent[:] = True
     plan.s[:] = s
     plan.lateral[:] = _lateral(track, ref, s, rng.uniform(-1.5, 1.5, n_cars))
