@@ -161,3 +161,26 @@ def test_acting_policy_is_the_exponential_moving_average_of_the_trained_policy(t
     assert plain.acting_policy is plain.policy and plain.state_dict()["acting_policy"] is None
     with pytest.raises(SophyInputError, match="policy_ema_tau"):
         tiny(policy_ema_tau=1.5)
+
+
+def test_warm_start_takes_the_networks_with_fresh_counters_and_refuses_misfits(tmp_path):
+    from sophy.learner.trainer import Trainer, TrainerConfig
+    from sophy.replay import ReplayConfig
+
+    donor = QRSACLearner(5, 2, tiny(seed=3, policy_ema_tau=0.1))
+    for k in range(3):
+        donor.update(batch(seed=k))
+    path = donor.save(tmp_path / "donor.pt")
+    replay = ReplayConfig(capacity_total=1000, min_fill=10)
+    trainer = Trainer(5, tiny(seed=9, policy_ema_tau=0.1), replay, {"a": 1.0}, TrainerConfig(), tmp_path / "run")
+    trainer.init_weights(path)
+    assert trainer.learner.updates == 0 and trainer.epoch == 0 and trainer.car_steps == 0
+    obs = np.random.default_rng(0).normal(size=(4, 5)).astype(np.float32)
+    np.testing.assert_array_equal(trainer.learner.act(obs, explore=False), donor.act(obs, explore=False))
+    for mine, theirs in zip(trainer.learner.target_critics.parameters(), donor.target_critics.parameters()):
+        assert torch.equal(mine, theirs)
+    assert not trainer.learner.critic_opt.state  # optimiser moments start fresh
+    with pytest.raises(SophyInputError, match="5 features, this config 6"):
+        Trainer(6, tiny(), replay, {"a": 1.0}, TrainerConfig(), tmp_path / "r2").init_weights(path)
+    with pytest.raises(SophyInputError, match="algo.hidden"):
+        Trainer(5, QRSACConfig(hidden=[16], n_quantiles=8), replay, {"a": 1.0}, TrainerConfig(), tmp_path / "r3").init_weights(path)

@@ -20,3 +20,4 @@ demo_share: 0.5             # the demo table's share of every batch at the first
 demo_decay_updates: 20000   # ... decaying linearly to 0 over this many updates
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile
+init_from: null            # warm start: a checkpoint's networks (file, folder or models:/ URI); fresh counters

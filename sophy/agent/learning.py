@@ -171,21 +171,25 @@ class QRSACLearner:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.policy.load_state_dict(state["policy"])
-        self.critics.load_state_dict(state["critics"])
-        self.target_critics.load_state_dict(state["target_critics"])
-        if self.acting_policy is not self.policy:
-            self.acting_policy.load_state_dict(state.get("acting_policy") or state["policy"])
+        self.load_weights(state)
         self.policy_opt.load_state_dict(state["policy_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
-        with torch.no_grad():
-            self.log_alpha.copy_(state["log_alpha"])
         if self.alpha_opt is not None and state.get("alpha_opt") is not None:
             self.alpha_opt.load_state_dict(state["alpha_opt"])
         self.updates = int(state["counters"]["updates"])
         self.samples_seen = int(state["counters"]["samples_seen"])
         torch.set_rng_state(state["rng"]["torch"])
         self.np_rng.bit_generator.state = state["rng"]["numpy"]
+
+    def load_weights(self, state: dict[str, Any]) -> None:
+        """The networks and the entropy temperature of ``state``; optimisers and counters stay."""
+        self.policy.load_state_dict(state["policy"])
+        self.critics.load_state_dict(state["critics"])
+        self.target_critics.load_state_dict(state["target_critics"])
+        if self.acting_policy is not self.policy:
+            self.acting_policy.load_state_dict(state.get("acting_policy") or state["policy"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
 
     def save(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
         """Write the whole learner state (plus ``extra``, e.g. the run config) atomically."""

@@ -66,9 +66,29 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     )
     if spec.trainer.demo and DEMO_TABLE in mix.shares:
         raise SophyInputError(f"scenarios: a scenario may not be named {DEMO_TABLE!r} while trainer.demo_share > 0")
+    if spec.trainer.init_from:
+        _check_init_from(spec)
     if not isinstance(cfg.get("seed", 0), int):
         raise SophyInputError("seed must be an integer")
     return spec, from_mapping(MlflowConfig, cfg["mlflow"], "mlflow")
+
+
+def _check_init_from(spec: RunSpec) -> None:
+    """``trainer.init_from`` must be a loadable checkpoint whose networks fit this run's; the
+    path is made absolute, as Ray actors run elsewhere."""
+    from sophy.agent.learning import load_checkpoint
+    from sophy.env.features import FeatureSpec
+    from sophy.learner.trainer import check_warm_start
+
+    text = str(spec.trainer.init_from)
+    if text.startswith(("models:/", "runs:/")):
+        from sophy.reports.mlflow_store import local_path
+
+        text = local_path(text, (spec.config.get("mlflow") or {}).get("tracking_uri"))
+    path = Path(text).expanduser().resolve()
+    state = load_checkpoint(path)
+    check_warm_start(state, FeatureSpec.default(spec.env.features, spec.car).size, spec.algo, spec.trainer.init_from)
+    spec.trainer.init_from = str(path)
 
 
 def flat_params(cfg: dict[str, Any], prefix: str = "") -> dict[str, str]:

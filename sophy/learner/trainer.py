@@ -57,6 +57,9 @@ class TrainerConfig:
     demo_decay_updates: int = 20000
     demo_task_share: float = 0.34
     demo_pace: list[float] = field(default_factory=lambda: [0.9, 1.0])
+    #: A warm start: a checkpoint (file or folder) whose networks and entropy temperature the
+    #: learner starts from; optimisers, counters, replay and population start fresh.
+    init_from: str | None = None
 
     def __post_init__(self) -> None:
         for key in ("epoch_updates", "max_epochs", "chunk_steps", "eval_every_epochs", "checkpoint_every_epochs", "log_every_updates"):
@@ -198,6 +201,12 @@ class Trainer:
             tmp.rename(latest)
         return path
 
+    def init_weights(self, path: str | Path) -> None:
+        """Start the learner from another run's networks (``trainer.init_from``), counters at 0."""
+        state = load_checkpoint(path)
+        check_warm_start(state, self.learner.obs_dim, self.learner.config, path)
+        self.learner.load_weights(state)
+
     def restore(self, path: str | Path) -> dict[str, Any]:
         """Continue from a checkpoint: learner state and counters. Returns its ``extra``."""
         state = load_checkpoint(path)
@@ -210,6 +219,16 @@ class Trainer:
         self.transitions = int(extra.get("transitions", 0))
         self.wall_s_before = float(extra.get("wall_s", 0.0))
         return extra
+
+
+def check_warm_start(state: dict[str, Any], obs_dim: int, algo: QRSACConfig, path: str | Path) -> None:
+    """Raise SophyInputError unless the checkpoint's networks fit this run's."""
+    if state["obs_dim"] != obs_dim:
+        raise SophyInputError(f"trainer.init_from: {path} sees {state['obs_dim']} features, this config {obs_dim}")
+    theirs = QRSACConfig.from_dict(state["config"])
+    for key in ("hidden", "n_critics", "n_quantiles", "critic_layer_norm"):
+        if getattr(theirs, key) != getattr(algo, key):
+            raise SophyInputError(f"trainer.init_from: {path} has algo.{key}={getattr(theirs, key)}, this config {getattr(algo, key)}")
 
 
 def replay_positions(trainer: Trainer, progress: slice, bins: int = 60) -> dict[str, np.ndarray]:

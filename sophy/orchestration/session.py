@@ -124,6 +124,8 @@ class RunSession:
                 self.factory.mistakes.add(p)
             self.best_lap_s = float(extra.get("best_lap_s", math.inf))
             self.factory.epoch = self.trainer.epoch
+        elif spec.trainer.init_from and build_trainer:
+            self.trainer.init_weights(spec.trainer.init_from)
 
     # ------------------------------------------------------------------ workers
     def make_worker(self, worker_id: int) -> RolloutWorker:
