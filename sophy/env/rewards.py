@@ -34,7 +34,8 @@ import yaml
 
 from sophy.core.errors import SophyInputError
 from sophy.core.paths import CONF_DIR
-from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, World
+from sophy.env.race_stats import swiping, unsporting
+from sophy.sim.world import World
 
 COMPONENTS = (
     "progress", "off_course", "off_course_linear", "wall", "tyre_slip",
@@ -180,10 +181,9 @@ class RewardComputer:
         dv2 = (vxw[others] - vxw[cars][:, None]) ** 2 + (vyw[others] - vyw[cars][:, None]) ** 2
         ahead = gap_after > 0
         out["rear_end"] = -np.where(contact & ahead, dv2, 0.0).sum(axis=1)
-        rear_ended = (kind == CONTACT_REAR) & ~ahead
-        on_straight = self._straight[section][:, None]
-        straight_foul = ((kind == CONTACT_FRONT) & ahead) | (kind == CONTACT_SIDE)
-        foul = contact & np.where(on_straight, straight_foul, ~rear_ended)
+        vlat = w.lateral_speed()
+        swipe = swiping(w.lateral[cars][:, None], w.lateral[others], vlat[cars][:, None], vlat[others])
+        foul = unsporting(contact, kind, ahead, self._straight[section][:, None], swipe)
         out["unsporting"] = -foul.any(axis=1).astype(np.float64)
         return out
 

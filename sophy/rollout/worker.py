@@ -25,6 +25,7 @@ from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.env.batched import BatchedRace
 from sophy.env.config import EnvConfig
+from sophy.env.race_stats import RaceStats
 from sophy.env.rewards import COMPONENTS, RewardConfig
 from sophy.replay.nstep import NStepWriter
 from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_points, plan_scenario, plan_warmup
@@ -39,6 +40,9 @@ from sophy.sim.world import STEP_DT
 
 LOSS_OF_CONTROL_RAD = 0.8  # heading this far from the centre line counts as a spin
 LEARNING_KINDS = (TRAIN, MISTAKE, WARMUP, DEMO)  # tasks whose transitions go to the replay
+
+
+EVAL_COUNTS = ("collisions", "at_fault_collisions", "passes", "clean_passes")  # per agent car, from RaceStats
 
 
 @dataclass
@@ -128,7 +132,7 @@ class RolloutWorker:
         self.car_steps_total = 0
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
-        self._prev_contact = np.zeros(n, bool)
+        self.race_stats = RaceStats(self.world)  # collisions, fouls, passes of eval cars
 
     # ------------------------------------------------------------------ control
     def set_weights(self, weights: dict, version: int) -> None:
@@ -166,7 +170,7 @@ class RolloutWorker:
         self.task_steps[w] = 0
         self.start_distance[cars] = self.world.distance_m[cars]
         self._stats[w] = {"reward": np.zeros(len(COMPONENTS) + 1), "steps": 0, "laps": [], "off": 0.0, "wall": 0.0,
-                          "contacts": 0, "passes": 0, "ahead": None, "lost_control": 0, "version": self.version,
+                          "lost_control": 0, "version": self.version,
                           "clean_cars": set()}
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task) -> None:
@@ -204,7 +208,7 @@ class RolloutWorker:
             else:
                 self.driver.assign_ai(opp, rng.uniform(*self.ai_pace, opp.size))
         self.obs[cars] = 0.0
-        self._prev_contact[cars] = False
+        self.race_stats.reset(np.isin(np.arange(world.n), cars))
         agents = cars[plan.agent]
         if agents.size:
             self.obs[agents] = self.race.features(agents)
@@ -351,6 +355,7 @@ class RolloutWorker:
         ev = car_kind == EVAL
         if not ev.any():
             return  # the lookback ring only serves evals; a launch fills it for the new cars
+        self.race_stats.update()
         world = self.world
         c = world.n_cars
         state = np.stack([world.s, world.lateral, world.speed(),
@@ -370,17 +375,6 @@ class RolloutWorker:
             st["invalid_laps"] = st.get("invalid_laps", 0) + int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
             st["off"] = float(info["off_course_time"][sel].sum())
             st["wall"] = float(info["wall_time"][sel].sum())
-            touching = info["car_contact"][sel]
-            before = self._prev_contact[agents]
-            st["contacts"] += int((touching & ~before).sum())  # contact onsets, not contact steps
-            self._prev_contact[agents] = touching
-            others = w * c + np.arange(c)
-            others = others[world.active[others] & ~np.isin(others, agents)]
-            if others.size:
-                ahead = (world.distance_m[others][None, :] > world.distance_m[agents][:, None]).sum(axis=1)
-                if st["ahead"] is not None and len(st["ahead"]) == len(ahead):
-                    st["passes"] += int(np.maximum(st["ahead"] - ahead, 0).sum())
-                st["ahead"] = ahead
             lost = info["off_course"][sel] | info["wall_contact"][sel] | (np.abs(state[agents, 3]) > LOSS_OF_CONTROL_RAD)
             flagged = st.setdefault("flagged", set())
             for k in np.flatnonzero(lost):
@@ -406,8 +400,8 @@ class RolloutWorker:
                 "invalid_laps": float(st.get("invalid_laps", 0)),
                 "off_course_s": st["off"] / max(len(agents), 1),
                 "wall_s": st["wall"] / max(len(agents), 1),
-                "collisions": float(st["contacts"]) / max(len(agents), 1),
-                "passes": float(st["passes"]) / max(len(agents), 1),
+                **{k: float(v.sum()) / max(len(agents), 1) for k, v in self.race_stats.per_car(agents).items()
+                   if k in EVAL_COUNTS},
                 "distance_m": float(np.mean(self.world.distance_m[agents] - self.start_distance[agents])) if agents.size else 0.0,
                 "opponents": float(task.eval_opponents),
                 "lost_control": float(len(st.get("mistakes", []))),

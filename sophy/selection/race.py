@@ -1,10 +1,13 @@
 """Races between checkpoints and the built-in AI: the unit of the filter, n-athlon and round robin.
 
-One race is one world: the entries take the grid in order (two columns, 8 m between rows,
-standing start) and race ``laps`` laps. Every policy drives its own cars with one batched
-exploit pass per step; AI entries use the built-in AI at its track pace. The race ends when every
-car has finished (or ``time_limit_s`` runs out); cars are ranked by laps done, then distance.
-The result has per-car metrics, the gap to the leader over the race, and passes per section.
+One race is one world. The entries take a staggered grid in order (two by two, rows 8 m apart,
+the second column half a row back) for a standing start, or roll off it at ``rolling_start``
+times the reference speed. A car leaves the field when it takes the flag (``laps`` laps after
+its first line crossing) and retires (DNF) when it has gained less than ``RETIRE_M`` in
+``retire_after_s``: it is parked out of contacts either way. The race ends when every car has
+finished or retired, or at ``time_limit_s``. Finishers rank by time, the rest by distance. Every
+policy drives its own cars with one batched exploit pass per step; AI entries use the built-in
+AI at its track pace. The statistics are :mod:`sophy.env.race_stats`'s.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import pandas as pd
 
 from sophy.agent.policy import Policy
 from sophy.env.batched import BatchedRace
+from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.opponents import MixedDriver
@@ -59,11 +63,19 @@ class _Idle:
         return self.zeros
 
 
-def grid_positions(track: Track, n: int, spacing_m: float = 8.0, start_s: float = -10.0) -> tuple[np.ndarray, np.ndarray]:
-    rows = np.arange(n) // 2
-    s = np.mod(start_s - rows * spacing_m, track.length_m)
-    lateral = np.where(np.arange(n) % 2 == 0, 2.5, -2.5)
+def grid_positions(track: Track, n: int, spacing_m: float = 8.0, start_s: float = -10.0,
+                   car_width_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """A staggered grid, two by two: rows ``spacing_m`` apart, the second column half a row
+    back, the columns either side of the centre line with room to the track edge."""
+    k = np.arange(n)
+    s = np.mod(start_s - k * spacing_m / 2, track.length_m)
+    half = np.minimum(track.interp(track.width_left, s), track.interp(track.width_right, s))
+    offset = np.minimum(2.5, np.maximum(half - car_width_m / 2 - 0.5, car_width_m / 2 + 0.3))
+    lateral = np.where(k % 2 == 0, offset, -offset)
     return s, lateral
+
+
+RETIRE_M = 10.0
 
 
 def run_race(
@@ -79,12 +91,17 @@ def run_race(
     start_distance_m: float | None = None,
     launch: Launch | None = None,
     switch: tuple[Policy, float] | None = None,
+    rolling_start: float = 0.0,
+    retire_after_s: float = 20.0,
 ) -> RaceResult:
     """``switch=(policy, distance_m)``: every car of the *first* policy entry hands over to
-    ``policy`` once it has driven ``distance_m`` (the starter-policy option)."""
+    ``policy`` once it has driven ``distance_m`` (the starter-policy option). ``rolling_start``:
+    0 for a standing start, else the grid's speed as a fraction of the reference speed there."""
     n = len(entries)
     if not 1 <= n <= 20:
         raise ValueError("a race takes 1 to 20 cars")
+    if not 0.0 <= rolling_start <= 1.0 or retire_after_s <= 0:
+        raise ValueError("rolling_start must be in [0, 1] and retire_after_s > 0")
     ref = reference_lap(track, car)
     agents = np.array([[e.policy is not None for e in entries]])
     race = BatchedRace(track, car, 1, n, agents, reward or RewardConfig(), features=features,
@@ -95,8 +112,8 @@ def run_race(
     ai = np.flatnonzero(~agents[0] & ~pid)
     if launch is None:
         start = -10.0 if start_distance_m is None else start_distance_m
-        s, lateral = grid_positions(track, n, start_s=start)
-        speed = np.zeros(n)
+        s, lateral = grid_positions(track, n, start_s=start, car_width_m=car.width_m)
+        speed = rolling_start * track.interp(ref.speed, s)
     else:
         s, lateral, speed = (np.asarray(a, float) for a in (launch.s, launch.lateral, launch.speed))
     race.reset(np.ones((1, n), bool), s[None], lateral[None], speed[None], 0.0)
@@ -106,11 +123,13 @@ def run_race(
         k = np.flatnonzero(pid)
         driver.assign_pid(k, np.array([entries[i].pid_offset_m for i in k]), np.array([entries[i].pid_speed_mps for i in k]))
     world = race.world
+    stats = RaceStats(world)
     # The finish is the start/finish line `laps` laps after the first line crossing ahead of the
     # leader, so every car's last lap is a timed lap.
     finish_m = (np.floor(world.distance_m.max() / track.length_m) + 1 + laps) * track.length_m
     limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
     steps = int(limit / STEP_DT)
+    retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
     by_policy: dict[int, tuple[Policy, np.ndarray]] = {}
     for k, e in enumerate(entries):
         if e.policy is not None:
@@ -120,16 +139,11 @@ def run_race(
     agent_index = {int(c): i for i, c in enumerate(race.agent_cars)}
     obs = race.observe()
     finished_at = np.full(n, np.nan)
-    # A collision is a contact after at least 1 s without one (rubbing that flickers from step to
-    # step counts once); the same for at-fault collisions.
-    contacts = np.zeros(n)
-    at_fault = np.zeros(n)
-    last_contact = np.full(n, -1e9)
-    last_fault = np.full(n, -1e9)
-    quiet = int(round(1.0 / STEP_DT))
+    retired = np.zeros(n, bool)
+    progress_ring = np.tile(world.distance_m, (retire_steps, 1))
     gaps, trace = [], {"x": [], "y": [], "yaw": []}
     section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
-    order_prev = np.argsort(-world.distance_m)
+    passes_before = np.zeros(n, np.int64)
     start_dist = world.distance_m.copy()
     starter_cars = next(iter(by_policy.values()))[1] if (switch and by_policy) else np.zeros(0, int)
     for t in range(steps):
@@ -144,46 +158,41 @@ def run_race(
                 actions[rows] = switch[0].act(obs[rows], explore=False)
         out = race.step(actions)
         obs = out.obs
-        contact_any = world.contact[0].any(axis=1)
-        contacts += contact_any & (t - last_contact > quiet)
-        last_contact[contact_any] = t
-        fault = np.zeros(n, bool)
-        fault[race.agent_cars] = (out.components["rear_end"] < 0) | (out.components["unsporting"] < 0)
-        at_fault += fault & (t - last_fault > quiet)
-        last_fault[fault] = t
+        stats.update()
+        for k in np.flatnonzero(stats.passes > passes_before):
+            section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
+        passes_before = stats.passes.copy()
         dist = world.distance_m.copy()
-        newly = np.isnan(finished_at) & (dist >= finish_m)
+        racing = np.isnan(finished_at) & ~retired
+        newly = racing & (dist >= finish_m)
         finished_at[newly] = (t + 1) * STEP_DT
-        order = np.argsort(-dist)
-        rank_prev = np.empty(n, int)
-        rank_prev[order_prev] = np.arange(n)
-        rank = np.empty(n, int)
-        rank[order] = np.arange(n)
-        gained = np.flatnonzero(rank < rank_prev)
-        for k in gained:
-            section_of_pass[track.sections[world.section[k]].name] += int(rank_prev[k] - rank[k])
-        order_prev = order
-        lead = dist.max()
-        speed = max(float(world.speed()[order[0]]), 5.0)
-        gaps.append((lead - dist) / speed)
+        slot = t % retire_steps
+        stuck = racing & ~newly & (t >= retire_steps) & (dist - progress_ring[slot] < RETIRE_M)
+        retired |= stuck
+        progress_ring[slot] = dist
+        if (newly | stuck).any():
+            world.deactivate(newly | stuck)  # parked, out of contacts and slipstream
+        speed_now = world.speed()
+        gaps.append(gaps_s(dist, np.where(world.active, speed_now, 0.0)))
         if record:
             trace["x"].append(world.state.x.copy())
             trace["y"].append(world.state.y.copy())
             trace["yaw"].append(world.state.yaw.copy())
-        if np.all(~np.isnan(finished_at)):
+        if not (np.isnan(finished_at) & ~retired).any():
             break
     final_dist = world.distance_m.copy()
-    rank_key = np.where(np.isnan(finished_at), 1e9 - final_dist, finished_at)
-    place = np.empty(n, int)
-    place[np.argsort(rank_key, kind="stable")] = np.arange(1, n + 1)
+    place = standings(final_dist, finished_at)
+    counts = stats.per_car()
     rows = []
     for k, e in enumerate(entries):
         rows.append({
             "entry": e.name, "grid": k + 1, "place": int(place[k]), "finished": bool(np.isfinite(finished_at[k])),
+            "retired": bool(retired[k]),
             "race_time_s": float(finished_at[k]), "laps": int(world.laps_completed[k]),
-            "best_lap_s": float(world.best_lap_time[k]), "off_course_s": float(world.off_course_time[k]),
-            "wall_s": float(world.wall_time[k]), "collisions": int(contacts[k]),
-            "at_fault_collisions": int(at_fault[k]), "distance_m": float(final_dist[k] - final_dist.min()),
+            "best_lap_s": float(world.best_lap_time[k]), "off_course_s": float(counts["off_course_s"][k]),
+            "wall_s": float(counts["wall_s"][k]), "collisions": int(counts["collisions"][k]),
+            "at_fault_collisions": int(counts["at_fault_collisions"][k]), "passes": int(counts["passes"][k]),
+            "clean_passes": int(counts["clean_passes"][k]), "distance_m": float(final_dist[k] - final_dist.min()),
         })
     return RaceResult(pd.DataFrame(rows), np.array(gaps), section_of_pass,
                       {k: np.array(v) for k, v in trace.items()} if record else {})

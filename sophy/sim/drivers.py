@@ -23,6 +23,9 @@ from sophy.sim.world import World
 YAW_DAMPING = 0.05
 SLIDE_GAIN = 1.0
 SPEED_GAIN = 0.6  # pedal per m/s of speed error
+ALONGSIDE_M = 1.0  # a car whose centre is within a car length plus this is alongside
+PASS_MAX_CURVATURE = 1 / 250  # the AI pulls out to pass only where the next 2 s are this straight
+LANE_GAP_M = 1.0  # the clearance the AI keeps to a car alongside
 
 
 def follow_path(
@@ -97,6 +100,7 @@ class BuiltinAI:
         self.rng = np.random.default_rng(seed)
         self.pace = np.full(world.n, pace)
         self.line_bias = np.zeros(world.n)
+        self.pass_side = np.zeros(world.n, np.int64)  # +1 passing on the left, -1 right, 0 not passing
         self.resample()
 
     def resample(self, mask: np.ndarray | None = None, pace: float | None = None) -> None:
@@ -116,12 +120,15 @@ class BuiltinAI:
         # Look ahead along the line so the speed target leads the braking points.
         s_look = w.s + np.maximum(v, 5.0) * 0.8
         self._line_speed_ahead = self.pace * tr.interp(ref.speed, w.s + np.maximum(v, 5.0) * 2.0)
+        reach = np.maximum(v, 5.0)[:, None] * np.linspace(0.0, 2.0, 5)[None, :]
+        self._straight_ahead = (np.abs(tr.interp(tr.curvature, w.s[:, None] + reach)) < PASS_MAX_CURVATURE).all(axis=1)
         target_v = self.pace * tr.interp(ref.speed, s_look)
         look = w.s + preview_m(v)
         target_n = tr.interp(ref.offset, look) + self.line_bias
         limit = np.minimum(tr.interp(tr.width_left, look), tr.interp(tr.width_right, look)) - w.car.width_m / 2 - 0.8
         target_n = np.clip(target_n, -limit, limit)
         target_n, target_v = self._traffic(target_n, target_v)
+        target_n = np.clip(target_n, -limit, limit)
         return w.grid(follow_path(w, look, target_n, target_v))
 
     def _traffic(self, target_n: np.ndarray, target_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -154,13 +161,36 @@ class BuiltinAI:
         tr = w.track
         wl = tr.interp(tr.width_left, s) - w.car.width_m / 2 - 1.0
         wr = tr.interp(tr.width_right, s) - w.car.width_m / 2 - 1.0
-        go_left = (wl - nj) > (nj + wr)
-        pass_n = np.where(go_left, np.minimum(nj + w.car.width_m + 1.0, wl), np.maximum(nj - w.car.width_m - 1.0, -wr))
         # Pass only where the line is not braking: never dive off-line into a braking zone.
-        free_ahead = w.grid(self._line_speed_ahead) >= v - 0.5
+        # Nor in a bend: off the line at speed in a curve or chicane the car cannot hold it.
+        free_ahead = (w.grid(self._line_speed_ahead) >= v - 0.5) & w.grid(self._straight_ahead)
         passing = has & (vj < w.grid(target_v) - 1.0) & (g > 3.0) & free_ahead
+        # The side is chosen once per pass (the one with more room), so the line does not flick.
+        side_now = np.where((wl - nj) > (nj + wr), 1, -1)
+        pass_side = w.grid(self.pass_side)
+        pass_side[:] = np.where(passing, np.where(pass_side == 0, side_now, pass_side), 0)
+        pass_n = np.where(pass_side > 0, np.minimum(nj + w.car.width_m + 1.0, wl), np.maximum(nj - w.car.width_m - 1.0, -wr))
         tn = np.where(passing, pass_n, tn)
+        tn = self._hold_lane(tn, s, n, act)
         return tn.reshape(-1), tv.reshape(-1)
+
+    def _hold_lane(self, tn: np.ndarray, s: np.ndarray, n: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """Never steer into a car alongside: with a car overlapping (centres within a car length
+        plus ALONGSIDE_M), keep the target at least a car width plus LANE_GAP_M off its side."""
+        w = self.world
+        L = w.track.length_m
+        centre_gap = np.mod(s[:, None, :] - s[:, :, None] + L / 2, L) - L / 2  # [w, i, j]
+        side = n[:, None, :] - n[:, :, None]
+        beside = (np.abs(side) > w.car.width_m + 0.2) & (np.abs(side) < 2 * w.car.width_m + 2 * LANE_GAP_M)
+        near = (np.abs(centre_gap) < w.car.length_m + ALONGSIDE_M) & beside
+        near &= act[:, None, :] & w._pair_mask
+        if not near.any():
+            return tn
+        keep = w.car.width_m + LANE_GAP_M
+        upper = np.where(near & (side > 0), n[:, None, :] - keep, np.inf).min(axis=2)
+        lower = np.where(near & (side <= 0), n[:, None, :] + keep, -np.inf).max(axis=2)
+        squeezed = lower > upper  # boxed in on both sides: hold the present line
+        return np.where(squeezed, n, np.clip(tn, lower, upper))
 
 
 class PIDDriver:

@@ -258,6 +258,11 @@ class World:
         self._rel_cos = np.cos(rel)
         self._rel_sin = np.sin(rel)
 
+    def lateral_speed(self) -> np.ndarray:
+        """Each car's speed across the track (m/s, + towards the left edge)."""
+        rel = self.state.yaw - self.track_heading
+        return self.state.vx * np.sin(rel) + self.state.vy * np.cos(rel)
+
     def tyre_lateral(self) -> np.ndarray:
         """Lateral offset of each tyre's contact patch [n, 4] (m, + left)."""
         c, s = self._rel_cos, self._rel_sin

@@ -1,0 +1,175 @@
+"""Race statistics, defined once: what rollout evals, selection races, ``sophy race`` and the
+benches count.
+
+:class:`RaceStats` follows every car of a :class:`~sophy.sim.world.World`, one call of
+:meth:`RaceStats.update` per step, and counts per car:
+
+- ``collisions``: contact onsets. A collision starts when a car touches any other car after at
+  least ``quiet_s`` without contact, and lasts until it has been ``quiet_s`` clear again, so
+  rubbing that flickers from step to step is one collision.
+- ``at_fault_collisions``: collisions in which the car broke the unsporting rule of PAPER_NOTES §4
+  (:func:`unsporting`) within their first ``fault_window_s``: who caused a contact is decided
+  as it starts, not by how the cars part. Each collision is at fault at most once, so
+  ``at_fault_collisions <= collisions`` by construction.
+- ``passes``: another car overtaken (by centre-line distance) and kept behind for ``hold_s``;
+  ``clean_passes``: those with no at-fault contact by the passer from ``hold_s`` before the
+  pass until it is held. A place is gained against the order last held for ``hold_s``: a
+  car passed back before ``hold_s`` was not passed, nor did it pass on taking its place back.
+- ``off_course_s`` and ``wall_s``: time off course and against a wall.
+
+Cars that are not active (parked, finished, retired) take no part in passes. :func:`standings`
+ranks a race (finishers by time, then the rest by distance) and :func:`gaps_s` gives each car's
+time behind the leader.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, STEP_DT, World
+
+QUIET_S = 1.0
+HOLD_S = 2.0
+FAULT_WINDOW_S = 0.3
+NEVER = -(10**9)
+
+
+def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_straight: np.ndarray,
+               swiping: np.ndarray) -> np.ndarray:
+    """The unsporting rule, elementwise over (car, other car) pairs: on a straight, a contact is
+    the car's fault when it rear-ends the other (its front touches a car ahead) or side-swipes
+    it (side contact while closing in across the track at least as fast as the other); in a
+    curve or chicane, any contact except being rear-ended (its rear touched by a car behind).
+    ``kind`` is the car's part touching the other; ``ahead``: the other car is ahead;
+    ``on_straight``: the car is on a straight; ``swiping``: the car moves towards the other
+    across the track at least as fast as the other towards it (:func:`swiping`)."""
+    rear_ended = (kind == CONTACT_REAR) & ~ahead
+    straight_foul = ((kind == CONTACT_FRONT) & ahead) | ((kind == CONTACT_SIDE) & swiping)
+    return contact & np.where(on_straight, straight_foul, ~rear_ended)
+
+
+def swiping(lateral_i: np.ndarray, lateral_j: np.ndarray, vlat_i: np.ndarray, vlat_j: np.ndarray) -> np.ndarray:
+    """Car i closes in on car j across the track at least as fast as j on i (broadcasting)."""
+    towards = np.sign(lateral_j - lateral_i)
+    return towards * vlat_i >= -towards * vlat_j
+
+
+def pair_fouls(world: World) -> np.ndarray:
+    """``[worlds, cars, cars]``: car i broke the unsporting rule against car j this step."""
+    L = world.track.length_m
+    d = world.grid(world.distance_m)
+    ahead = (np.mod(d[:, None, :] - d[:, :, None] + L / 2, L) - L / 2) > 0
+    straight = np.array([sec.kind == "straight" for sec in world.track.sections])
+    on_straight = world.grid(straight[world.section])[:, :, None]
+    n, v = world.grid(world.lateral), world.grid(world.lateral_speed())
+    swipe = swiping(n[:, :, None], n[:, None, :], v[:, :, None], v[:, None, :])
+    return unsporting(world.contact, world.contact_kind, ahead, on_straight, swipe)
+
+
+class RaceStats:
+    """Per-car race statistics of every car of ``world``, updated after each step."""
+
+    FIELDS = ("collisions", "at_fault_collisions", "passes", "clean_passes", "off_course_s", "wall_s")
+
+    def __init__(self, world: World, quiet_s: float = QUIET_S, hold_s: float = HOLD_S,
+                 fault_window_s: float = FAULT_WINDOW_S):
+        self.world = world
+        self.quiet = max(1, int(round(quiet_s / STEP_DT)))
+        self.fault_window = max(1, int(round(fault_window_s / STEP_DT)))
+        self.hold = max(1, int(round(hold_s / STEP_DT)))
+        n, w, c = world.n, world.n_worlds, world.n_cars
+        self.t = 0
+        for name in self.FIELDS:
+            setattr(self, name, np.zeros(n, np.float64 if name.endswith("_s") else np.int64))
+        self.last_contact = np.full(n, NEVER)
+        self.onset_step = np.full(n, NEVER)
+        self.last_foul = np.full(n, NEVER)
+        self.episode_fault = np.zeros(n, bool)
+        self.prev_off = world.off_course_time.copy()
+        self.prev_wall = world.wall_time.copy()
+        self.settled = np.zeros((w, c, c), bool)  # [w, i, j]: i ahead of j in the order held
+        self.pass_start = np.full((w, c, c), NEVER)  # i went ahead of j at this step (pending)
+        self.pass_fault = np.zeros((w, c, c), bool)
+        self.reset(np.ones(n, bool))
+
+    def reset(self, cars: np.ndarray) -> None:
+        """Zero the statistics of the flat cars selected by the mask ``cars`` (new launches)."""
+        sel = np.asarray(cars, bool).reshape(-1)
+        for name in self.FIELDS:
+            getattr(self, name)[sel] = 0
+        self.last_contact[sel] = NEVER
+        self.onset_step[sel] = NEVER
+        self.last_foul[sel] = NEVER
+        self.episode_fault[sel] = False
+        self.prev_off[sel] = self.world.off_course_time[sel]
+        self.prev_wall[sel] = self.world.wall_time[sel]
+        grid = self.world.grid(sel)
+        pair = grid[:, :, None] | grid[:, None, :]
+        self.settled[pair] = self._ahead_now()[pair]
+        self.pass_start[pair] = NEVER
+        self.pass_fault[pair] = False
+
+    def _ahead_now(self) -> np.ndarray:
+        d = self.world.grid(self.world.distance_m)
+        return d[:, :, None] > d[:, None, :]
+
+    def update(self) -> None:
+        """Count the step the world has just taken."""
+        w, t = self.world, self.t
+        fouls = pair_fouls(w)
+        touching = w.contact.any(axis=2).reshape(-1)
+        fouled = fouls.any(axis=2).reshape(-1)
+        onset = touching & (t - self.last_contact > self.quiet)
+        self.collisions += onset
+        self.episode_fault[onset] = False
+        self.onset_step[onset] = t
+        new_fault = fouled & ~self.episode_fault & (t - self.onset_step < self.fault_window)
+        self.at_fault_collisions += new_fault
+        self.episode_fault |= fouled
+        self.last_contact[touching] = t
+        self.last_foul[fouled] = t
+        self.off_course_s += np.maximum(w.off_course_time - self.prev_off, 0.0)
+        self.wall_s += np.maximum(w.wall_time - self.prev_wall, 0.0)
+        self.prev_off[:] = w.off_course_time
+        self.prev_wall[:] = w.wall_time
+        self._passes(t)
+        self.t += 1
+
+    def _passes(self, t: int) -> None:
+        w = self.world
+        act = w.grid(w.active)
+        live = act[:, :, None] & act[:, None, :] & w._pair_mask
+        changed = live & self._ahead_now() & ~self.settled  # i is ahead of j, the order says behind
+        self.pass_start[~changed] = NEVER
+        new = changed & (self.pass_start == NEVER)
+        self.pass_start[new] = t
+        recent_foul = w.grid(t - self.last_foul <= self.hold)[:, :, None]
+        foul_now = w.grid(self.last_foul == t)[:, :, None]
+        self.pass_fault = np.where(new, recent_foul, self.pass_fault | (changed & foul_now))
+        held = changed & (t - self.pass_start >= self.hold)
+        if held.any():
+            self.passes += held.sum(axis=2).reshape(-1)
+            self.clean_passes += (held & ~self.pass_fault).sum(axis=2).reshape(-1)
+            self.settled |= held
+            self.settled &= ~held.transpose(0, 2, 1)
+            self.pass_start[held] = NEVER
+
+    def per_car(self, cars: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The counts of the flat cars ``cars`` (indices; all by default)."""
+        idx = np.arange(self.world.n) if cars is None else np.asarray(cars)
+        return {name: getattr(self, name)[idx].copy() for name in self.FIELDS}
+
+
+def standings(distance_m: np.ndarray, finish_time_s: np.ndarray) -> np.ndarray:
+    """Places (1 = winner) of one race: finishers by finish time, then the rest by distance."""
+    finished = np.isfinite(finish_time_s)
+    key = np.where(finished, finish_time_s, 1e12 - distance_m)
+    place = np.empty(len(key), np.int64)
+    place[np.argsort(key, kind="stable")] = np.arange(1, len(key) + 1)
+    return place
+
+
+def gaps_s(distance_m: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
+    """Each car's time behind the leader of one race: the distance gap over the leader's speed."""
+    lead = int(np.argmax(distance_m))
+    return (distance_m[lead] - distance_m) / max(float(speed_mps[lead]), 5.0)

@@ -1,0 +1,143 @@
+"""Race statistics on scripted PID-car situations with known answers, and the start and finish
+of a race: a staggered grid without contact on every shipped track, cars that leave the field
+at the flag, and stuck cars that retire."""
+
+import numpy as np
+import pytest
+
+from sophy.env.race_stats import RaceStats, gaps_s, standings
+from sophy.selection.race import Entry, grid_positions, run_race
+from sophy.sim.car import get_car
+from sophy.sim.drivers import BuiltinAI, PIDDriver
+from sophy.sim.track import get_track, track_names
+from sophy.sim.world import World
+
+# The oval: main_straight is s in [0, 200), turn_1 [200, 451).
+
+
+def scripted(track, s, lateral, speed, target_lateral, steps):
+    """Two or more PID cars holding ``target_lateral`` at their launch speeds; the stats."""
+    n = len(s)
+    w = World(track, get_car("gt3"), 1, n)
+    w.reset(np.ones((1, n), bool), np.array([s]), np.array([lateral]), np.array([speed]))
+    driver = PIDDriver(w, np.array([target_lateral]), np.array([speed]))
+    stats = RaceStats(w)
+    kinds = set()
+    for _ in range(steps):
+        w.step(driver.actions())
+        stats.update()
+        if w.contact.any():
+            kinds.add(track.sections[w.section[0]].kind)
+    return stats.per_car(), kinds
+
+
+def test_rear_end_on_a_straight_is_the_fault_of_the_car_behind(tracks):
+    got, kinds = scripted(tracks["oval"], [20.0, 40.0], [0.0, 0.0], [35.0, 20.0], [0.0, 0.0], 30)
+    assert kinds == {"straight"}
+    assert got["collisions"].tolist() == [1, 1]
+    assert got["at_fault_collisions"].tolist() == [1, 0]
+    assert got["passes"].tolist() == [0, 0]
+
+
+def test_side_swipe_on_a_straight_is_the_fault_of_the_car_that_moved_across(tracks):
+    got, kinds = scripted(tracks["oval"], [40.0, 40.5], [2.5, -2.5], [25.0, 25.0], [-2.5, -2.5], 30)
+    assert kinds == {"straight"}
+    assert got["collisions"].tolist() == [1, 1]
+    assert got["at_fault_collisions"].tolist() == [1, 0]
+
+
+def test_being_rear_ended_in_a_curve_is_no_fault(tracks):
+    got, kinds = scripted(tracks["oval"], [260.0, 275.0], [0.0, 0.0], [30.0, 20.0], [0.0, 0.0], 30)
+    assert kinds == {"curve"}
+    assert got["collisions"].tolist() == [1, 1]
+    assert got["at_fault_collisions"].tolist() == [1, 0]  # the car behind: any contact in a curve
+
+
+def test_a_clean_pass(tracks):
+    got, kinds = scripted(tracks["oval"], [20.0, 40.0], [2.5, -2.5], [35.0, 20.0], [2.5, -2.5], 50)
+    assert kinds == set()
+    assert got["passes"].tolist() == [1, 0] and got["clean_passes"].tolist() == [1, 0]
+    assert got["collisions"].tolist() == [0, 0]
+
+
+def test_a_pass_by_contact_is_a_pass_but_not_a_clean_one(tracks):
+    got, _ = scripted(tracks["oval"], [36.0, 40.0], [2.5, -0.5], [30.0, 20.0], [0.0, -0.5], 60)
+    assert got["passes"].tolist() == [1, 0] and got["clean_passes"].tolist() == [0, 0]
+    assert got["at_fault_collisions"].tolist() == [1, 0]
+
+
+def test_a_place_lost_again_within_the_hold_time_is_no_pass(tracks):
+    w = World(tracks["oval"], get_car("gt3"), 1, 2)
+    w.reset(np.ones((1, 2), bool), np.array([[40.0, 41.0]]), np.array([[2.5, -2.5]]), 20.0)
+    stats = RaceStats(w, hold_s=2.0)
+    driver = PIDDriver(w, np.array([[2.5, -2.5]]), np.array([[20.0, 20.0]]))
+    for t in range(60):  # car 0 noses ahead for 1 s at a time, then drops back
+        driver.speed[:] = (22.0, 20.0) if (t // 10) % 2 == 0 else (18.0, 20.0)
+        w.step(driver.actions())
+        stats.update()
+    assert stats.passes.tolist() == [0, 0]
+
+
+def test_at_fault_never_exceeds_collisions_in_a_random_pack(tracks):
+    w = World(tracks["maggiore"], get_car("gt3"), 2, 10, seed=3)
+    rng = np.random.default_rng(3)
+    s = rng.uniform(0, 60, (2, 10))
+    w.reset(np.ones((2, 10), bool), s, rng.uniform(-4, 4, (2, 10)), rng.uniform(10, 40, (2, 10)))
+    stats = RaceStats(w)
+    touched = 0
+    for _ in range(150):
+        w.step(rng.uniform(-1, 1, (2, 10, 2)))
+        stats.update()
+        touched += int(w.contact.any())
+        assert np.all(stats.at_fault_collisions <= stats.collisions)
+    assert touched > 0 and stats.collisions.sum() > 0  # the pack did collide
+
+
+def test_standings_and_gaps():
+    place = standings(np.array([100.0, 300.0, 250.0, 90.0]), np.array([np.nan, 61.0, 60.0, np.nan]))
+    assert place.tolist() == [3, 2, 1, 4]
+    np.testing.assert_allclose(gaps_s(np.array([100.0, 150.0, 120.0]), np.array([20.0, 25.0, 0.0])), [2.0, 0.0, 1.2])
+
+
+@pytest.mark.parametrize("name", track_names())
+def test_eight_builtin_ai_cars_start_without_contact(name):
+    track = get_track(name)
+    car = get_car(track.default_car)
+    s, lateral = grid_positions(track, 8, car_width_m=car.width_m)
+    # no two grid slots overlap: apart by a car length along the track or a car width across
+    ds = np.abs(np.mod(s[:, None] - s[None, :] + track.length_m / 2, track.length_m) - track.length_m / 2)
+    dn = np.abs(lateral[:, None] - lateral[None, :])
+    apart = (ds >= car.length_m + 1.0) | (dn >= car.width_m + 1.0)
+    assert apart[~np.eye(8, dtype=bool)].all()
+    res = run_race(track, car, [Entry("builtin_ai") for _ in range(8)], time_limit_s=10.0)
+    assert res.cars["collisions"].sum() == 0, res.cars
+    assert res.cars["distance_m"].max() > 20.0  # the grid got going
+
+
+def test_cars_leave_the_field_at_the_flag_and_a_stuck_car_retires(tracks):
+    oval = tracks["oval"]
+    car = get_car("gt3")
+    entries = [Entry("builtin_ai") for _ in range(4)] + [Entry("stuck", pid_offset_m=-2.5, pid_speed_mps=0.0)]
+    res = run_race(oval, car, entries, laps=1, retire_after_s=15.0)
+    cars = res.cars
+    stuck = cars.iloc[4]
+    assert stuck["retired"] and not stuck["finished"] and stuck["place"] == 5
+    assert cars.iloc[:4]["finished"].all() and not cars.iloc[:4]["retired"].any()
+    assert (cars.iloc[:4]["laps"] == 1).all()  # nobody drives on after the flag
+    # the race ended when the last finisher took the flag, not at the time limit
+    assert len(res.gap_s) * 0.1 == pytest.approx(cars["race_time_s"].max(), abs=0.11)
+
+
+def test_a_finished_car_is_parked_out_of_contacts(tracks):
+    oval = tracks["oval"]
+    w = World(oval, get_car("gt3"), 1, 2)
+    w.reset(np.ones((1, 2), bool), np.array([[100.0, 60.0]]), 0.0, np.array([[0.0, 30.0]]))
+    w.deactivate(np.array([True, False]))  # car 0 took the flag and is parked on the line
+    ai = BuiltinAI(w)
+    stats = RaceStats(w)
+    for _ in range(40):
+        w.step(ai.actions())
+        stats.update()
+    assert w.distance_m[1] > 100.0  # car 1 drove through the parked car's place...
+    assert stats.collisions.tolist() == [0, 0] and stats.passes.tolist() == [0, 0]  # ...untouched
+    assert w.speed()[0] == 0.0
