@@ -32,6 +32,7 @@ select:
   laps: 1
   double_points: null       # null: the track decides (Sarthe counts double)
   starter: {checkpoint: null, switch_m: 2100.0}
+  start: {rolling: 0.0, retire_after_s: 20.0}   # rolling 0: a standing start from the staggered grid
   parallel: false           # races on Ray workers
   register: true            # a registered model version per candidate, alias champion on the winner
   model_name: null          # null: sophy-<track>

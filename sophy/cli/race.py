@@ -22,14 +22,10 @@ from sophy.core.paths import runs_dir
 
 
 def run(argv: list[str]) -> int:
-    from sophy.agent.learning import load_checkpoint
-    from sophy.agent.policy import Policy
-    from sophy.core.config import from_mapping
-    from sophy.env.features import FeatureConfig
     from sophy.env.rewards import load_reward
     from sophy.reports.race_video import race_gif, save_replay
     from sophy.reports.selection_report import gap_to_leader
-    from sophy.selection.race import Entry, run_race
+    from sophy.selection.race import Entry, load_racer, run_race
     from sophy.sim.limit import reference_lap
     from sophy.sim.car import get_car
     from sophy.sim.track import get_track
@@ -40,10 +36,14 @@ def run(argv: list[str]) -> int:
     p.add_argument("--car", default=None)
     p.add_argument("--laps", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rolling-start", type=float, default=0.0, metavar="FRACTION",
+                   help="0: a standing start; else the grid rolls off at this share of the reference speed")
     p.add_argument("--no-video", action="store_true")
     args = p.parse_args(argv)
     if not 1 <= len(args.entries) <= 20:
         raise SophyInputError("a race takes 1 to 20 entries")
+    if not 0.0 <= args.rolling_start <= 1.0:
+        raise SophyInputError("--rolling-start must be in [0, 1]")
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
     entries, features, cache = [], None, {}
@@ -57,17 +57,14 @@ def run(argv: list[str]) -> int:
         if e == "champion":
             e = f"models:/sophy-{track.name}@champion"
         if e not in cache:
-            path = local_path(e)
-            cache[e] = Policy.from_checkpoint(path)
-            feats = ((load_checkpoint(path).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
-            fc = from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
+            cache[e], fc = load_racer(local_path(e))
             if features is not None and fc != features:
                 raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
             features = fc
         name = label if "/" not in label else (Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name)
         entries.append(Entry(name, cache[e]))
     res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
-                   features=features, seed=args.seed, record=True)
+                   features=features, seed=args.seed, record=True, rolling_start=args.rolling_start)
     out = runs_dir() / "race" / time.strftime("%Y-%m-%d_%H-%M-%S")
     out.mkdir(parents=True, exist_ok=True)
     labels = [f"{e.name}@{k + 1}" for k, e in enumerate(entries)]
@@ -83,6 +80,7 @@ def run(argv: list[str]) -> int:
             continue
         lap = f"{row.best_lap_s:.2f} s = {row.best_lap_s / ref_s:.3f}x" if np.isfinite(row.best_lap_s) else "none"
         print(f"{label}: best clean lap {lap} (reference {ref_s:.2f} s), {row.off_course_s:.1f} s off course, "
-              f"{'finished' if row.finished else 'did not finish'}")
+              f"{row.collisions} collisions ({row.at_fault_collisions} at fault), {row.clean_passes} clean passes, "
+              f"{'finished' if row.finished else 'retired' if row.retired else 'did not finish'}")
     print(f"race files: {out}")
     return 0

@@ -102,7 +102,7 @@ def run_job(cfg) -> None:
     status = "FAILED"
     try:
         say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-        arena = Arena(track, car, reward, feats[cands[0].name])
+        arena = Arena(track, car, reward, feats[cands[0].name], scfg.start.rolling, scfg.start.retire_after_s)
         by_name = {c.name: c for c in cands}
         say(f"sophy select: {len(cands)} candidates on {track.name} / {car.name}")
         mapper = _mapper(scfg)

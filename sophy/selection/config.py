@@ -36,6 +36,16 @@ class StarterConfig:
 
 
 @dataclass
+class StartConfig:
+    rolling: float = 0.0  # 0: a standing start; else the grid rolls off at this share of the reference speed
+    retire_after_s: float = 20.0  # a car that gains under 10 m in this long retires (DNF)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.rolling <= 1.0 or self.retire_after_s <= 0:
+            raise SophyInputError("select.start: rolling must be in [0, 1] and retire_after_s > 0")
+
+
+@dataclass
 class SelectConfig:
     #: Where candidates come from: null = every run of the track's MLflow experiment; else a
     #: list of MLflow run ids and/or checkpoint files or folders.
@@ -54,6 +64,7 @@ class SelectConfig:
     laps: int = 1
     double_points: bool | None = None  # null: the track decides (Sarthe counts double)
     starter: StarterConfig = field(default_factory=StarterConfig)
+    start: StartConfig = field(default_factory=StartConfig)
     parallel: bool = False  # races on Ray workers instead of in-process
     register: bool = True  # registered model version per candidate, alias champion on the winner
     model_name: str | None = None  # null: sophy-<track>

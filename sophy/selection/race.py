@@ -78,6 +78,16 @@ def grid_positions(track: Track, n: int, spacing_m: float = 8.0, start_s: float 
 RETIRE_M = 10.0
 
 
+def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
+    """The acting policy of a checkpoint file or folder, and the features it was trained with."""
+    from sophy.agent.learning import load_checkpoint
+    from sophy.core.config import from_mapping
+
+    policy = Policy.from_checkpoint(path)
+    feats = ((load_checkpoint(path).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
+    return policy, from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
+
+
 def run_race(
     track: Track,
     car: CarParams,

@@ -44,12 +44,14 @@ Progress = Callable[[str], None]
 class Arena:
     """A track, a car and a feature config on which candidates race."""
 
-    def __init__(self, track: Track, car: CarParams, reward: RewardConfig, features: FeatureConfig):
+    def __init__(self, track: Track, car: CarParams, reward: RewardConfig, features: FeatureConfig,
+                 rolling_start: float = 0.0, retire_after_s: float = 20.0):
         self.track, self.car, self.reward, self.features = track, car, reward, features
         self.ref = reference_lap(track, car)
+        self.start = {"rolling_start": rolling_start, "retire_after_s": retire_after_s}
 
     def race(self, entries: list[Entry], **kw) -> RaceResult:
-        return run_race(self.track, self.car, entries, reward=self.reward, features=self.features, **kw)
+        return run_race(self.track, self.car, entries, reward=self.reward, features=self.features, **{**self.start, **kw})
 
     def speed_at(self, s: np.ndarray) -> np.ndarray:
         idx = (np.mod(s, self.track.length_m) / self.track.ds_m).astype(int) % self.track.n_points

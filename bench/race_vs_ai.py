@@ -1,0 +1,127 @@
+"""Racecraft: a checkpoint's team of 4 against 4 built-in AI cars, and 1 v 7 from the back.
+
+Usage: ``python bench/race_vs_ai.py CKPT [--track maggiore|seaside|sarthe] [--races 6]
+[--laps 2] [--back-races 3] [--pace P]``. ``CKPT`` is a checkpoint file or folder, an MLflow
+model URI, or ``champion`` (the track's ``models:/sophy-<track>@champion``).
+
+The 4 v 4 races alternate the grid: in even races the agents take the odd slots (1, 3, 5, 7),
+in odd races the even ones. The AI drives at the track's pace unless ``--pace`` says otherwise.
+Team points are 10-8-6-5-4-3-2-1 (double at Sarthe). Per race it reports the places,
+collisions and at-fault collisions of the agent team, its clean passes, off-course seconds and
+unfinished cars; then the totals. The 1 v 7 races start the agent last on the grid and report
+its place and passes. Statistics are :mod:`sophy.env.race_stats`'s. Prints one JSON line last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sophy.core.errors import SophyInputError  # noqa: E402
+from sophy.env.rewards import load_reward  # noqa: E402
+from sophy.reports.mlflow_store import local_path  # noqa: E402
+from sophy.selection.race import Entry, load_racer, run_race  # noqa: E402
+from sophy.selection.scoring import place_points  # noqa: E402
+from sophy.sim.car import get_car  # noqa: E402
+from sophy.sim.track import get_track, load_track_spec, track_names  # noqa: E402
+
+AGENT, AI = "agent", "builtin_ai"
+
+
+def team_race(track, car, policy, features, laps: int, seed: int, pace: float | None, swap: bool, double: bool) -> dict:
+    entries = []
+    for slot in range(8):
+        agent_slot = (slot % 2 == 1) if swap else (slot % 2 == 0)
+        entries.append(Entry(AGENT, policy) if agent_slot else Entry(AI, pace=pace))
+    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed)
+    cars = res.cars
+    points = {AGENT: 0, AI: 0}
+    for row in cars.itertuples():
+        points[row.entry] += place_points(int(row.place), double)
+    agents = cars[cars["entry"] == AGENT]
+    return {
+        "grid": "even" if swap else "odd",
+        "points": points,
+        "agent_places": sorted(int(p) for p in agents["place"]),
+        "collisions": int(agents["collisions"].sum()),
+        "at_fault_collisions": int(agents["at_fault_collisions"].sum()),
+        "clean_passes": int(agents["clean_passes"].sum()),
+        "passes": int(agents["passes"].sum()),
+        "off_course_s": round(float(agents["off_course_s"].sum()), 2),
+        "unfinished": int((~agents["finished"]).sum()),
+        "ai_unfinished": int((~cars[cars["entry"] == AI]["finished"]).sum()),
+    }
+
+
+def from_the_back(track, car, policy, features, laps: int, seed: int, pace: float | None) -> dict:
+    entries = [Entry(AI, pace=pace) for _ in range(7)] + [Entry(AGENT, policy)]
+    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed)
+    me = res.cars.iloc[7]
+    return {"place": int(me["place"]), "passes": int(me["passes"]), "clean_passes": int(me["clean_passes"]),
+            "at_fault_collisions": int(me["at_fault_collisions"]), "finished": bool(me["finished"])}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("checkpoint")
+    p.add_argument("--track", default="maggiore")
+    p.add_argument("--races", type=int, default=6)
+    p.add_argument("--laps", type=int, default=2)
+    p.add_argument("--back-races", type=int, default=3)
+    p.add_argument("--pace", type=float, default=None, help="AI pace (fraction of the reference speed); default: the track's")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tracking-uri", default=None)
+    args = p.parse_args(argv)
+    try:
+        if args.races < 1 or args.laps < 1 or args.back_races < 0:
+            raise SophyInputError("--races and --laps must be >= 1, --back-races >= 0")
+        if args.pace is not None and not 0.1 <= args.pace <= 1.05:
+            raise SophyInputError("--pace must be in [0.1, 1.05]")
+        track = get_track(args.track)
+        car = get_car(track.default_car)
+        uri = f"models:/sophy-{track.name}@champion" if args.checkpoint == "champion" else args.checkpoint
+        policy, features = load_racer(local_path(uri, args.tracking_uri))
+        double = bool(load_track_spec(track.name).get("double_points", False)) if track.name in track_names() else False
+    except SophyInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    races = []
+    for k in range(args.races):
+        r = team_race(track, car, policy, features, args.laps, args.seed + k, args.pace, swap=k % 2 == 1, double=double)
+        races.append(r)
+        print(f"race {k + 1} ({r['grid']} grid): agents {r['agent_places']}, points {r['points'][AGENT]}-{r['points'][AI]}, "
+              f"collisions {r['collisions']} (at fault {r['at_fault_collisions']}), clean passes {r['clean_passes']}, "
+              f"off course {r['off_course_s']} s, unfinished {r['unfinished']}", flush=True)
+    back = [from_the_back(track, car, policy, features, args.laps, args.seed + 100 + k, args.pace) for k in range(args.back_races)]
+    for k, b in enumerate(back):
+        print(f"1 v 7 from the back, race {k + 1}: place {b['place']}, passes {b['passes']} (clean {b['clean_passes']}), "
+              f"at fault {b['at_fault_collisions']}", flush=True)
+    agent_pts = sum(r["points"][AGENT] for r in races)
+    ai_pts = sum(r["points"][AI] for r in races)
+    out = {
+        "bench": "race_vs_ai", "checkpoint": args.checkpoint, "track": track.name, "car": car.name,
+        "double_points": double, "ai_pace": args.pace if args.pace is not None else track.ai_pace, "races": args.races, "laps": args.laps,
+        "team_points": {AGENT: agent_pts, AI: ai_pts},
+        "points_ratio": round(agent_pts / ai_pts, 3) if ai_pts else None,
+        "at_fault_per_race": round(sum(r["at_fault_collisions"] for r in races) / args.races, 2),
+        "collisions_per_race": round(sum(r["collisions"] for r in races) / args.races, 2),
+        "clean_passes": sum(r["clean_passes"] for r in races),
+        "off_course_s": round(sum(r["off_course_s"] for r in races), 2),
+        "agent_unfinished": sum(r["unfinished"] for r in races),
+        "per_race": races,
+        "from_the_back": {"median_place": statistics.median(b["place"] for b in back) if back else None, "races": back},
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
