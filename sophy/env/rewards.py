@@ -16,7 +16,8 @@ difference in m/s.
 - ``collision``: ``-max_i c'_i``, any car contact during the step.
 - ``rear_end``: ``-sum_i c'_i * 1(L'_i > 0) * |v' - v'_i|^2``: contact with a car ahead.
 - ``unsporting``: ``-max_i u(s', i)``. On a straight, u fires when the agent rear-ends a car
-  ahead (its front touches a car with ``L'_i > 0``) or sideswipes one (side contact). In a curve
+  ahead (its front touches a car with ``L'_i > 0``) or sideswipes one (side contact while
+  closing in across the track at least as fast as it). In a curve
   or chicane, u fires on any contact except one where the agent was rear-ended (its rear
   touched by a car behind).
 
