@@ -84,8 +84,9 @@ class ReferenceCar:
         fy_body = fxf * sd + fyf * cd + fyr
         mz = a * (fxf * sd + fyf * cd) - b * fyr + c.track_width_m / 2 * ((fx_w[1] + fx_w[3]) - (fx_w[0] + fx_w[2]))
         ax, ay = fx_body / m, fy_body / m
-        vx = max(self.vx + (ax + self.vy * self.r) * dt, 0.0)
-        vy = self.vy + (ay - self.vx * self.r) * dt
+        turn = self.r * dt  # the body frame turns: rotate the velocity exactly, then add forces
+        vx = max(self.vx * math.cos(turn) + self.vy * math.sin(turn) + ax * dt, 0.0)
+        vy = self.vy * math.cos(turn) - self.vx * math.sin(turn) + ay * dt
         r = self.r + mz / c.yaw_inertia_kgm2 * dt
         w = max(0.0, min(1.0, (v - 3.0) / 5.0))
         r_kin = vx * math.tan(self.steer) / L

@@ -227,8 +227,12 @@ class Dynamics:
 
         ax_spec = force_x / self.m
         ay_spec = force_y / self.m
-        vx_new = vx + (ax_spec + vy * r) * dt
-        vy_new = vy + (ay_spec - vx * r) * dt
+        # The body frame turns by r*dt: rotate the velocity exactly (explicit Euler on the
+        # vy*r, -vx*r terms would grow |v| by sqrt(1 + (r dt)^2) a frame, energy from nowhere
+        # in a spin), then add the forces.
+        cos_r, sin_r = np.cos(r * dt), np.sin(r * dt)
+        vx_new = vx * cos_r + vy * sin_r + ax_spec * dt
+        vy_new = vy * cos_r - vx * sin_r + ay_spec * dt
         r_new = r + yaw_moment / self.car.yaw_inertia_kgm2 * dt
         np.maximum(vx_new, 0.0, out=vx_new)  # no reverse gear
 

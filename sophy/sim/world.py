@@ -88,6 +88,7 @@ class World:
         self.contact_kind = np.zeros((n_worlds, n_cars, n_cars), np.int8)
         self.time_s = 0.0
         self.steps = 0
+        self.energy_gaining_contacts = 0
         self._car_index = np.arange(n)
         self._world_of = np.repeat(np.arange(n_worlds), n_cars)
         self._pair_mask = ~np.eye(n_cars, dtype=bool)
@@ -391,47 +392,73 @@ class World:
         np.add.at(st.y, gi, -corr * ny)
         np.add.at(st.x, gj, corr * nx)
         np.add.at(st.y, gj, corr * ny)
-        # Impulse on world velocities (equal masses).
+        # Impulses, one contact after another (a car may touch several others in one frame).
         ci, si = np.cos(st.yaw[gi]), np.sin(st.yaw[gi])
         cj, sj = np.cos(st.yaw[gj]), np.sin(st.yaw[gj])
-        vix = st.vx[gi] * ci - st.vy[gi] * si
-        viy = st.vx[gi] * si + st.vy[gi] * ci
-        vjx = st.vx[gj] * cj - st.vy[gj] * sj
-        vjy = st.vx[gj] * sj + st.vy[gj] * cj
-        relx, rely = vjx - vix, vjy - viy
-        vn = relx * nx + rely * ny
-        jn = np.where(vn < 0, -(1 + CONTACT_RESTITUTION) * vn / 2, 0.0)  # per unit mass
-        tx, ty = -ny, nx
-        vt = relx * tx + rely * ty
-        jt = np.clip(-vt / 2, -CONTACT_FRICTION * jn, CONTACT_FRICTION * jn)
-        impx, impy = jn * nx + jt * tx, jn * ny + jt * ty  # velocity change of j; i gets minus
-        dvix, dviy, dvjx, dvjy = -impx, -impy, impx, impy
-        # Yaw kick from a contact at the midpoint between the centres.
-        m = self.dyn.m
-        iz = self.car.yaw_inertia_kgm2
-        rx, ry = dxk / 2, dyk / 2
-        dri = 0.5 * m * (rx * -impy - ry * -impx) / iz
-        drj = 0.5 * m * (-rx * impy + ry * impx) / iz
-        vix, viy, vjx, vjy = vix + dvix, viy + dviy, vjx + dvjx, vjy + dvjy
-        # Accumulate per car (a car may touch several others in one frame).
-        dvx_world = np.zeros((self.n, 2))
-        np.add.at(dvx_world, gi, np.stack([dvix, dviy], 1))
-        np.add.at(dvx_world, gj, np.stack([dvjx, dvjy], 1))
-        dr = np.zeros(self.n)
-        np.add.at(dr, gi, dri)
-        np.add.at(dr, gj, drj)
-        touched = np.unique(np.concatenate([gi, gj]))
-        cy, sy = np.cos(st.yaw[touched]), np.sin(st.yaw[touched])
-        vwx = st.vx[touched] * cy - st.vy[touched] * sy + dvx_world[touched, 0]
-        vwy = st.vx[touched] * sy + st.vy[touched] * cy + dvx_world[touched, 1]
-        st.vx[touched] = np.maximum(vwx * cy + vwy * sy, 0.0)
-        st.vy[touched] = -vwx * sy + vwy * cy
-        st.yaw_rate[touched] += dr[touched]
+        self._impulses(gi, gj, nx, ny, dxk / 2, dyk / 2)
         # Contact flags and the geometry seen from each car.
         self.contact[w, i, j] = True
         self.contact[w, j, i] = True
         self.contact_kind[w, i, j] = _kind(nx * ci + ny * si, -nx * si + ny * ci)
         self.contact_kind[w, j, i] = _kind(-(nx * cj + ny * sj), -(-nx * sj + ny * cj))
+
+    def _impulses(self, gi: np.ndarray, gj: np.ndarray, nx: np.ndarray, ny: np.ndarray,
+                  rx: np.ndarray, ry: np.ndarray) -> None:
+        """Rigid-body contact impulses between the car pairs (gi, gj), applied in turn.
+
+        ``n`` is the contact normal from i to j and the contact point sits at ``+r`` from i's
+        centre (``-r`` from j's). Each pair takes a normal impulse that leaves its closing speed
+        at the point times ``-CONTACT_RESTITUTION``, then a friction impulse that at most stops
+        the sliding there, capped at ``CONTACT_FRICTION`` times the normal one. Each impulse
+        uses the current velocities and the pair's effective mass (mass and yaw inertia), so
+        momentum is conserved and no impulse adds kinetic energy. The velocities go back to
+        the body frame with the forward speed floored at 0, which only removes energy.
+        """
+        st = self.state
+        touched = np.unique(np.concatenate([gi, gj]))
+        slot = {int(c): k for k, c in enumerate(touched)}
+        cy, sy = np.cos(st.yaw[touched]), np.sin(st.yaw[touched])
+        vx = (st.vx[touched] * cy - st.vy[touched] * sy).tolist()  # world frame, per touched car
+        vy = (st.vx[touched] * sy + st.vy[touched] * cy).tolist()
+        om = st.yaw_rate[touched].tolist()
+        inv_m = 1.0 / self.dyn.m
+        inv_i = 1.0 / self.car.yaw_inertia_kgm2
+        e, mu = CONTACT_RESTITUTION, CONTACT_FRICTION
+        for a, b, n_x, n_y, r_x, r_y in zip(gi.tolist(), gj.tolist(), nx.tolist(), ny.tolist(), rx.tolist(), ry.tolist()):
+            a, b = slot[a], slot[b]
+            t_x, t_y = -n_y, n_x
+            normal = 0.0
+            for d_x, d_y, restitution in ((n_x, n_y, e), (t_x, t_y, None)):
+                # relative velocity of j's point against i's along d (i's point at +r, j's at -r)
+                rel = (vx[b] + om[b] * r_y - vx[a] + om[a] * r_y) * d_x + (vy[b] - om[b] * r_x - vy[a] - om[a] * r_x) * d_y
+                arm = r_x * d_y - r_y * d_x  # r x d (j's arm is -r x d)
+                k = 2.0 * inv_m + 2.0 * arm * arm * inv_i
+                if restitution is not None:
+                    if rel >= 0.0:
+                        break  # parting already: no impulse, no friction
+                    lam = -(1.0 + restitution) * rel / k
+                    normal = lam
+                else:
+                    lam = min(max(-rel / k, -mu * normal), mu * normal)
+                vx[b] += lam * d_x * inv_m
+                vy[b] += lam * d_y * inv_m
+                om[b] -= lam * arm * inv_i
+                vx[a] -= lam * d_x * inv_m
+                vy[a] -= lam * d_y * inv_m
+                om[a] -= lam * arm * inv_i
+        vwx, vwy = np.array(vx), np.array(vy)
+        before = self.kinetic_energy(touched).sum()
+        st.vx[touched] = np.maximum(vwx * cy + vwy * sy, 0.0)
+        st.vy[touched] = -vwx * sy + vwy * cy
+        st.yaw_rate[touched] = np.array(om)
+        # An audit kept for the fuzz checks: contact resolutions that raised the energy.
+        self.energy_gaining_contacts += int(self.kinetic_energy(touched).sum() > before * (1 + 1e-9) + 1e-6)
+
+    def kinetic_energy(self, cars: np.ndarray | None = None) -> np.ndarray:
+        """Translational plus yaw kinetic energy of each car (J)."""
+        st = self.state
+        sel = slice(None) if cars is None else cars
+        return 0.5 * self.dyn.m * (st.vx[sel] ** 2 + st.vy[sel] ** 2) + 0.5 * self.car.yaw_inertia_kgm2 * st.yaw_rate[sel] ** 2
 
     def _slipstream(self) -> None:
         if self.n_cars < 2:

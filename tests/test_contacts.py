@@ -1,0 +1,110 @@
+"""Car contacts conserve momentum and never add energy; the fuzzed world keeps its invariants."""
+
+import numpy as np
+import pytest
+
+from sophy.sim.car import car_names, get_car
+from sophy.sim.fuzz import fuzz
+from sophy.sim.track import get_track, track_names
+from sophy.sim.world import CONTACT_FRICTION, CONTACT_RESTITUTION, World
+
+
+def pair(track, s, lateral, speed, heading=(0.0, 0.0)):
+    w = World(track, get_car("gt3"), 1, 2)
+    w.reset(np.ones((1, 2), bool), np.array([s]), np.array([lateral]), np.array([speed]), np.array([heading]))
+    return w
+
+
+def world_velocity(w):
+    st = w.state
+    return np.stack([st.vx * np.cos(st.yaw) - st.vy * np.sin(st.yaw), st.vx * np.sin(st.yaw) + st.vy * np.cos(st.yaw)], 1)
+
+
+@pytest.mark.parametrize("case", ["head_on", "rear_end", "side_swipe", "offset_corner"])
+def test_one_impulse_conserves_momentum_loses_energy_and_obeys_restitution(tracks, case):
+    oval = tracks["oval"]
+    if case == "head_on":
+        w = pair(oval, (50.0, 54.0), (0.0, 0.0), (30.0, 30.0), (0.0, np.pi))
+    elif case == "rear_end":
+        w = pair(oval, (50.0, 54.4), (0.0, 0.0), (40.0, 20.0))
+    elif case == "side_swipe":
+        w = pair(oval, (50.0, 50.0), (1.0, -1.0), (30.0, 30.0), (-0.2, 0.0))
+    else:
+        w = pair(oval, (50.0, 53.8), (0.0, 1.6), (35.0, 25.0), (0.1, -0.1))
+    w.state.yaw_rate[:] = (0.4, -0.3)
+    st = w.state
+    dx, dy = st.x[1] - st.x[0], st.y[1] - st.y[0]
+    d = np.hypot(dx, dy)
+    nx, ny = dx / d, dy / d
+    r = np.array([dx / 2]), np.array([dy / 2])
+
+    def closing():  # relative normal velocity of the contact points (j against i)
+        v = world_velocity(w)
+        om = st.yaw_rate
+        pi = v[0] + om[0] * np.array([-r[1][0], r[0][0]])
+        pj = v[1] + om[1] * np.array([r[1][0], -r[0][0]])
+        return float((pj - pi) @ np.array([nx, ny]))
+
+    before_v, before_e, before_n = world_velocity(w).sum(0), w.kinetic_energy().sum(), closing()
+    assert before_n < 0  # the cars close in
+    w._impulses(np.array([0]), np.array([1]), np.array([nx]), np.array([ny]), *r)
+    assert w.kinetic_energy().sum() <= before_e * (1 + 1e-12)
+    assert w.energy_gaining_contacts == 0
+    after_n = closing()
+    assert -1e-9 <= after_n <= CONTACT_RESTITUTION * -before_n + 1e-9  # parting, at most e times as fast
+    if case != "head_on":  # head-on, the floor on forward speed (no reverse gear) takes more
+        np.testing.assert_allclose(world_velocity(w).sum(0), before_v, atol=1e-9 * abs(before_v).max())
+        assert after_n == pytest.approx(-CONTACT_RESTITUTION * before_n, abs=1e-6)
+
+
+@pytest.mark.parametrize("case", ["head_on", "rear_end", "side_swipe"])
+def test_contact_steps_lose_energy_and_speed_up_a_car_only_by_the_impulse(tracks, case):
+    oval = tracks["oval"]
+    if case == "head_on":
+        w, pedal = pair(oval, (50.0, 58.0), (0.0, 0.0), (20.0, 20.0), (0.0, np.pi)), (-1.0, -1.0)
+    elif case == "rear_end":
+        w, pedal = pair(oval, (50.0, 60.0), (0.0, 0.0), (40.0, 20.0)), (0.0, 0.0)
+    else:
+        w, pedal = pair(oval, (50.0, 50.5), (2.2, -2.2), (30.0, 30.0), (-0.15, 0.1)), (0.0, 0.0)
+    touched = 0
+    bound = (1 + CONTACT_RESTITUTION) * (1 + CONTACT_FRICTION) / 2  # |dv| per unit closing speed
+    for _ in range(20):
+        speed, energy = w.speed().copy(), w.kinetic_energy().sum()
+        relative = np.linalg.norm(world_velocity(w)[1] - world_velocity(w)[0])
+        w.step(np.array([[[0.0, pedal[0]], [0.0, pedal[1]]]]))
+        touched += int(w.contact.any())
+        # coasting: the pair loses energy, and a car gains at most what the impulse can give
+        assert w.kinetic_energy().sum() <= energy + 1e-6
+        assert np.all(w.speed() - speed <= bound * relative + 1e-6)
+    assert touched > 0 and w.energy_gaining_contacts == 0
+
+
+@pytest.mark.parametrize("name", track_names())
+def test_a_twenty_car_pack_at_100_mps_gains_no_energy_through_contacts(name):
+    track = get_track(name)
+    car = get_car(track.default_car)
+    w = World(track, car, 2, 20, seed=1)
+    rng = np.random.default_rng(1)
+    w.reset(np.ones((2, 20), bool), rng.uniform(0, 60, (2, 20)), rng.uniform(-4, 4, (2, 20)), 100.0)
+    contacts = 0
+    for _ in range(150):
+        w.step(np.stack([rng.uniform(-0.3, 0.3, (2, 20)), np.ones((2, 20))], -1))
+        contacts += int(w.contact.any(axis=2).sum())
+        assert w.speed().max() < 115.0  # before: packs reached 200-331 m/s
+    assert contacts > 50 and w.energy_gaining_contacts == 0
+
+
+@pytest.mark.parametrize("name", track_names())
+def test_fuzz_reduced(name):
+    track = get_track(name)
+    got = fuzz(track, get_car(track.default_car), 8000, seed=7)
+    assert got["nan"] == got["wall_crossings"] == got["energy_gaining_contacts"] == got["over_speed"] == 0, got
+    assert got["contact_steps"] > 0
+
+
+@pytest.mark.slow
+def test_fuzz_a_million_car_steps_on_every_track_and_car():
+    combos = [(t, c) for t in track_names() for c in car_names()]
+    for k, (t, c) in enumerate(combos):
+        got = fuzz(get_track(t), get_car(c), 10**6 // len(combos) + 1, seed=k)
+        assert got["nan"] == got["wall_crossings"] == got["energy_gaining_contacts"] == got["over_speed"] == 0, (t, c, got)
