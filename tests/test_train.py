@@ -6,7 +6,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -82,6 +84,10 @@ def mlflow_runs(runs, experiment="oval"):
     (["+trainer.epoch_lenght=3"], "epoch_lenght"),
     (["-m", "reward.weights.collision=2,oops"], "collision"),
     (["resume=/no/such/run"], "resume"),
+    (["algo.critic_lr=1e6"], "learning rates must be in (0, 1]"),
+    (["cluster.num_cpus=0"], "cluster.num_cpus must be > 0"),
+    (["cluster.rollout_workers=3"], "need 4 CPUs"),
+    (["trainer.init_from=/no/such/checkpoint"], "no such checkpoint"),
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, args, message):
     proc = sophy(["train", *args], tmp_path)
@@ -123,6 +129,53 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     _, runs = mlflow_runs(tmp_path)
     assert len(runs) == 1
     assert json.loads((run_dir / "run.json").read_text())["mlflow_run_id"] == runs[0].info.run_id
+
+
+def test_divergence_stops_the_run_with_one_line_and_marks_it_failed(tmp_path):
+    proc = sophy(["train", *SMOKE, "trainer.max_epochs=3", "reward.weights.progress=1e39"], tmp_path)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: training diverged: reward entering replay table") and "last good checkpoint" in last
+    client, runs = mlflow_runs(tmp_path)
+    assert len(runs) == 1 and runs[0].info.status == "FAILED"
+    assert runs[0].data.tags["sophy.failure"].startswith("training diverged: reward")
+    assert runs[0].data.metrics["train.diverged"] == 1.0
+    assert not (only_run_dir(tmp_path) / "checkpoints" / "latest").exists()  # nothing written after it
+
+
+def test_a_learner_update_that_explodes_raises_before_any_optimiser_step():
+    from sophy.agent.config import QRSACConfig
+    from sophy.agent.learning import QRSACLearner
+    from sophy.core.batch import TransitionBatch
+    from sophy.core.errors import DivergenceError
+
+    learner = QRSACLearner(4, 2, QRSACConfig(hidden=[8], n_quantiles=4, batch_size=4, divergence_bound=10.0))
+    rng = np.random.default_rng(0)
+    batch = TransitionBatch(rng.normal(size=(4, 4)).astype(np.float32), rng.uniform(-1, 1, (4, 2)).astype(np.float32),
+                            np.full((4, 1), 1e4, np.float32), rng.normal(size=(4, 4)).astype(np.float32),
+                            np.zeros((4, 1), np.float32), np.full((4, 1), 0.9, np.float32))
+    before = [p.detach().clone() for p in learner.critics.parameters()]
+    with pytest.raises(DivergenceError, match="at update 1"):
+        learner.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(before, learner.critics.parameters()))
+    assert learner.updates == 0
+
+
+def test_the_sink_counts_what_it_cannot_store():
+    from sophy.reports.mlflow_store import MlflowSink
+
+    class Client:
+        def __init__(self):
+            self.metrics = []
+
+        def log_batch(self, run_id, metrics=()):
+            self.metrics.extend(metrics)
+
+    sink = MlflowSink(Client(), "run", flush_every=1)
+    sink({"train.loss_critic": float("inf"), "train.q_mean": 1.0, "eval.best_lap_s": float("nan")}, 5)
+    got = {m.key: m.value for m in sink.client.metrics}
+    assert got == {"train.q_mean": 1.0, "sink.nonfinite_dropped": 1.0}  # no lap yet is not a drop
+    assert sink.dropped == {"train.loss_critic": 1}
 
 
 def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_path):

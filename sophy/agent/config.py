@@ -50,6 +50,9 @@ class QRSACConfig:
     #: Torch intra-op threads for the learner; 0 keeps torch's default.
     threads: int = 0
     seed: int = 0
+    #: The divergence guard: an update whose losses, gradient norms, Q or targets are
+    #: non-finite or larger than this in magnitude stops the run (the last good checkpoint stays).
+    divergence_bound: float = 1e6
 
     def __post_init__(self) -> None:
         self.hidden = [int(h) for h in self.hidden]
@@ -58,7 +61,9 @@ class QRSACConfig:
             (self.n_quantiles >= 1, "n_quantiles must be >= 1"),
             (self.n_critics >= 1, "n_critics must be >= 1"),
             (0.0 <= self.policy_dropout < 1.0, "policy_dropout must be in [0, 1)"),
-            (self.policy_lr > 0 and self.critic_lr > 0 and self.alpha_lr > 0, "learning rates must be > 0"),
+            (all(0 < lr <= 1 for lr in (self.policy_lr, self.critic_lr, self.alpha_lr)),
+             f"learning rates must be in (0, 1], got policy_lr={self.policy_lr:g}, critic_lr={self.critic_lr:g}, alpha_lr={self.alpha_lr:g}"),
+            (self.divergence_bound > 0, "divergence_bound must be > 0"),
             (0.0 < self.gamma <= 1.0, "gamma must be in (0, 1]"),
             (self.n_step >= 1, "n_step must be >= 1"),
             (0.0 < self.tau <= 1.0, "tau must be in (0, 1]"),

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import io
+import math
 import os
 import tempfile
 import time
@@ -31,7 +32,7 @@ from sophy.agent.config import QRSACConfig
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
 from sophy.agent.qr_sac import bootstrap_target, critic_loss, policy_loss, polyak_update
 from sophy.core.batch import TransitionBatch
-from sophy.core.errors import CheckpointError
+from sophy.core.errors import CheckpointError, DivergenceError
 
 CHECKPOINT_FORMAT = "sophy.qr_sac/1"
 
@@ -112,6 +113,8 @@ class QRSACLearner:
             critic_grad_norm = torch.nn.utils.clip_grad_norm_(critic_params, cfg.critic_clip_norm)
         else:
             critic_grad_norm = _grad_norm(critic_params)
+        self._guard(critic_loss=loss_critic, critic_grad_norm=critic_grad_norm,
+                    q_abs_max=quantiles.detach().abs().max(), target_abs_max=target.abs().max())
         self.critic_opt.step()
 
         # Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics are
@@ -123,6 +126,7 @@ class QRSACLearner:
         loss_policy.backward()
         self.critics.requires_grad_(True)
         policy_grad_norm = _grad_norm(list(self.policy.parameters()))
+        self._guard(policy_loss=loss_policy, policy_grad_norm=policy_grad_norm)
         self.policy_opt.step()
 
         metrics: dict[str, float] = {}
@@ -150,6 +154,15 @@ class QRSACLearner:
             time_learner_update_s=time.perf_counter() - t0,
         )
         return metrics
+
+    def _guard(self, **values: torch.Tensor) -> None:
+        """Raise DivergenceError, before any optimiser step of this update, on a non-finite
+        value or one beyond ``divergence_bound``."""
+        bound = self.config.divergence_bound
+        for name, value in values.items():
+            x = float(value)
+            if not math.isfinite(x) or abs(x) > bound:
+                raise DivergenceError(f"{name} = {x:.3g} at update {self.updates + 1} (bound {bound:g})")
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:

@@ -134,12 +134,18 @@ def run_job(cfg) -> float:
     status = "FAILED"
     try:
         result, session = _train(spec, sink, uri)
-        status = "KILLED" if result.stopped_by == "interrupted" else "FINISHED"
+        status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
+        if result.failure:
+            cl.set_tag(run_id, "sophy.failure", result.failure[:5000])
         _artifacts(session, sink, result, run_dir)
     finally:
         sink.flush()
         cl.set_terminated(run_id, status)
     sink.flush()
+    if result.failure:
+        # on its own line: the progress display leaves its last line open
+        print(f"\nerror: {result.failure}; last good checkpoint: {result.checkpoint or 'none'}", file=sys.stderr)
+        raise SystemExit(1)
     _summary(spec, result, run_id, uri)
     ratio = result.best_lap_s / result.reference_lap_s
     return ratio if ratio == ratio and ratio != float("inf") else 1e9

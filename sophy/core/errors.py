@@ -19,3 +19,7 @@ class CarError(SophyInputError):
 
 class CheckpointError(SophyInputError):
     """A checkpoint that is missing or corrupt."""
+
+
+class DivergenceError(RuntimeError):
+    """Learning produced a non-finite or exploding value; the message says which and where."""

@@ -22,7 +22,7 @@ import numpy as np
 from sophy.agent.config import QRSACConfig
 from sophy.agent.learning import QRSACLearner, load_checkpoint
 from sophy.core.batch import TransitionBatch
-from sophy.core.errors import SophyInputError
+from sophy.core.errors import DivergenceError, SophyInputError
 from sophy.replay import MultiTableReplay, ReplayConfig
 from sophy.scenarios.tasks import DEMO_TABLE
 
@@ -119,7 +119,16 @@ class Trainer:
 
     # ------------------------------------------------------------------ data
     def add(self, transitions: dict[str, TransitionBatch], car_steps: int) -> None:
+        """Insert a chunk; a non-finite or exploding reward or observation raises
+        DivergenceError before anything of the chunk enters the replay."""
         t0 = time.perf_counter()
+        bound = self.learner.config.divergence_bound / self.learner.config.reward_scale
+        for table, batch in transitions.items():
+            for name in ("reward", "obs", "next_obs"):
+                values = getattr(batch, name)
+                if values.size and not (np.isfinite(values).all() and (name != "reward" or np.abs(values).max() <= bound)):
+                    worst = values[~np.isfinite(values)] if not np.isfinite(values).all() else np.abs(values).max()
+                    raise DivergenceError(f"{name} entering replay table {table!r} is {np.ravel(worst)[0]:.3g} (bound {bound:g})")
         for table, batch in transitions.items():
             self.replay.add(table, batch)
             self.transitions += len(batch)

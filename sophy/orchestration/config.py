@@ -31,3 +31,10 @@ class ClusterConfig:
             raise SophyInputError("cluster.cars_per_world must be in 1..20 (the game's limit)")
         if self.cpus_per_worker < 0 or self.cpus_learner < 0:
             raise SophyInputError("cluster CPUs must be >= 0")
+        if self.num_cpus is not None and self.num_cpus <= 0:
+            raise SophyInputError(f"cluster.num_cpus must be > 0 (or null on a joined cluster), got {self.num_cpus}")
+        need = self.cpus_learner + self.rollout_workers * self.cpus_per_worker
+        if self.runner == "ray" and not self.address and self.num_cpus is not None and need > self.num_cpus:
+            raise SophyInputError(
+                f"cluster: the learner and {self.rollout_workers} rollout worker(s) need {need:g} CPUs, "
+                f"cluster.num_cpus is {self.num_cpus:g}")

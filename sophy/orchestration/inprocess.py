@@ -21,11 +21,11 @@ def run_inprocess(session: RunSession) -> RunResult:
         while (stopped_by := session.should_stop()) is None:
             for w in workers:
                 chunk = w.collect(spec.trainer.chunk_steps, session.next_task)
-                session.trainer.add(chunk.transitions, chunk.car_steps)
+                session.add_data(chunk.transitions, chunk.car_steps)
                 session.handle_reports(chunk.reports)
                 session.add_timers(chunk.timers)
             while True:
-                out = session.trainer.train()
+                out = session.train()
                 if out["epoch_ended"]:
                     weights, _ = session.end_epoch()  # in-process, the workers share the population
                     for w in workers:

@@ -69,7 +69,7 @@ class LearnerActor:
         return self.session.factory.eval_time_limit_s
 
     def add_chunk(self, transitions, car_steps: int, reports, timers) -> None:
-        self.session.trainer.add(transitions, car_steps)
+        self.session.add_data(transitions, car_steps)
         self.session.handle_reports(reports)
         self.session.add_timers(timers)
         points = [p for r in reports for p in r.mistakes]
@@ -77,7 +77,7 @@ class LearnerActor:
             self.task_server.add_mistakes.remote(points)
 
     def train(self, max_updates: int) -> dict:
-        out = self.session.trainer.train(max_updates)
+        out = self.session.train(max_updates)
         if out["updates"] == 0:
             time.sleep(0.05)  # nothing owed yet: let the workers push data
         snapshot = False

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sophy.agent.config import QRSACConfig
+from sophy.core.errors import DivergenceError
 from sophy.env.config import EnvConfig
 from sophy.env.features import FeatureSpec
 from sophy.env.rewards import RewardConfig
@@ -66,6 +67,7 @@ class RunResult:
     checkpoint: Path | None
     stopped_by: str
     evals: list[dict] = field(default_factory=list)
+    failure: str | None = None  # the reason when the run stopped itself (divergence)
 
 
 def build_worker(spec: RunSpec, population: Population, worker_id: int) -> RolloutWorker:
@@ -110,6 +112,7 @@ class RunSession:
         self.first_clean_lap_min: float | None = None
         self.evals: list[dict] = []
         self.stop_requested: str | None = None
+        self.failure: str | None = None  # why the run stopped itself (divergence), if it did
         self.last_checkpoint: Path | None = None
         self._last_log_updates = 0
         self._last_log_time = time.perf_counter()
@@ -128,6 +131,30 @@ class RunSession:
             self.trainer.init_weights(spec.trainer.init_from)
 
     # ------------------------------------------------------------------ workers
+    def add_data(self, transitions, car_steps: int) -> None:
+        """Hand a chunk to the trainer; bad values stop the run (see :meth:`train`)."""
+        if self.failure is None:
+            try:
+                self.trainer.add(transitions, car_steps)
+            except DivergenceError as exc:
+                self._diverged(exc)
+
+    def train(self, max_updates: int | None = None) -> dict[str, Any]:
+        """The owed updates. A DivergenceError stops the run: no update of the failing step
+        lands, no further checkpoint is written, and the reason goes to the sink."""
+        if self.failure is not None:
+            return {"updates": 0, "epoch_ended": False}
+        try:
+            return self.trainer.train(max_updates)
+        except DivergenceError as exc:
+            self._diverged(exc)
+            return {"updates": 0, "epoch_ended": False}
+
+    def _diverged(self, exc: DivergenceError) -> None:
+        self.failure = f"training diverged: {exc}"
+        self.stop_requested = "diverged"
+        self.sink({"train.diverged": 1.0}, self.trainer.learner.updates)
+
     def make_worker(self, worker_id: int) -> RolloutWorker:
         return build_worker(self.spec, self.population, worker_id)
 
@@ -221,7 +248,10 @@ class RunSession:
         self.log_training(force=True)
         return weights, snapshot
 
-    def write_checkpoint(self) -> Path:
+    def write_checkpoint(self) -> Path | None:
+        """The run's state as a checkpoint; never after a divergence (the last good one stays)."""
+        if self.failure is not None:
+            return self.last_checkpoint
         self.last_checkpoint = self.trainer.checkpoint({
             "wall_s": self.wall_s, "population": self.population.state(),
             "mistakes": list(self.factory.mistakes.points), "best_lap_s": self.best_lap_s,
@@ -242,4 +272,9 @@ class RunSession:
     def result(self, stopped_by: str) -> RunResult:
         t = self.trainer
         return RunResult(t.epoch, t.learner.updates, t.car_steps, self.wall_s, self.best_lap_s, self.ref.lap_time_s,
-                         self.first_clean_lap_min, self.last_checkpoint, stopped_by, self.evals)
+                         self.first_clean_lap_min, self.last_checkpoint or self._newest_checkpoint(), stopped_by,
+                         self.evals, self.failure)
+
+    def _newest_checkpoint(self) -> Path | None:
+        latest = self.spec.run_dir / "checkpoints" / "latest" / "checkpoint.pt"
+        return latest if latest.is_file() else None

@@ -39,6 +39,11 @@ def ensure_experiment(mlflow_client, name: str) -> str:
     return mlflow_client.create_experiment(name, artifact_location=location)
 
 
+def _no_lap_yet(key: str, value: float) -> bool:
+    """NaN lap times mean "no lap yet", not a broken number."""
+    return value != value and key.endswith(("lap_s", "lap_time_s"))
+
+
 class MlflowSink:
     """``sink(metrics, step)``: finite values buffered, flushed as one ``log_batch``."""
 
@@ -47,15 +52,24 @@ class MlflowSink:
         self.flush_every = flush_every
         self._buffer: list = []
         self._calls = 0
+        #: Non-finite values are not stored (MLflow cannot plot them); they are counted per key,
+        #: and the running total goes out as the metric ``sink.nonfinite_dropped``.
+        self.dropped: dict[str, int] = {}
 
     def __call__(self, metrics: dict[str, float], step: int) -> None:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
+        dropped = 0
         for key, value in metrics.items():
             value = float(value)
             if math.isfinite(value):
                 self._buffer.append(Metric(key.replace("/", "."), value, now, int(step)))
+            elif not _no_lap_yet(key, value):
+                self.dropped[key] = self.dropped.get(key, 0) + 1
+                dropped += 1
+        if dropped:
+            self._buffer.append(Metric("sink.nonfinite_dropped", float(sum(self.dropped.values())), now, int(step)))
         self._calls += 1
         if self._calls % self.flush_every == 0:
             self.flush()
