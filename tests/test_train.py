@@ -121,7 +121,7 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     artifacts = {a.path for a in client.list_artifacts(runs[0].info.run_id)}
     assert {"config.yaml", "plots", "checkpoints", "summary.json"} <= artifacts
     # resume from the run folder: the counters continue and the same MLflow run goes on
-    proc = sophy(["train", *SMOKE, f"resume={run_dir}", "trainer.max_epochs=4"], tmp_path)
+    proc = sophy(["train", f"resume={run_dir}", "trainer.max_epochs=4"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     second = torch.load(ckpt, weights_only=False)
     assert second["extra"]["epoch"] == 4 and second["counters"]["updates"] > first["counters"]["updates"]
@@ -129,6 +129,55 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     _, runs = mlflow_runs(tmp_path)
     assert len(runs) == 1
     assert json.loads((run_dir / "run.json").read_text())["mlflow_run_id"] == runs[0].info.run_id
+
+
+def test_a_run_killed_with_sigkill_resumes_from_its_folder_alone(tmp_path):
+    import signal
+    import time
+
+    env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=50",
+                             "trainer.max_minutes=5"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and not list((tmp_path / "train").glob("*/checkpoints/epoch_0003")):
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(30)
+    run_dir = only_run_dir(tmp_path)
+    config, meta = (run_dir / "config.yaml").read_bytes(), (run_dir / "run.json").read_bytes()
+    killed_at = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
+    epoch = killed_at["extra"]["epoch"]
+    assert epoch >= 3
+    # a resume may change only time limits and the cluster size
+    bad = sophy(["train", f"resume={run_dir}", "algo.critic_lr=0.001"], tmp_path)
+    assert bad.returncode == 2 and "would change the run" in bad.stderr and bad.stderr.strip().count("\n") == 0
+    done = sophy(["train", f"resume={run_dir}", f"trainer.max_epochs={epoch + 2}"], tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    final = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
+    # the counters go on from the last epoch checkpoint: at most the epoch in progress is lost
+    assert final["extra"]["epoch"] == epoch + 2
+    assert final["counters"]["updates"] == (epoch + 2) * 150 and final["extra"]["car_steps"] > killed_at["extra"]["car_steps"]
+    assert (run_dir / "config.yaml").read_bytes() == config and (run_dir / "run.json").read_bytes() == meta
+    assert len((run_dir / "resumes.jsonl").read_text().splitlines()) == 1
+    assert [p.name for p in (tmp_path / "train").iterdir()] == [run_dir.name]  # no stray folder
+    _, runs = mlflow_runs(tmp_path)
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED"
+
+
+def test_resume_falls_back_from_a_truncated_latest_with_one_warning(tmp_path):
+    assert sophy(["train", *SMOKE, "trainer.max_epochs=3"], tmp_path).returncode == 0
+    run_dir = only_run_dir(tmp_path)
+    latest = run_dir / "checkpoints" / "latest" / "checkpoint.pt"
+    latest.write_bytes(latest.read_bytes()[: latest.stat().st_size // 2])
+    proc = sophy(["train", f"resume={run_dir}", "trainer.max_epochs=4"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    warnings = [line for line in proc.stderr.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "corrupt checkpoint" in warnings[0] and "resuming from epoch_0003" in warnings[0]
+    assert torch.load(latest, weights_only=False)["extra"]["epoch"] == 4
+    _, runs = mlflow_runs(tmp_path)
+    assert runs[0].info.status == "FINISHED"
 
 
 def test_divergence_stops_the_run_with_one_line_and_marks_it_failed(tmp_path):

@@ -12,6 +12,7 @@ import itertools
 import json
 import re
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +49,14 @@ def validate_overrides(overrides: list[str], multirun: bool) -> None:
         combos = _sweep_combinations(overrides, multirun)
     except HydraException as exc:
         raise SophyInputError(_first_line(exc)) from None
+    resume = _resume_arg(overrides)
+    if resume is not None:
+        if multirun:
+            raise SophyInputError("resume: resumes one run; drop -m")
+        _, run_dir, _ = resolve_resume(resume)
+        build_run_spec(resumed_config(run_dir, overrides), Path("/dev/null"), None)
+        return
     for container in compose_checked("train", combos):
-        resolve_resume(container.get("resume"))
         build_run_spec(container, Path("/dev/null"), None)
 
 
@@ -59,7 +66,68 @@ def _first_line(exc: Exception) -> str:
 
 
 # ---------------------------------------------------------------------- resume
-def resolve_resume(resume: Any) -> tuple[Path | None, Path | None, str | None]:
+#: What a resumed run may change: its time limits and the cluster's size.
+RESUME_SAFE = (
+    "trainer.max_minutes", "trainer.max_epochs", "cluster.runner", "cluster.address", "cluster.num_cpus",
+    "cluster.rollout_workers", "cluster.cpus_per_worker", "cluster.cpus_learner", "cluster.learner_threads",
+    "cluster.max_restarts",
+)
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _resume_arg(overrides: list[str]) -> str | None:
+    values = [o.split("=", 1)[1] for o in overrides if _override_key(o) == "resume" and "=" in o]
+    return values[-1] if values and values[-1] not in ("", "null") else None
+
+
+def resumed_config(run_dir: Path, overrides: list[str]) -> dict[str, Any]:
+    """The run's own composed config (its ``config.yaml``) with the safe overrides on top."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        raise CheckpointError(f"resume: {run_dir} has no config.yaml")
+    rest = [o for o in overrides if _override_key(o) != "resume" and not o.startswith("-")
+            and not _override_key(o).startswith("hydra.")]
+    unsafe = [o for o in rest if _override_key(o) not in RESUME_SAFE]
+    if unsafe:
+        raise SophyInputError(f"resume: {unsafe[0]!r} would change the run; a resumed run may change only "
+                              f"{', '.join(RESUME_SAFE)}")
+    try:
+        cfg = OmegaConf.load(path)
+        cfg.merge_with(OmegaConf.from_dotlist([o.lstrip("+") for o in rest]))
+        cfg.resume = str(run_dir)
+        return OmegaConf.to_container(cfg, resolve=True)
+    except (OmegaConfBaseException, ValueError) as exc:
+        raise SophyInputError(f"resume: {path}: {str(exc).splitlines()[0]}") from None
+
+
+def newest_loadable(run_dir: Path, warn=None) -> Path:
+    """``latest``, or when it cannot be read the newest intact ``epoch_NNNN`` (one warning)."""
+    from sophy.agent.learning import load_checkpoint
+
+    ckpts = run_dir / "checkpoints"
+    candidates = [ckpts / "latest" / "checkpoint.pt"] + sorted(ckpts.glob("epoch_*/checkpoint.pt"), reverse=True)
+    first_error = None
+    for path in candidates:
+        if not path.is_file():
+            continue
+        try:
+            load_checkpoint(path)
+        except CheckpointError as exc:
+            first_error = first_error or str(exc)
+            continue
+        if first_error and warn:
+            warn(f"warning: {first_error}; resuming from {path.parent.name}")
+        return path
+    raise CheckpointError(first_error or f"resume: {run_dir} has no checkpoint")
+
+
+def resolve_resume(resume: Any, warn=None) -> tuple[Path | None, Path | None, str | None]:
     """(checkpoint, run folder, MLflow run id) for ``resume=<run folder | MLflow run id>``."""
     if resume in (None, "", "null"):
         return None, None, None
@@ -67,9 +135,7 @@ def resolve_resume(resume: Any) -> tuple[Path | None, Path | None, str | None]:
     path = Path(text).expanduser()
     if path.is_dir():
         run_dir = path.resolve()
-        ckpt = run_dir / "checkpoints" / "latest" / "checkpoint.pt"
-        if not ckpt.is_file():
-            raise CheckpointError(f"resume: {run_dir} has no checkpoints/latest/checkpoint.pt")
+        ckpt = newest_loadable(run_dir, warn)
         run_id = None
         meta = run_dir / "run.json"
         if meta.is_file():
@@ -85,7 +151,7 @@ def resolve_resume(resume: Any) -> tuple[Path | None, Path | None, str | None]:
         run_dir = run.data.tags.get("sophy.run_dir")
         if not run_dir:
             raise CheckpointError(f"resume: MLflow run {text} has no sophy.run_dir tag")
-        return resolve_resume(run_dir)[0], Path(run_dir), text
+        return resolve_resume(run_dir, warn)[0], Path(run_dir), text
     raise CheckpointError(f"resume: {text!r} is neither a run folder nor an MLflow run id")
 
 
@@ -100,7 +166,10 @@ def run_job(cfg) -> float:
     hc = HydraConfig.get()
     container = OmegaConf.to_container(cfg, resolve=True)
     try:
-        ckpt, resume_dir, resume_run = resolve_resume(container.get("resume"))
+        warn = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+        ckpt, resume_dir, resume_run = resolve_resume(container.get("resume"), warn)
+        if resume_dir is not None:  # the run folder is the source of truth
+            container = resumed_config(resume_dir, list(hc.overrides.task))
         run_dir = resume_dir or Path(hc.runtime.output_dir).resolve()
         spec, ml = build_run_spec(container, run_dir, ckpt)
     except SophyInputError as exc:
@@ -118,20 +187,28 @@ def run_job(cfg) -> float:
             _PARENT_RUNS[experiment_id] = parent.info.run_id
             atexit.register(cl.set_terminated, parent.info.run_id, "FINISHED")
         tags["mlflow.parentRunId"] = _PARENT_RUNS[experiment_id]
+    status_before = None
     if resume_run:
         run_id = resume_run
+        status_before = cl.get_run(run_id).info.status
         cl.update_run(run_id, status="RUNNING")
     else:
         name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
         run_id = cl.create_run(experiment_id, run_name=name, tags=tags).info.run_id
     sink = mlflow_store.MlflowSink(cl, run_id)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-    if not resume_run:
+    if resume_dir is None:  # written once; a resume appends a record instead
+        (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
         sink.log_params(flat_params(container))
+    else:
+        with open(run_dir / "resumes.jsonl", "a") as f:
+            f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
+                                "overrides": [o for o in hc.overrides.task if _override_key(o) != "resume"],
+                                "mlflow_status_before": status_before}) + "\n")
     _interrupt_on_signals()
     status = "FAILED"
+    result = None
     try:
         result, session = _train(spec, sink, uri)
         status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
@@ -140,6 +217,8 @@ def run_job(cfg) -> float:
         _artifacts(session, sink, result, run_dir)
     finally:
         sink.flush()
+        if result is None and status_before is not None:
+            status = status_before  # a resume that failed to start leaves the run as it was
         cl.set_terminated(run_id, status)
     sink.flush()
     if result.failure:
@@ -240,5 +319,10 @@ def run(argv: list[str]) -> int:
     from sophy.cli.hydra_entry import passthrough, run_hydra
 
     if not passthrough(argv):
-        validate_overrides([a for a in argv if not a.startswith("-")], any(a in ("-m", "--multirun") for a in argv))
+        overrides = [a for a in argv if not a.startswith("-")]
+        validate_overrides(overrides, any(a in ("-m", "--multirun") for a in argv))
+        resume = _resume_arg(overrides)
+        if resume is not None:  # Hydra writes nothing new: the job runs in the run's own folder
+            run_dir = resolve_resume(resume)[1]
+            argv = [*argv, f"hydra.run.dir={run_dir}", "hydra.output_subdir=null"]
     return run_hydra("train", "sophy train", argv, run_job)
