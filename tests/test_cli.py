@@ -62,3 +62,29 @@ def test_race_command_writes_results_replay_and_plots(tmp_path, monkeypatch, tin
     results = pd.read_csv(out / "results.csv")
     assert sorted(results["place"]) == [1, 2] and (out / "replay.npz").is_file() and (out / "gap_to_leader.png").is_file()
     assert main(["race", "--track", "oval", str(tmp_path / "missing.pt")]) == 2
+
+
+def test_the_input_cases_of_the_readme_exit_2_with_one_line_and_leave_nothing(tmp_path):
+    import numpy as np
+
+    runs = tmp_path / "runs"
+    open_line = tmp_path / "open.csv"
+    t = np.linspace(0, np.pi, 200)
+    open_line.write_text("\n".join(f"{650 * np.cos(a):.2f},{650 * np.sin(a):.2f},5,5" for a in t))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    cases = [
+        (["tracks", "show", str(open_line)], runs, "centre line is open"),
+        (["train", "trainer.max_minutes=abc"], runs, "trainer.max_minutes: expected a number"),
+        (["train", "cluster.num_cpus=0"], runs, "cluster.num_cpus"),
+        (["train", "algo.critic_lr=1e6"], runs, "learning rates"),
+        (["race", "models:/sophy-nope@champion", "ai"], runs, "no MLflow store"),
+        (["select", "--round-robin"], runs, "no MLflow store"),
+        (["train", "experiment=smoke"], blocker / "runs", "is not a folder"),
+    ]
+    for args, where, message in cases:
+        env = {**__import__("os").environ, "SOPHY_RUNS_DIR": str(where)}
+        proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", *args], capture_output=True, text=True, env=env)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], (args, proc.stderr[-1500:])
+        assert not runs.exists() or not any(p.name != "cache" for p in runs.iterdir()), (args, list(runs.iterdir()))

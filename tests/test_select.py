@@ -93,6 +93,11 @@ def test_select_end_to_end_on_three_tiny_checkpoints(tmp_path, flag, tiny_run):
 def test_select_without_any_checkpoint_exits_2(tmp_path):
     proc = sophy(["select", "experiment=smoke", f"select.sources=[{tmp_path / 'nothing.pt'}]"], tmp_path / "runs")
     assert proc.returncode == 2 and "no loadable candidate" in proc.stderr
+    # a failed select leaves neither a store nor a select folder
+    assert not (tmp_path / "runs" / "mlflow.db").exists() and not list((tmp_path / "runs").glob("select/*"))
+    proc = sophy(["select", "experiment=smoke"], tmp_path / "runs")
+    assert proc.returncode == 2 and "no MLflow store" in proc.stderr and proc.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "runs" / "mlflow.db").exists() and not list((tmp_path / "runs").glob("select/*"))
 
 
 def test_select_bad_override_exits_2_without_a_run(tmp_path):

@@ -92,6 +92,11 @@ def test_malformed_csv_is_a_track_error(tmp_path):
         load_csv(bad)
     with pytest.raises(TrackError, match="not found"):
         load_csv(tmp_path / "missing.csv")
+    # an open centre line: a 2 km arc whose ends are ~1.3 km apart
+    t = np.linspace(0, np.pi, 200)
+    bad.write_text("\n".join(f"{650 * np.cos(a):.2f},{650 * np.sin(a):.2f},5,5" for a in t))
+    with pytest.raises(TrackError, match="centre line is open"):
+        load_csv(bad)
 
 
 def test_bad_yaml_and_unknown_names(tmp_path):

@@ -52,3 +52,25 @@ def run_hydra(config_name: str, prog: str, argv: list[str], job: Callable[[Any],
     finally:
         sys.argv = old
     return 0
+
+
+def discard_job_dir() -> None:
+    """Remove this Hydra job's output folder when it holds nothing but Hydra's own files (the
+    ``.hydra`` folder and the job log): a command that fails leaves no folder behind."""
+    import shutil
+    from pathlib import Path
+
+    from hydra.core.hydra_config import HydraConfig
+
+    from sophy.core.paths import runs_dir
+
+    out = Path(HydraConfig.get().runtime.output_dir).resolve()
+    if out.is_dir() and all(p.name == ".hydra" or p.suffix == ".log" for p in out.iterdir()):
+        shutil.rmtree(out, ignore_errors=True)
+        root = runs_dir()
+        for parent in (out.parent, root):  # runs/<command>/ and runs/ itself, if this made them
+            if parent == root or parent.parent == root:
+                try:
+                    parent.rmdir()  # only when empty
+                except OSError:
+                    break

@@ -31,6 +31,10 @@ commands:
 """
 
 
+#: Commands that write under the runs directory, which is checked before they start.
+WRITERS = ("train", "select", "race", "tracks", "compare")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -38,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     command, rest = argv[0], argv[1:]
     try:
+        if command in WRITERS and not any(a in ("--help", "-h", "--cfg", "-c", "--info", "-i") for a in rest):
+            from sophy.core.paths import writable_runs_dir
+
+            writable_runs_dir()
         if command == "tracks":
             from sophy.cli.tracks import run
 

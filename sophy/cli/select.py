@@ -19,7 +19,9 @@ import re
 import sys
 from pathlib import Path
 
+from sophy.cli.hydra_entry import discard_job_dir
 from sophy.core.errors import SophyInputError
+from sophy.core.paths import runs_dir
 
 FRIENDLY = {"--round-robin": "select.round_robin=true"}
 
@@ -72,10 +74,12 @@ def run_job(cfg) -> None:
     container = OmegaConf.to_container(cfg, resolve=True)
     try:
         track, car, reward, scfg, double = build(container)
-        uri = mlflow_store.tracking_uri(container["mlflow"].get("tracking_uri"))
+        configured = container["mlflow"].get("tracking_uri")
+        uri = configured or f"sqlite:///{runs_dir() / 'mlflow.db'}"  # made only once there is a winner to log
         experiment = scfg.experiment or container["mlflow"].get("experiment") or track.name
         found = discover(scfg.sources, experiment, scfg.max_per_run, uri)
     except SophyInputError as exc:
+        discard_job_dir()
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     cands = load_candidates(found)
@@ -90,8 +94,10 @@ def run_job(cfg) -> None:
                 keep.append(c)
         cands = keep
     if not cands:
+        discard_job_dir()
         print("error: no loadable candidate checkpoint", file=sys.stderr)
         raise SystemExit(2)
+    uri = mlflow_store.tracking_uri(configured)
     out_dir = Path(HydraConfig.get().runtime.output_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     cl = mlflow_store.client(uri)

@@ -22,6 +22,33 @@ def _dataclass_type(tp: Any) -> type | None:
     return None
 
 
+_KINDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string", list: "a list", dict: "a mapping"}
+
+
+def _checked(hint: Any, value: Any, name: str) -> Any:
+    """``value`` if it fits the field's type hint (ints pass for floats); else a one-line
+    SophyInputError naming the key. Hints other than plain scalars, lists and mappings pass."""
+    args = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    if value is None:
+        if type(None) in args:
+            return value
+        raise SophyInputError(f"{name}: may not be null")
+    kinds = [typing.get_origin(a) or a for a in args if a is not type(None)]
+    if not all(k in _KINDS for k in kinds):
+        return value
+    for k in kinds:
+        if k is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        if k is int and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if k in (bool, str, dict) and isinstance(value, k):
+            return value
+        if k is list and isinstance(value, (list, tuple)):
+            return list(value)
+    want = " or ".join(_KINDS[k] for k in kinds)
+    raise SophyInputError(f"{name}: expected {want}, got {value!r}")
+
+
 def from_mapping(cls: type[T], values: Any, where: str) -> T:
     """Build dataclass ``cls`` from a mapping; nested dataclass fields are built recursively.
 
@@ -41,7 +68,10 @@ def from_mapping(cls: type[T], values: Any, where: str) -> T:
     kwargs = {}
     for key, value in values.items():
         sub = _dataclass_type(hints.get(key))
-        kwargs[key] = from_mapping(sub, value, f"{where}.{key}") if sub is not None and isinstance(value, dict) else value
+        if sub is not None and isinstance(value, dict):
+            kwargs[key] = from_mapping(sub, value, f"{where}.{key}")
+        else:
+            kwargs[key] = _checked(hints.get(key), value, f"{where}.{key}")
     try:
         return cls(**kwargs)
     except SophyInputError:

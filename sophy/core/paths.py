@@ -17,3 +17,21 @@ def runs_dir() -> Path:
     """
     root = Path(os.environ.get("SOPHY_RUNS_DIR", "runs")).expanduser()
     return root.resolve()
+
+
+def writable_runs_dir() -> Path:
+    """:func:`runs_dir`, checked: it exists or can be made, and files can be written in it.
+
+    Raises SophyInputError with one line otherwise; makes nothing when it fails.
+    """
+    from sophy.core.errors import SophyInputError
+
+    root = runs_dir()
+    existing = root
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise SophyInputError(f"runs directory {root}: {existing} is not a folder (set SOPHY_RUNS_DIR)")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise SophyInputError(f"runs directory {root}: {existing} is not writable (set SOPHY_RUNS_DIR)")
+    return root

@@ -91,15 +91,56 @@ class MlflowSink:
 
 
 def local_path(uri: str, tracking: str | None = None) -> str:
-    """A local path for a checkpoint path or an MLflow URI (``models:/name@alias``, ``runs:/...``)."""
-    if "://" in uri or uri.startswith(("models:/", "runs:/")):
-        import mlflow
+    """A local path for a checkpoint path or an MLflow URI (``models:/name@alias``, ``runs:/...``).
 
-        mlflow.set_tracking_uri(tracking_uri(tracking))
-        try:
-            return mlflow.artifacts.download_artifacts(artifact_uri=uri)
-        except Exception as exc:
-            from sophy.core.errors import CheckpointError
+    A missing store, registered model, alias, version or run is a one-line CheckpointError, and
+    asking never creates a store that was not there.
+    """
+    if not ("://" in uri or uri.startswith(("models:/", "runs:/"))):
+        return uri
+    import mlflow
 
-            raise CheckpointError(f"{uri}: cannot download ({type(exc).__name__})") from None
-    return uri
+    from sophy.core.errors import CheckpointError
+
+    store = tracking or tracking_uri_if_present()
+    if store is None:
+        raise CheckpointError(f"{uri}: no MLflow store at {runs_dir() / 'mlflow.db'}")
+    mlflow.set_tracking_uri(store)
+    if uri.startswith("models:/"):
+        _check_model(client(store), uri)
+    try:
+        return mlflow.artifacts.download_artifacts(artifact_uri=uri)
+    except Exception as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise CheckpointError(f"{uri}: cannot download ({first})") from None
+
+
+def tracking_uri_if_present() -> str | None:
+    """The embedded store's URI if its database exists (None: nothing to read, and none made)."""
+    path = runs_dir() / "mlflow.db"
+    return f"sqlite:///{path}" if path.is_file() else None
+
+
+def _check_model(cl, uri: str) -> None:
+    from mlflow.exceptions import MlflowException
+
+    from sophy.core.errors import CheckpointError
+
+    ref = uri[len("models:/"):]
+    name, alias, version = ref, None, None
+    if "@" in ref:
+        name, alias = ref.split("@", 1)
+    elif "/" in ref:
+        name, version = ref.split("/", 1)
+    try:
+        cl.get_registered_model(name)
+    except MlflowException:
+        raise CheckpointError(f"{uri}: no registered model {name!r} in the MLflow store") from None
+    try:
+        if alias:
+            cl.get_model_version_by_alias(name, alias)
+        elif version:
+            cl.get_model_version(name, version)
+    except MlflowException:
+        what = f"alias {alias!r}" if alias else f"version {version}"
+        raise CheckpointError(f"{uri}: registered model {name!r} has no {what}") from None

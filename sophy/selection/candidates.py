@@ -31,6 +31,8 @@ def discover(sources: list[str] | None, experiment: str, max_per_run: int, track
     if sources is None or any(re.fullmatch(r"[0-9a-f]{32}", str(s)) for s in sources):
         from sophy.reports.mlflow_store import client
 
+        if tracking_uri.startswith("sqlite:///") and not Path(tracking_uri[len("sqlite:///"):]).is_file():
+            raise SophyInputError(f"select: no MLflow store at {tracking_uri[len('sqlite:///'):]}; train first or name select.sources")
         cl = client(tracking_uri)
         if sources is None:
             exp = cl.get_experiment_by_name(experiment)

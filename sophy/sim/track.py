@@ -480,6 +480,10 @@ def _elevation(knots: Any, frac: np.ndarray, name: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- CSV import
+#: A CSV centre line whose ends are further apart than this many track widths is open, not a loop.
+OPEN_GAP_WIDTHS = 3
+
+
 def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwargs: Any) -> Track:
     """Load a closed-loop ``x_m,y_m,w_tr_right_m,w_tr_left_m`` CSV (``#`` lines are comments)."""
     path = Path(path)
@@ -506,6 +510,11 @@ def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwa
     # Drop a repeated closing point, then resample uniformly along the closed polyline.
     if np.hypot(*(a[-1, :2] - a[0, :2])) < 1e-3:
         a = a[:-1]
+    gap = float(np.hypot(*(a[-1, :2] - a[0, :2])))
+    width = float(np.median(a[:, 2] + a[:, 3]))
+    if gap > OPEN_GAP_WIDTHS * width:
+        raise TrackError(f"{path.name}: the centre line is open: its ends are {gap:.0f} m apart, more than "
+                         f"{OPEN_GAP_WIDTHS} track widths ({OPEN_GAP_WIDTHS * width:.0f} m); a track is a closed loop")
     seg = np.hypot(*np.diff(np.vstack([a[:, :2], a[:1, :2]]), axis=0).T)
     if np.any(seg < 1e-6):
         keep = np.concatenate([[True], seg[:-1] >= 1e-6])
