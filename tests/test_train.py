@@ -320,3 +320,25 @@ def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     run_dir = only_run_dir(tmp_path)
     latest = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
     assert latest["extra"]["epoch"] >= 2
+
+
+def test_the_local_default_ignores_a_stale_cluster_file_and_a_named_dead_cluster_exits_2(tmp_path):
+    import shutil
+    import tempfile
+
+    ray_tmp = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))  # short: Ray's socket paths
+    try:
+        (ray_tmp / "ray").mkdir()
+        (ray_tmp / "ray" / "ray_current_cluster").write_text("127.0.0.1:6999")  # left by a dead cluster
+        env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path), "RAY_TMPDIR": str(ray_tmp)}
+        env.pop("RAY_ADDRESS", None)
+        run = lambda *args: subprocess.run([sys.executable, "-m", "sophy.cli.main", "train", *args],  # noqa: E731
+                                           capture_output=True, text=True, env=env, timeout=300)
+        proc = run("experiment=smoke", "trainer.max_epochs=1")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        dead = run("experiment=smoke", "cluster.address=127.0.0.1:6999")
+        lines = dead.stderr.strip().splitlines()
+        assert dead.returncode == 2 and len(lines) == 1 and "no live Ray cluster" in lines[0], dead.stderr[-2000:]
+        assert len(list((tmp_path / "train").iterdir())) == 1  # the dead-cluster try made no run
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)

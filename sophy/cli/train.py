@@ -54,10 +54,22 @@ def validate_overrides(overrides: list[str], multirun: bool) -> None:
         if multirun:
             raise SophyInputError("resume: resumes one run; drop -m")
         _, run_dir, _ = resolve_resume(resume)
-        build_run_spec(resumed_config(run_dir, overrides), Path("/dev/null"), None)
+        spec, _ = build_run_spec(resumed_config(run_dir, overrides), Path("/dev/null"), None)
+        _join_cluster(spec.cluster)
         return
     for container in compose_checked("train", combos):
-        build_run_spec(container, Path("/dev/null"), None)
+        spec, _ = build_run_spec(container, Path("/dev/null"), None)
+        _join_cluster(spec.cluster)
+
+
+def _join_cluster(cluster) -> None:
+    """A named Ray cluster must be live before anything starts (the process stays joined)."""
+    import os
+
+    if cluster.runner == "ray" and (cluster.address or os.environ.get("RAY_ADDRESS")):
+        from sophy.orchestration.ray_runner import start_ray
+
+        start_ray(cluster)
 
 
 def _first_line(exc: Exception) -> str:

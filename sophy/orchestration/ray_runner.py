@@ -18,6 +18,7 @@ import time
 import ray
 from ray.exceptions import RayActorError
 
+from sophy.core.errors import SophyInputError
 from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
 from sophy.reports.mlflow_store import MlflowSink, client
 
@@ -220,9 +221,15 @@ def start_ray(cluster) -> None:
         return
     address = cluster.address or os.environ.get("RAY_ADDRESS")
     if address:
-        ray.init(address=address, log_to_driver=False)
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except ConnectionError as exc:
+            first = (str(exc).splitlines() or ["no cluster"])[0]
+            raise SophyInputError(f"cluster.address={address}: no live Ray cluster there ({first}); "
+                                  "start one with `ray start --head`, or train on the local default") from None
     else:
-        ray.init(num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
+        # "local": always a cluster of our own, whatever a stale ray_current_cluster file says
+        ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
 
 
 def run_ray(session: RunSession, tracking_uri: str | None = None, run_id: str | None = None) -> RunResult:
