@@ -212,6 +212,26 @@ class RayRun:
         return result
 
 
+def _check_live(address: str) -> None:
+    """SophyInputError unless a Ray cluster answers at ``address`` (``auto``: the one Ray would
+    pick); ray.init itself would retry a dead address for minutes."""
+    import socket
+
+    from ray._private.services import get_ray_address_from_environment
+
+    hint = "start one with `ray start --head`, or train on the local default"
+    try:
+        resolved = get_ray_address_from_environment(address, None)
+    except ConnectionError:
+        raise SophyInputError(f"cluster.address={address}: no live Ray cluster found; {hint}") from None
+    if resolved and "://" not in resolved and ":" in resolved:
+        host, port = resolved.rsplit(":", 1)
+        try:
+            socket.create_connection((host, int(port)), timeout=3.0).close()
+        except (OSError, ValueError):
+            raise SophyInputError(f"cluster.address={address}: no live Ray cluster at {resolved}; {hint}") from None
+
+
 def start_ray(cluster) -> None:
     """Join ``cluster.address`` (or ``$RAY_ADDRESS``), or start a local cluster with explicit CPUs.
     Once per process: a multirun reuses it."""
@@ -221,12 +241,8 @@ def start_ray(cluster) -> None:
         return
     address = cluster.address or os.environ.get("RAY_ADDRESS")
     if address:
-        try:
-            ray.init(address=address, log_to_driver=False)
-        except ConnectionError as exc:
-            first = (str(exc).splitlines() or ["no cluster"])[0]
-            raise SophyInputError(f"cluster.address={address}: no live Ray cluster there ({first}); "
-                                  "start one with `ray start --head`, or train on the local default") from None
+        _check_live(address)
+        ray.init(address=address, log_to_driver=False)
     else:
         # "local": always a cluster of our own, whatever a stale ray_current_cluster file says
         ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
