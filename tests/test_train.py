@@ -136,7 +136,7 @@ def test_a_run_killed_with_sigkill_resumes_from_its_folder_alone(tmp_path):
     import time
 
     env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}
-    proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=50",
+    proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=8",
                              "trainer.max_minutes=5"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 240
@@ -149,16 +149,18 @@ def test_a_run_killed_with_sigkill_resumes_from_its_folder_alone(tmp_path):
     config, meta = (run_dir / "config.yaml").read_bytes(), (run_dir / "run.json").read_bytes()
     killed_at = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
     epoch = killed_at["extra"]["epoch"]
-    assert epoch >= 3
+    assert 3 <= epoch < 8
     # a resume may change only time limits and the cluster size
     bad = sophy(["train", f"resume={run_dir}", "algo.critic_lr=0.001"], tmp_path)
     assert bad.returncode == 2 and "would change the run" in bad.stderr and bad.stderr.strip().count("\n") == 0
-    done = sophy(["train", f"resume={run_dir}", f"trainer.max_epochs={epoch + 2}"], tmp_path)
+    done = sophy(["train", f"resume={run_dir}"], tmp_path)  # the folder alone
     assert done.returncode == 0, done.stderr[-2000:]
     final = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
-    # the counters go on from the last epoch checkpoint: at most the epoch in progress is lost
-    assert final["extra"]["epoch"] == epoch + 2
-    assert final["counters"]["updates"] == (epoch + 2) * 150 and final["extra"]["car_steps"] > killed_at["extra"]["car_steps"]
+    # the counters go on from the last epoch checkpoint: at most the epoch in progress is lost,
+    # and the run ends where the uninterrupted one would have: epoch 8, 8 x 150 updates
+    assert final["extra"]["epoch"] == 8
+    assert final["counters"]["updates"] == 8 * 150 and final["extra"]["car_steps"] > killed_at["extra"]["car_steps"]
+    assert (run_dir / "checkpoints" / f"epoch_{epoch + 1:04d}").is_dir()
     assert (run_dir / "config.yaml").read_bytes() == config and (run_dir / "run.json").read_bytes() == meta
     assert len((run_dir / "resumes.jsonl").read_text().splitlines()) == 1
     assert [p.name for p in (tmp_path / "train").iterdir()] == [run_dir.name]  # no stray folder
