@@ -162,7 +162,7 @@ class RolloutWorker:
         # 1v0 worlds (time trials, warm-up, evals without opponents, mistake replays) are ghosts:
         # the cars sharing the world never touch or draft each other.
         alone = task.kind in (WARMUP, MISTAKE, DEMO) or (task.kind == EVAL and task.eval_opponents == 0) or (
-            spec is not None and spec.opponents == 0)
+            spec is not None and spec.opponents == 0 and spec.agents == 1)
         self.world.ghost[w] = alone
         self._apply(w, cars, plan, spec, rng, task)
         self.tasks[w] = task

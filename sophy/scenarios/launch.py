@@ -50,8 +50,20 @@ def _spread_over_lap(track: Track, n_cars: int, rng: np.random.Generator) -> np.
     return np.mod(rng.uniform(0, L) + np.arange(n_cars) * (L / n_cars) + rng.uniform(-5, 5, n_cars), L)
 
 
+def staggered_grid(track: Track, n: int, spacing_m: float = 8.0, start_s: float = -10.0,
+                   car_width_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """A staggered grid, two by two: rows ``spacing_m`` apart, the second column half a row
+    back, the columns either side of the centre line with room to the track edge."""
+    k = np.arange(n)
+    s = np.mod(start_s - k * spacing_m / 2, track.length_m)
+    half = np.minimum(track.interp(track.width_left, s), track.interp(track.width_right, s))
+    offset = np.minimum(2.5, np.maximum(half - car_width_m / 2 - 0.5, car_width_m / 2 + 0.3))
+    return s, np.where(k % 2 == 0, offset, -offset)
+
+
 def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: int, rng: np.random.Generator) -> WorldLaunch:
-    """Groups of one agent and ``spec.opponents`` opponents, spread over the lap or at a section."""
+    """Groups of ``spec.agents`` agents and ``spec.opponents`` opponents, spread over the lap or at
+    a section; the agents take random places in their group."""
     plan = WorldLaunch.empty(n_cars)
     g = spec.group_size
     groups = 1 if spec.section is not None else spec.groups_in(n_cars)
@@ -65,14 +77,11 @@ def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: i
     for anchor in anchors:
         cars = np.arange(slot, slot + g)
         slot += g
-        agent_pos = rng.integers(g)  # the agent's place in the group, front to back
+        agent_pos = rng.choice(g, size=spec.agents, replace=False)  # places in the group, front to back
         if spec.grid:
-            rows = np.arange(g) // 2
-            s = anchor - rows * spec.grid_spacing_m
-            lateral = np.where(np.arange(g) % 2 == 0, 2.5, -2.5) + rng.normal(0, 0.1, g)
+            s, lateral = staggered_grid(track, g, spec.grid_spacing_m, anchor)
+            lateral = lateral + rng.normal(0, 0.1, g)
             speed = np.zeros(g)
-            idx = _index(track, s)
-            lateral = np.clip(lateral, -track.width_right[idx] + 1.5, track.width_left[idx] - 1.5)
         else:
             gaps = rng.uniform(spec.spacing_m[0], spec.spacing_m[1], g - 1)
             s = anchor - np.concatenate([[0.0], np.cumsum(gaps)])

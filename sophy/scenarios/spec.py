@@ -20,11 +20,14 @@ OPPONENT_KINDS = ("population", "ai", "pid")
 class ScenarioSpec:
     name: str
     share: float = 1.0
-    #: Opponents per agent car: 0 (1v0), 1, 2, 3 or 7; a grid start has ``opponents + 1`` cars.
+    #: Opponents per group: 0 (1v0), 1, 2, 3 or 7; a grid start has ``agents + opponents`` cars.
     opponents: int = 0
+    #: Agent cars per group (default 1): with more, the learning policy races copies of itself,
+    #: as a team does (team races count collisions between team-mates too).
+    agents: int = 1
     #: Groups in one world; 0 fits as many as the world's cars allow.
     groups_per_world: int = 0
-    #: A standing grid start: two columns, ``grid_spacing_m`` between rows, speed 0.
+    #: A standing grid start: the staggered grid of races, ``grid_spacing_m`` between rows, speed 0.
     grid: bool = False
     grid_spacing_m: float = 8.0
     #: Launch around this section instead of anywhere on the lap.
@@ -52,6 +55,8 @@ class ScenarioSpec:
             raise SophyInputError(f"{where}: share must be >= 0")
         if not 0 <= self.opponents <= 19:
             raise SophyInputError(f"{where}: opponents must be in 0..19")
+        if not 1 <= self.agents <= 20 or self.agents + self.opponents > 20:
+            raise SophyInputError(f"{where}: agents must be >= 1 and agents + opponents <= 20")
         if self.opponent_kind not in OPPONENT_KINDS:
             raise SophyInputError(f"{where}: opponent_kind must be one of {', '.join(OPPONENT_KINDS)}")
         for key in ("speed_frac", "spacing_m"):
@@ -63,7 +68,7 @@ class ScenarioSpec:
 
     @property
     def group_size(self) -> int:
-        return 1 + self.opponents
+        return self.agents + self.opponents
 
     def groups_in(self, n_cars: int) -> int:
         fit = n_cars // self.group_size

@@ -22,6 +22,7 @@ from sophy.env.batched import BatchedRace
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
+from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
 from sophy.scenarios.opponents import MixedDriver
 from sophy.sim.car import CarParams
 from sophy.sim.limit import reference_lap
@@ -61,18 +62,6 @@ class _Idle:
 
     def actions(self):
         return self.zeros
-
-
-def grid_positions(track: Track, n: int, spacing_m: float = 8.0, start_s: float = -10.0,
-                   car_width_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
-    """A staggered grid, two by two: rows ``spacing_m`` apart, the second column half a row
-    back, the columns either side of the centre line with room to the track edge."""
-    k = np.arange(n)
-    s = np.mod(start_s - k * spacing_m / 2, track.length_m)
-    half = np.minimum(track.interp(track.width_left, s), track.interp(track.width_right, s))
-    offset = np.minimum(2.5, np.maximum(half - car_width_m / 2 - 0.5, car_width_m / 2 + 0.3))
-    lateral = np.where(k % 2 == 0, offset, -offset)
-    return s, lateral
 
 
 RETIRE_M = 10.0
