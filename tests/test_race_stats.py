@@ -141,3 +141,15 @@ def test_a_finished_car_is_parked_out_of_contacts(tracks):
     assert w.distance_m[1] > 100.0  # car 1 drove through the parked car's place...
     assert stats.collisions.tolist() == [0, 0] and stats.passes.tolist() == [0, 0]  # ...untouched
     assert w.speed()[0] == 0.0
+
+
+def test_ghost_cars_do_not_pass_each_other(tracks):
+    w = World(tracks["oval"], get_car("gt3"), 1, 2)
+    w.ghost[0] = True  # a time-trial world: the cars share the track without racing
+    w.reset(np.ones((1, 2), bool), np.array([[20.0, 40.0]]), np.array([[2.5, -2.5]]), np.array([[35.0, 20.0]]))
+    driver = PIDDriver(w, np.array([[2.5, -2.5]]), np.array([[35.0, 20.0]]))
+    stats = RaceStats(w)
+    for _ in range(50):
+        w.step(driver.actions())
+        stats.update()
+    assert w.distance_m[0] > w.distance_m[1] and stats.passes.tolist() == [0, 0]

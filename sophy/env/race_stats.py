@@ -17,7 +17,8 @@ benches count.
   car passed back before ``hold_s`` was not passed, nor did it pass on taking its place back.
 - ``off_course_s`` and ``wall_s``: time off course and against a wall.
 
-Cars that are not active (parked, finished, retired) take no part in passes. :func:`standings`
+Cars that are not active (parked, finished, retired) and cars of ghost worlds (time trials)
+take no part in passes. :func:`standings`
 ranks a race (finishers by time, then the rest by distance) and :func:`gaps_s` gives each car's
 time behind the leader.
 """
@@ -138,7 +139,7 @@ class RaceStats:
     def _passes(self, t: int) -> None:
         w = self.world
         act = w.grid(w.active)
-        live = act[:, :, None] & act[:, None, :] & w._pair_mask
+        live = act[:, :, None] & act[:, None, :] & w._pair_mask & ~w.ghost[:, None, None]  # ghosts do not race
         changed = live & self._ahead_now() & ~self.settled  # i is ahead of j, the order says behind
         self.pass_start[~changed] = NEVER
         new = changed & (self.pass_start == NEVER)
