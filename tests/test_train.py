@@ -29,12 +29,20 @@ def composed(overrides):
         return OmegaConf.to_container(compose("train", overrides=overrides), resolve=True)
 
 
+def ring_csv(path):
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    path.write_text("\n".join(f"{400 * np.cos(a):.2f},{250 * np.sin(a):.2f},6,6" for a in t))
+    return path
+
+
 @pytest.mark.parametrize("group", GROUPS)
-def test_every_config_group_option_composes_and_builds(group):
+def test_every_config_group_option_composes_and_builds(group, tmp_path):
     assert options(group), group
     for option in options(group):
         # a section-based mix needs its own track (a mix naming another track's sections is an error)
         track = [f"track={option}"] if group == "scenarios" and option in options("track") else []
+        if group == "track" and option == "csv":  # the template takes the file it is given
+            track = [f"track.geometry.csv={ring_csv(tmp_path / 'ring.csv')}"]
         cfg = composed([*track, f"{group}={option}"])
         spec, _ = build_run_spec(cfg, Path("/dev/null"))
         assert spec.track.name == cfg["track"]["name"]
@@ -344,3 +352,15 @@ def test_the_local_default_ignores_a_stale_cluster_file_and_a_named_dead_cluster
         assert len(list((tmp_path / "train").iterdir())) == 1  # the dead-cluster try made no run
     finally:
         shutil.rmtree(ray_tmp, ignore_errors=True)
+
+
+def test_a_csv_track_trains_on_the_generic_mix(tmp_path):
+    from sophy.cli.hydra_entry import compose_checked, expand_track_path
+
+    csv = ring_csv(tmp_path / "Ring.csv")
+    overrides = expand_track_path([f"track={csv}", "experiment=smoke"])
+    assert overrides[:3] == ["track=csv", f"track.geometry.csv={csv}", "track.name=ring"]
+    spec, _ = build_run_spec(compose_checked("train", [overrides])[0], Path("/dev/null"))
+    assert spec.track.name == "ring" and spec.mix.name == "generic" and 2000 < spec.track.length_m < 2200
+    with pytest.raises(SophyInputError, match="not found"):
+        expand_track_path([f"track={tmp_path / 'nope.csv'}"])

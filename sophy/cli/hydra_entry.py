@@ -13,6 +13,24 @@ from sophy.core.paths import CONF_DIR
 HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
 
 
+def expand_track_path(argv: list[str]) -> list[str]:
+    """``track=<file>.csv`` becomes the ``csv`` track config with that file and its name
+    (``track=csv track.geometry.csv=/abs/Suzuka.csv track.name=suzuka``); other args pass."""
+    from pathlib import Path
+
+    out = []
+    for a in argv:
+        key, _, value = a.partition("=")
+        if key == "track" and value.lower().endswith(".csv"):
+            path = Path(value).expanduser().resolve()
+            if not path.is_file():
+                raise SophyInputError(f"track file {value!r} not found")
+            out += ["track=csv", f"track.geometry.csv={path}", f"track.name={path.stem.lower()}"]
+        else:
+            out.append(a)
+    return out
+
+
 def passthrough(argv: list[str]) -> bool:
     return any(a.split("=")[0] in HYDRA_FLAGS for a in argv)
 

@@ -328,8 +328,9 @@ def _summary(spec, result, run_id: str, uri: str) -> None:
 
 # ---------------------------------------------------------------------- entry
 def run(argv: list[str]) -> int:
-    from sophy.cli.hydra_entry import passthrough, run_hydra
+    from sophy.cli.hydra_entry import expand_track_path, passthrough, run_hydra
 
+    argv = expand_track_path(argv)
     if not passthrough(argv):
         overrides = [a for a in argv if not a.startswith("-")]
         validate_overrides(overrides, any(a in ("-m", "--multirun") for a in argv))
