@@ -108,3 +108,21 @@ def test_fuzz_a_million_car_steps_on_every_track_and_car():
     for k, (t, c) in enumerate(combos):
         got = fuzz(get_track(t), get_car(c), 10**6 // len(combos) + 1, seed=k)
         assert got["nan"] == got["wall_crossings"] == got["energy_gaining_contacts"] == got["over_speed"] == 0, (t, c, got)
+
+
+def test_cars_crossing_on_a_bridge_do_not_touch(tmp_path):
+    from sophy.sim.track import load_csv
+
+    t = np.linspace(0, 2 * np.pi, 800, endpoint=False)  # a figure eight, crossing at the origin
+    csv = tmp_path / "eight.csv"
+    csv.write_text("\n".join(f"{400 * np.sin(a):.3f},{250 * np.sin(a) * np.cos(a):.3f},5,5" for a in t))
+    eight = load_csv(csv)
+    crossing = np.array([[1.0, eight.length_m / 2 + 1.0]])  # both passes through the origin
+    w = World(eight, get_car("gt3"), 1, 2)
+    w.reset(np.ones((1, 2), bool), crossing, 0.0, 20.0)
+    assert np.hypot(w.state.x[0] - w.state.x[1], w.state.y[0] - w.state.y[1]) < 3.0  # one over the other
+    w.step(np.zeros((1, 2, 2)))
+    assert not w.contact.any()
+    w.reset(np.ones((1, 2), bool), np.array([[1.0, 4.0]]), 0.0, np.array([[25.0, 15.0]]))
+    w.step(np.zeros((1, 2, 2)))
+    assert w.contact.any()  # on the same level they still collide

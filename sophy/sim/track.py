@@ -533,8 +533,12 @@ def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwa
 
 
 # ---------------------------------------------------------------------- registry
+#: Track configs that are templates to fill in, not tracks (``csv``: track=<file>.csv).
+TEMPLATES = ("csv",)
+
+
 def track_names() -> list[str]:
-    return sorted(p.stem for p in (CONF_DIR / "track").glob("*.yaml"))
+    return sorted(p.stem for p in (CONF_DIR / "track").glob("*.yaml") if p.stem not in TEMPLATES)
 
 
 _CACHE: dict[str, Track] = {}

@@ -35,6 +35,7 @@ SLIP_CONE_DEG = 6.0
 SLIP_FULL_SPEED_MPS = 40.0
 
 CONTACT_RESTITUTION = 0.2
+CONTACT_MAX_ALONG_M = 40.0  # cars further apart than this along the centre line never touch
 CONTACT_FRICTION = 0.3
 WALL_RESTITUTION = 0.1
 WALL_FRICTION = 0.4
@@ -338,6 +339,12 @@ class World:
         act = self.grid(self.active)
         near = (dx * dx + dy * dy < reach * reach) & self._upper & act[:, :, None] & act[:, None, :]
         near &= ~self.ghost[:, None, None]
+        # Cars far apart along the lap are on different levels of a crossover (a bridge over the
+        # track), however close in x, y.
+        L = self.track.length_m
+        s = self.grid(self.s)
+        along = np.abs(np.mod(s[:, None, :] - s[:, :, None] + L / 2, L) - L / 2)
+        near &= along < CONTACT_MAX_ALONG_M
         self._candidates = np.nonzero(near)
 
     def _contacts(self) -> None:
