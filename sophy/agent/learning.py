@@ -160,7 +160,7 @@ class QRSACLearner:
         value or one beyond ``divergence_bound``."""
         bound = self.config.divergence_bound
         for name, value in values.items():
-            x = float(value)
+            x = float(value.detach()) if isinstance(value, torch.Tensor) else float(value)
             if not math.isfinite(x) or abs(x) > bound:
                 raise DivergenceError(f"{name} = {x:.3g} at update {self.updates + 1} (bound {bound:g})")
 
