@@ -28,6 +28,17 @@ from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT, World
 
 
+class IdleDriver:
+    """An opponent driver that drives nothing: zero actions ``[worlds, cars, 2]`` (for worlds
+    whose non-agent cars are driven elsewhere, or parked)."""
+
+    def __init__(self, n_worlds: int, n_cars: int):
+        self.zeros = np.zeros((n_worlds, n_cars, 2))
+
+    def actions(self) -> np.ndarray:
+        return self.zeros
+
+
 @dataclass
 class RaceStep:
     obs: np.ndarray  # [n_agents, obs_dim] float32
@@ -145,4 +156,4 @@ class BatchedRace:
         return RaceStep(obs, reward, np.zeros(len(cars), bool), truncated, components, info)
 
 
-__all__ = ["BatchedRace", "RaceStep"]
+__all__ = ["BatchedRace", "IdleDriver", "RaceStep"]

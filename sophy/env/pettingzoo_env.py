@@ -25,7 +25,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sophy.core.errors import SophyInputError
-from sophy.env.batched import BatchedRace
+from sophy.env.batched import BatchedRace, IdleDriver
 from sophy.env.features import CLIP
 from sophy.env.rewards import load_reward
 from sophy.sim.car import get_car
@@ -54,7 +54,7 @@ class RaceParallelEnv(ParallelEnv):
         mask[0, :n_agents] = True
         self.race = BatchedRace(self.track, self.car, 1, n, mask,
                                 load_reward(reward if reward is not None else self.track.default_reward),
-                                opponents=_Idle(n), time_limit_s=time_limit_s, seed=0 if seed is None else seed)
+                                opponents=IdleDriver(1, n), time_limit_s=time_limit_s, seed=0 if seed is None else seed)
         if n_opponents:
             self.race.opponents = BuiltinAI(self.race.world, ref=self.ref, seed=0 if seed is None else seed + 7)
         self.possible_agents = [f"car_{i}" for i in range(n_agents)]
@@ -120,11 +120,3 @@ class RaceParallelEnv(ParallelEnv):
 
     def close(self):
         self._renderer = None
-
-
-class _Idle:
-    def __init__(self, n: int):
-        self.zeros = np.zeros((1, n, 2))
-
-    def actions(self):
-        return self.zeros

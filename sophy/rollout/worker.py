@@ -23,7 +23,7 @@ import numpy as np
 from sophy.agent.config import QRSACConfig
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
-from sophy.env.batched import BatchedRace
+from sophy.env.batched import BatchedRace, IdleDriver
 from sophy.env.config import EnvConfig
 from sophy.env.race_stats import RaceStats
 from sophy.env.rewards import COMPONENTS, RewardConfig
@@ -64,14 +64,6 @@ class Chunk:
     timers: dict[str, float]
 
 
-class _Idle:
-    def __init__(self, shape):
-        self.zeros = np.zeros(shape)
-
-    def actions(self):
-        return self.zeros
-
-
 def _concat(batches: list[TransitionBatch]) -> TransitionBatch:
     return TransitionBatch(*[np.concatenate([getattr(b, f) for b in batches]) for f in TransitionBatch._fields[:-1]])
 
@@ -104,7 +96,7 @@ class RolloutWorker:
         self.track, self.car, self.mix, self.env = track, car, mix, env
         self.ref = reference_lap(track, car)
         self.race = BatchedRace(track, car, n_worlds, n_cars, np.zeros((n_worlds, n_cars), bool), reward,
-                                features=env.features, delay=env.delay, opponents=_Idle((n_worlds, n_cars, 2)),
+                                features=env.features, delay=env.delay, opponents=IdleDriver(n_worlds, n_cars),
                                 time_limit_s=1e9, seed=seed)
         self.world = self.race.world
         self.driver = MixedDriver(self.world, self.ref, self.race.features, seed=seed + 11)

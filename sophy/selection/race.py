@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from sophy.agent.policy import Policy
-from sophy.env.batched import BatchedRace
+from sophy.env.batched import BatchedRace, IdleDriver
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
@@ -54,14 +54,6 @@ class RaceResult:
     gap_s: np.ndarray  # [steps, cars] time behind the leader (s)
     passes_by_section: dict[str, int]
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # x, y, yaw per step for replays
-
-
-class _Idle:
-    def __init__(self, n):
-        self.zeros = np.zeros((1, n, 2))
-
-    def actions(self):
-        return self.zeros
 
 
 RETIRE_M = 10.0
@@ -104,7 +96,7 @@ def run_race(
     ref = reference_lap(track, car)
     agents = np.array([[e.policy is not None for e in entries]])
     race = BatchedRace(track, car, 1, n, agents, reward or RewardConfig(), features=features,
-                       opponents=_Idle(n), time_limit_s=1e9, seed=seed)
+                       opponents=IdleDriver(1, n), time_limit_s=1e9, seed=seed)
     driver = MixedDriver(race.world, ref, race.features, seed=seed)
     race.opponents = driver
     pid = np.array([e.policy is None and e.pid_offset_m is not None for e in entries])
