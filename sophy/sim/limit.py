@@ -1,9 +1,8 @@
 """The reference limit lap of a (track, car): a racing line and its quasi-steady-state speed.
 
-1. **Racing line**: the minimum-curvature line. Lateral offsets ``n_i`` on a coarse grid minimise
-   ``sum |P_{i-1} - 2 P_i + P_{i+1}|^2`` for ``P_i = C_i + n_i N_i`` (centre point plus offset
-   along the normal), inside the track widths less a car-width margin. The box-constrained
-   quadratic programme is solved by ADMM with one sparse factorisation.
+1. **Racing line**: the minimum-curvature line (``sophy.sim.racing_line``): lateral offsets on a
+   4 m grid minimise ``∫ κ² ds`` of the offset line inside the track widths less
+   :func:`line_margin_m`, solved to verified convergence.
 2. **Speed profile**: from the car's g-g-v envelope (tyre grip with downforce and load
    sensitivity, engine power, drag, rolling resistance, slope): the cornering limit per point,
    then a forward pass (acceleration) and a backward pass (braking) on the friction ellipse.
@@ -19,15 +18,14 @@ import hashlib
 import json
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from sophy.core.paths import runs_dir
 from sophy.sim.car import GRAVITY, CarParams
 from sophy.sim.dynamics import Dynamics
+from sophy.sim.racing_line import LINE_SPACING_M, LineSolve, solve_line
 from sophy.sim.track import Track
 
-LINE_SPACING_M = 4.0
+LINE_EDGE_GAP_M = 0.25  # the racing line's tyres keep this far inside the tarmac edge
 GRIP_USE = 0.97  # the reference uses this share of the steady-state envelope
 
 
@@ -56,42 +54,29 @@ class ReferenceLap:
         return [(sec.name, float(dt[track.section_id == i].sum())) for i, sec in enumerate(track.sections)]
 
 
-def racing_line(track: Track, margin_m: float, iters: int = 600) -> np.ndarray:
-    """Minimum-curvature lateral offsets at every track point (m)."""
+def line_margin_m(car: CarParams) -> float:
+    """How far the racing line's centre keeps from each tarmac edge (m).
+
+    A tyre loses grip (and counts as out) beyond the tarmac plus the kerb, and a car is off course
+    with three tyres out. The contact patches sit ``track_width_m / 2`` either side of the car's
+    centre, so a line at ``track_width_m / 2 + LINE_EDGE_GAP_M`` keeps all four tyres on tarmac,
+    with the gap and the whole kerb (1 m on the shipped tracks) left for tracking error and yaw
+    before a single tyre is out. The body may overhang the edge (it does on real kerbs).
+    """
+    return car.track_width_m / 2 + LINE_EDGE_GAP_M
+
+
+def racing_line(track: Track, margin_m: float) -> tuple[np.ndarray, LineSolve]:
+    """Minimum-curvature lateral offsets at every track point (m), and the solve behind them."""
     step = max(1, int(round(LINE_SPACING_M / track.ds_m)))
     idx = np.arange(0, track.n_points, step)
-    m = len(idx)
-    c = np.stack([track.x[idx], track.y[idx]], 1)
-    nrm = track.normal[idx]
     hi = np.maximum(track.width_left[idx] - margin_m, 0.05)
     lo = -np.maximum(track.width_right[idx] - margin_m, 0.05)
-    # Second difference D = c2 + A n, stacked as [x rows; y rows].
-    prev, nxt = np.roll(np.arange(m), 1), np.roll(np.arange(m), -1)
-    c2 = c[prev] - 2 * c + c[nxt]
-    rows, cols, vals = [], [], []
-    for dim in (0, 1):
-        base = dim * m
-        for j, coef in ((prev, 1.0), (np.arange(m), -2.0), (nxt, 1.0)):
-            rows.append(base + np.arange(m))
-            cols.append(j)
-            vals.append(coef * nrm[j, dim])
-    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * m, m))
-    b = c2.T.reshape(-1)
-    Q = (A.T @ A).tocsc()
-    q = A.T @ b
-    rho = 1.0
-    lu = splu((Q + rho * sp.identity(m, format="csc")).tocsc())
-    z = np.zeros(m)
-    u = np.zeros(m)
-    for _ in range(iters):
-        n = lu.solve(rho * (z - u) - q)
-        z = np.clip(n + u, lo, hi)
-        u += n - z
+    sol = solve_line(track.x[idx], track.y[idx], track.normal[idx], lo, hi, track.s[idx])
     # Back to every track point by periodic interpolation.
-    s_coarse = track.s[idx]
-    s_ext = np.concatenate([s_coarse, [track.length_m]])
-    z_ext = np.concatenate([z, z[:1]])
-    return np.interp(track.s, s_ext, z_ext)
+    s_ext = np.concatenate([track.s[idx], [track.length_m]])
+    z_ext = np.concatenate([sol.offset, sol.offset[:1]])
+    return np.interp(track.s, s_ext, z_ext), sol
 
 
 def _lateral_limit_table(dyn: Dynamics, v_grid: np.ndarray) -> np.ndarray:
@@ -180,7 +165,7 @@ _MEMO: dict[str, ReferenceLap] = {}
 
 def _cache_key(track: Track, car: CarParams) -> str:
     blob = json.dumps(dataclasses.asdict(car), sort_keys=True).encode() + track.fingerprint().encode()
-    return f"{track.name}_{car.name}_{hashlib.sha1(blob + b'v1').hexdigest()[:12]}"
+    return f"{track.name}_{car.name}_{hashlib.sha1(blob + b'v2').hexdigest()[:12]}"
 
 
 def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> ReferenceLap:
@@ -200,8 +185,7 @@ def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> Refere
             return ref
         except (OSError, KeyError, ValueError):
             pass  # a stale or corrupt cache entry is rebuilt
-    margin = car.width_m / 2 + 0.4
-    offset = racing_line(track, margin)
+    offset, _ = racing_line(track, line_margin_m(car))
     px = track.x + track.normal[:, 0] * offset
     py = track.y + track.normal[:, 1] * offset
     seg = np.hypot(np.roll(px, -1) - px, np.roll(py, -1) - py)
