@@ -123,6 +123,10 @@ def test_cars_crossing_on_a_bridge_do_not_touch(tmp_path):
     assert np.hypot(w.state.x[0] - w.state.x[1], w.state.y[0] - w.state.y[1]) < 3.0  # one over the other
     w.step(np.zeros((1, 2, 2)))
     assert not w.contact.any()
+    assert np.all(w.slipstream == 0.0)  # nor does one draft the other across the bridge
+    # The track reports its one crossing, between the two passes through the origin.
+    (a, b), = eight.crossings()
+    assert min(a, eight.length_m - a) < 20.0 and abs(b - eight.length_m / 2) < 20.0
     w.reset(np.ones((1, 2), bool), np.array([[1.0, 4.0]]), 0.0, np.array([[25.0, 15.0]]))
     w.step(np.zeros((1, 2, 2)))
     assert w.contact.any()  # on the same level they still collide

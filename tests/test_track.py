@@ -110,3 +110,43 @@ def test_bad_yaml_and_unknown_names(tmp_path):
     bad.write_text("geometry: [unclosed\n")
     with pytest.raises(TrackError, match="malformed YAML"):
         get_track(str(bad))
+
+
+def _ring(path, n=400):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n"
+                    + "\n".join(f"{400 * np.cos(a):.2f},{250 * np.sin(a):.2f},6,6" for a in t))
+    return path
+
+
+def test_a_csv_sidecar_names_sections_and_sets_widths_walls_and_elevation(tmp_path):
+    csv = _ring(tmp_path / "Ring.csv")
+    plain = load_csv(csv)
+    (tmp_path / "Ring.yaml").write_text(
+        "description: an ellipse\nwidth_left_m: 5.0\nwall_offset_m: 6.0\nkerb_m: 0.5\n"
+        "elevation: [[0.0, 0.0], [0.5, 12.0]]\n"
+        "sections:\n  - {name: pit_straight, start_m: 0}\n  - {name: the_loop, start_m: 300, kind: curve}\n"
+    )
+    track = load_csv(csv)
+    assert track.description == "an ellipse" and track.kerb_m == 0.5
+    assert np.allclose(track.width_left, 5.0) and np.allclose(track.width_right, plain.width_right)
+    assert np.allclose(track.wall_left - track.width_left, 6.0)
+    assert track.elevation_range_m() == pytest.approx(12.0, abs=0.1)
+    assert track.section_names() == ["pit_straight", "the_loop"]
+    assert track.sections[1].kind == "curve" and track.sections[1].s_start == pytest.approx(300.0)
+    # A key given in the config (not None) wins over the sidecar.
+    assert load_csv(csv, kerb_m=1.5).kerb_m == 1.5
+
+
+def test_a_sidecar_renames_automatic_sections_and_rejects_what_it_cannot_use(tmp_path):
+    csv = _ring(tmp_path / "Ring.csv")
+    first = load_csv(csv).section_names()[0]
+    side = tmp_path / "Ring.yaml"
+    side.write_text(f"names: {{{first}: la_source}}\n")
+    assert load_csv(csv).section_names()[0] == "la_source"
+    for text, match in (("names: {turn_99: x}\n", "does not have"), ("colour: red\n", "unknown key"),
+                        ("sections:\n  - {name: a, start_m: 500}\n  - {name: b, start_m: 100}\n", "lap order"),
+                        ("sections: [1, 2]\n", "list of")):
+        side.write_text(text)
+        with pytest.raises(TrackError, match=match):
+            load_csv(csv)

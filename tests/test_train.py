@@ -364,3 +364,45 @@ def test_a_csv_track_trains_on_the_generic_mix(tmp_path):
     assert spec.track.name == "ring" and spec.mix.name == "generic" and 2000 < spec.track.length_m < 2200
     with pytest.raises(SophyInputError, match="not found"):
         expand_track_path([f"track={tmp_path / 'nope.csv'}"])
+
+
+SUZUKA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Suzuka.csv"
+
+
+@pytest.mark.skipif(not SUZUKA.is_file(), reason="../shared/tracks is absent")
+def test_a_real_csv_track_races_on_its_own_sections_and_nothing_of_maggiore_leaks():
+    from sophy.cli.hydra_entry import compose_checked, expand_track_path, overrides_of
+
+    argv = expand_track_path([f"track={SUZUKA}", "trainer.max_minutes=1"])
+    cfg = compose_checked("train", [overrides_of(argv)])[0]
+    spec, _ = build_run_spec(cfg, Path("/dev/null"))
+    sections = spec.track.section_names()
+    picked = {s.name: s.section for s in spec.mix.scenarios if s.section}
+    assert set(picked) == {"grid_start", "hairpin_traffic", "chicane_traffic"}
+    assert all(name in sections for name in picked.values())
+    assert spec.track.sections[spec.track.section_index(picked["grid_start"])].kind == "straight"
+    assert spec.track.sections[spec.track.section_index(picked["chicane_traffic"])].kind == "chicane"
+    # The composed track is the CSV's alone: no segments, description, length or elevation of another.
+    geometry = cfg["track"]["geometry"]
+    assert geometry["csv"] == str(SUZUKA) and "segments" not in geometry
+    assert not {"description", "stated_length_m", "elevation", "masks"} & set(cfg["track"])
+    assert "maggiore" not in str(cfg["track"]).lower().replace("reward': 'maggiore", "")
+    assert 5700 < spec.track.length_m < 5900 and spec.track.elevation_range_m() == 0.0
+
+
+def test_user_track_configs_in_a_folder_of_their_own(tmp_path):
+    from sophy.cli.hydra_entry import compose_checked, overrides_of
+
+    (tmp_path / "track").mkdir()
+    csv = ring_csv(tmp_path / "Ring.csv")
+    (tmp_path / "track" / "myring.yaml").write_text(
+        "defaults:\n  - /car@_global_.car: road\n  - /reward@_global_.reward: maggiore\n"
+        "  - /scenarios@_global_.scenarios: generic\n  - _self_\n"
+        f"name: myring\ncar: road\nreward: maggiore\nscenarios: generic\ngeometry:\n  csv: {csv}\n  kerb_m: 0.5\n"
+    )
+    for argv in ([f"hydra.searchpath=[file://{tmp_path}]", "track=myring"],
+                 ["--config-dir", str(tmp_path), "track=myring"], [f"--config-dir={tmp_path}", "track=myring"]):
+        spec, _ = build_run_spec(compose_checked("train", [overrides_of(argv)])[0], Path("/dev/null"))
+        assert spec.track.name == "myring" and spec.car.name == "road" and spec.track.kerb_m == 0.5, argv
+    with pytest.raises(SophyInputError, match="myring"):
+        compose_checked("train", [["track=myring"]])  # without the folder it is not found

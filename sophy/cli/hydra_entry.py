@@ -31,13 +31,47 @@ def expand_track_path(argv: list[str]) -> list[str]:
     return out
 
 
+#: Hydra's flags that take a value (``--config-dir DIR`` or ``--config-dir=DIR``).
+VALUE_FLAGS = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun"}
+
+
+def overrides_of(argv: list[str]) -> list[str]:
+    """The config overrides in a command line: flags and their values dropped, and each
+    ``--config-dir DIR`` turned into the ``hydra.searchpath`` entry it stands for, so a
+    composition made to check the overrides finds the user's own config groups."""
+    out, extra = [], []
+    it = iter(argv)
+    for a in it:
+        flag, eq, value = a.partition("=")
+        if flag in VALUE_FLAGS:
+            value = value if eq else next(it, "")
+            if flag in ("--config-dir", "-cd") and value:
+                from pathlib import Path
+
+                extra.append(f"file://{Path(value).expanduser().resolve()}")
+        elif not a.startswith("-"):
+            out.append(a)
+    if extra:
+        out = _with_searchpath(out, extra)
+    return out
+
+
+def _with_searchpath(overrides: list[str], dirs: list[str]) -> list[str]:
+    """Add ``dirs`` to the ``hydra.searchpath`` override (or make one)."""
+    rest = [o for o in overrides if not o.startswith("hydra.searchpath=")]
+    given = [o.split("=", 1)[1].strip().strip("[]") for o in overrides if o.startswith("hydra.searchpath=")]
+    entries = [e for g in given for e in g.split(",") if e] + dirs
+    return [*rest, f"hydra.searchpath=[{','.join(entries)}]"]
+
+
 def passthrough(argv: list[str]) -> bool:
     return any(a.split("=")[0] in HYDRA_FLAGS for a in argv)
 
 
 def compose_checked(config_name: str, combos: list[list[str]]) -> list[dict[str, Any]]:
     """Each override list composed and resolved; a Hydra or OmegaConf error becomes a
-    one-line :class:`SophyInputError`. ``hydra.*`` overrides are left to Hydra."""
+    one-line :class:`SophyInputError`. ``hydra.*`` overrides but ``hydra.searchpath`` are left
+    to Hydra."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf import OmegaConf
@@ -46,7 +80,8 @@ def compose_checked(config_name: str, combos: list[list[str]]) -> list[dict[str,
     out = []
     with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name="validate"):
         for combo in combos:
-            plain = [o for o in combo if not o.lstrip("+~").startswith("hydra.")]
+            # Hydra's own settings are left to Hydra, but for the search path: user config folders.
+            plain = [o for o in combo if not o.lstrip("+~").startswith("hydra.") or o.startswith("hydra.searchpath=")]
             try:
                 out.append(OmegaConf.to_container(compose(config_name, overrides=plain), resolve=True))
             except (HydraException, OmegaConfBaseException) as exc:

@@ -24,6 +24,7 @@ from sophy.scenarios.opponents import OpponentsConfig
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO_TABLE
 from sophy.sim.car import car_from_dict
+from sophy.sim.limit import reference_lap
 from sophy.sim.track import build_track
 
 TOP_KEYS = {"track", "car", "reward", "scenarios", "algo", "replay", "trainer", "opponents", "cluster", "mlflow",
@@ -47,6 +48,8 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     car = car_from_dict(dict(cfg["car"]), cfg["car"].get("name"))
     reward = RewardConfig.from_dict(dict(cfg["reward"]))
     mix = ScenarioMix.from_dict(dict(cfg["scenarios"]))
+    if any(s.section and s.section.startswith("@") for s in mix.scenarios):
+        mix = mix.for_track(track, reference_lap(track, car).speed)
     mix.check_sections(track.section_names())
     algo = QRSACConfig.from_dict(dict(cfg["algo"]))
     opponents = from_mapping(OpponentsConfig, cfg["opponents"], "opponents")

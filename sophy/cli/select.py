@@ -208,9 +208,9 @@ def _register(cl, run_id: str, model: str, cands, winner: str, sink) -> dict[str
 
 
 def run(argv: list[str]) -> int:
-    from sophy.cli.hydra_entry import expand_track_path, passthrough, run_hydra
+    from sophy.cli.hydra_entry import expand_track_path, overrides_of, passthrough, run_hydra
 
     argv = expand_track_path([FRIENDLY.get(a, a) for a in argv])
     if not passthrough(argv):
-        validate([a for a in argv if not a.startswith("-")])
+        validate(overrides_of(argv))
     return run_hydra("select", "sophy select", argv, run_job)

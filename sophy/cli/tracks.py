@@ -22,6 +22,8 @@ def run(argv: list[str]) -> int:
     show = sub.add_parser("show", help="show one track")
     show.add_argument("track", help="a track name or a .csv/.yaml file")
     show.add_argument("--car", action="append", help="cars to time (default: all)")
+    show.add_argument("--ai", action="store_true",
+                      help="also race 4 built-in AI cars for 2 laps: valid laps, wall contact, best AI lap / reference")
     args = parser.parse_args(argv)
     console = Console(width=max(100, Console().width))
     if args.action == "list":
@@ -49,16 +51,27 @@ def run(argv: list[str]) -> int:
         sec.add_row(s.name, s.kind, f"{s.s_start:.0f}", f"{s.s_end:.0f}", f"{times[s.name]:.2f}")
     console.print(sec)
     laps = Table(title="reference laps (minimum-curvature line, quasi-steady-state speed)")
-    for col in ("car", "flying lap (s)", "standing lap (s)", "top (km/h)", "slowest (km/h)"):
+    for col in ("car", "flying lap (s)", "standing lap (s)", "top (km/h)", "slowest (km/h)", "line at width limit"):
         laps.add_column(col)
     for name in cars:
         ref = reference_lap(track, get_car(name))
         mark = " (default)" if name == track.default_car else ""
         laps.add_row(
             name + mark, f"{ref.lap_time_s:.2f}", f"{ref.standing_lap_time_s:.2f}",
-            f"{ref.top_speed_kph:.0f}", f"{ref.min_speed_kph:.0f}",
+            f"{ref.top_speed_kph:.0f}", f"{ref.min_speed_kph:.0f}", f"{ref.at_limit_share:.0%}",
         )
     console.print(laps)
+    crossings = track.crossings()
+    print("crossings: " + ("; ".join(f"s = {a:.0f} m passes over s = {b:.0f} m" for a, b in crossings)
+                           if crossings else "none") + " (cars touch only when close along the track)")
+    if args.ai:
+        from sophy.scenarios.ai_check import check_ai_laps
+
+        c = check_ai_laps(track, get_car(default))
+        verdict = "valid" if c.ok else "NOT valid"
+        print(f"built-in AI ({c.cars} cars, {c.laps} laps, {default}, ai_pace {c.ai_pace}): {verdict}; laps "
+              f"{min(c.laps_completed)}, invalid laps {c.invalid_laps}, wall contact {c.wall_contact_s:.1f} s, "
+              f"off course {c.off_course_s:.1f} s, best AI lap {c.best_lap_s:.2f} s = {c.pace_ratio:.3f}x reference")
     from sophy.reports.track_map import plot_track_map
 
     path = plot_track_map(track, ref_default, runs_dir() / "tracks" / f"{track.name}.png")

@@ -328,11 +328,11 @@ def _summary(spec, result, run_id: str, uri: str) -> None:
 
 # ---------------------------------------------------------------------- entry
 def run(argv: list[str]) -> int:
-    from sophy.cli.hydra_entry import expand_track_path, passthrough, run_hydra
+    from sophy.cli.hydra_entry import expand_track_path, overrides_of, passthrough, run_hydra
 
     argv = expand_track_path(argv)
     if not passthrough(argv):
-        overrides = [a for a in argv if not a.startswith("-")]
+        overrides = overrides_of(argv)
         validate_overrides(overrides, any(a in ("-m", "--multirun") for a in argv))
         resume = _resume_arg(overrides)
         if resume is not None:  # Hydra writes nothing new: the job runs in the run's own folder

@@ -14,6 +14,10 @@ from typing import Any
 from sophy.core.errors import SophyInputError
 
 OPPONENT_KINDS = ("population", "ai", "pid")
+#: What a scenario may name instead of a section, resolved on each track by :meth:`ScenarioMix.for_track`:
+#: its longest straight, its slowest curve (lowest reference speed; a chicane only if it has no
+#: curve) and its tightest chicane (highest curvature).
+SECTION_PICKS = ("@longest_straight", "@slowest_curve", "@tightest_chicane")
 
 
 @dataclass
@@ -119,7 +123,48 @@ class ScenarioMix:
                 return s
         raise KeyError(name)
 
+    def for_track(self, track: Any, speed: Any) -> "ScenarioMix":
+        """This mix with its section picks (:data:`SECTION_PICKS`) resolved on ``track``, given the
+        reference speed at each track point. A pick the track has nothing for (a track without a
+        chicane) drops its scenario; the other shares keep their proportions."""
+        import dataclasses
+
+        specs = []
+        for spec in self.scenarios:
+            if spec.section is None or not spec.section.startswith("@"):
+                specs.append(spec)
+                continue
+            if spec.section not in SECTION_PICKS:
+                raise SophyInputError(f"scenario {spec.name!r}: unknown section pick {spec.section!r}; "
+                                      f"picks are {', '.join(SECTION_PICKS)}")
+            name = pick_section(track, speed, spec.section)
+            if name is not None:
+                specs.append(dataclasses.replace(spec, section=name))
+        if not specs or sum(s.share for s in specs) <= 0:
+            raise SophyInputError(f"scenarios: nothing of the mix {self.name!r} fits track {track.name!r}")
+        return ScenarioMix(self.name, specs)
+
     def check_sections(self, section_names: list[str]) -> None:
         for s in self.scenarios:
             if s.section is not None and s.section not in section_names:
                 raise SophyInputError(f"scenario {s.name!r}: the track has no section {s.section!r}; it has {', '.join(section_names)}")
+
+
+def pick_section(track: Any, speed: Any, pick: str) -> str | None:
+    """The name of the section ``pick`` stands for on ``track`` (None if it has none)."""
+    import numpy as np
+
+    secs = list(enumerate(track.sections))
+    if pick == "@longest_straight":
+        pool = [(int(np.sum(track.section_id == i)), sec.name) for i, sec in secs if sec.kind == "straight"]
+        return max(pool)[1] if pool else None
+    if pick == "@slowest_curve":
+        for kinds in (("curve",), ("curve", "chicane")):  # a chicane only if there is no curve
+            pool = [(float(speed[track.section_id == i].min()), sec.name) for i, sec in secs
+                    if sec.kind in kinds and np.any(track.section_id == i)]
+            if pool:
+                return min(pool)[1]
+        return None
+    pool = [(float(np.abs(track.curvature[track.section_id == i]).max()), sec.name) for i, sec in secs
+            if sec.kind == "chicane" and np.any(track.section_id == i)]
+    return max(pool)[1] if pool else None

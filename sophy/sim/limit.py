@@ -40,6 +40,7 @@ class ReferenceLap:
     path_ds: np.ndarray  # racing-line arc length between consecutive points (m)
     lap_time_s: float  # flying lap
     standing_lap_time_s: float
+    at_limit_share: float = float("nan")  # share of the line's stations at a width limit
 
     @property
     def top_speed_kph(self) -> float:
@@ -64,6 +65,19 @@ def line_margin_m(car: CarParams) -> float:
     before a single tyre is out. The body may overhang the edge (it does on real kerbs).
     """
     return car.track_width_m / 2 + LINE_EDGE_GAP_M
+
+
+def slowest_corners(track: Track, ref: ReferenceLap, k: int = 3, apart_m: float = 150.0) -> list[float]:
+    """Arc lengths of the ``k`` slowest points of the reference lap, each the minimum of its own
+    corner (at least ``apart_m`` from a slower one)."""
+    out: list[float] = []
+    for i in np.argsort(ref.speed):
+        s = float(track.s[i])
+        if all(abs((s - o + track.length_m / 2) % track.length_m - track.length_m / 2) >= apart_m for o in out):
+            out.append(s)
+            if len(out) == k:
+                break
+    return out
 
 
 def racing_line(track: Track, margin_m: float) -> tuple[np.ndarray, LineSolve]:
@@ -180,12 +194,13 @@ def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> Refere
             ref = ReferenceLap(
                 track.name, car.name, z["offset"], z["heading"], z["curvature"], z["speed"],
                 z["path_ds"], float(z["lap_time_s"]), float(z["standing_lap_time_s"]),
+                float(z["at_limit_share"]),
             )
             _MEMO[key] = ref
             return ref
         except (OSError, KeyError, ValueError):
             pass  # a stale or corrupt cache entry is rebuilt
-    offset, _ = racing_line(track, line_margin_m(car))
+    offset, solve = racing_line(track, line_margin_m(car))
     px = track.x + track.normal[:, 0] * offset
     py = track.y + track.normal[:, 1] * offset
     seg = np.hypot(np.roll(px, -1) - px, np.roll(py, -1) - py)
@@ -195,7 +210,8 @@ def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> Refere
     k = max(1, int(round(6.0 / track.ds_m)))
     curv = np.convolve(np.concatenate([curv[-k:], curv, curv[:k]]), np.ones(2 * k + 1) / (2 * k + 1), "valid")
     speed, flying, standing = speed_profile(curv, seg, track.slope, car)
-    ref = ReferenceLap(track.name, car.name, offset, heading, curv, speed, seg, flying, standing)
+    ref = ReferenceLap(track.name, car.name, offset, heading, curv, speed, seg, flying, standing,
+                       solve.at_limit_share)
     _MEMO[key] = ref
     if use_disk:
         try:
@@ -203,7 +219,7 @@ def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> Refere
             tmp = path.with_suffix(".tmp.npz")
             np.savez(
                 tmp, offset=offset, heading=heading, curvature=curv, speed=speed, path_ds=seg,
-                lap_time_s=flying, standing_lap_time_s=standing,
+                lap_time_s=flying, standing_lap_time_s=standing, at_limit_share=solve.at_limit_share,
             )
             tmp.replace(path)
         except OSError:

@@ -267,6 +267,30 @@ class Track:
             h.update(np.ascontiguousarray(a, np.float64).tobytes())
         return h.hexdigest()[:16]
 
+    def crossings(self, min_apart_m: float = 200.0) -> list[tuple[float, float]]:
+        """Where the track passes over itself (a bridge, as at Suzuka): pairs ``(s_a, s_b)`` of
+        points at least ``min_apart_m`` apart along the lap whose tarmac overlaps in x, y. Cars
+        there touch only when close along the track as well (``World``'s contacts, slipstream)."""
+        step = max(1, int(round(4.0 / self.ds_m)))
+        idx = np.arange(0, self.n_points, step)
+        xy = self._xy[idx]
+        reach = (self.width_left + self.width_right)[idx]
+        d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+        ds = np.abs(self.s[idx][:, None] - self.s[idx][None, :])
+        apart = np.minimum(ds, self.length_m - ds) >= min_apart_m
+        close = apart & (d < 0.5 * (reach[:, None] + reach[None, :])) & np.triu(np.ones_like(apart), 1)
+        out: list[tuple[float, float]] = []
+
+        def near(p: float, q: float) -> bool:
+            return abs((p - q + self.length_m / 2) % self.length_m - self.length_m / 2) < min_apart_m
+
+        for i, j in zip(*np.nonzero(close)):
+            a, b = float(self.s[idx[i]]), float(self.s[idx[j]])
+            if not any((near(a, pa) and near(b, pb)) or (near(a, pb) and near(b, pa)) for pa, pb in out):
+                k = np.argmin(np.where(close[i], d[i], np.inf))  # the nearest pass of this cluster
+                out.append((a, float(self.s[idx[k]])))
+        return out
+
     def elevation_range_m(self) -> float:
         return float(self.z.max() - self.z.min())
 
@@ -485,7 +509,12 @@ OPEN_GAP_WIDTHS = 3
 
 
 def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwargs: Any) -> Track:
-    """Load a closed-loop ``x_m,y_m,w_tr_right_m,w_tr_left_m`` CSV (``#`` lines are comments)."""
+    """Load a closed-loop ``x_m,y_m,w_tr_right_m,w_tr_left_m`` CSV (``#`` lines are comments).
+
+    A sidecar ``X.yaml`` next to ``X.csv`` (see :data:`SIDECAR_KEYS`) names sections, sets
+    widths, walls and kerbs, and gives an elevation profile; keyword arguments that are not None
+    override it.
+    """
     path = Path(path)
     name = name or path.stem.lower()
     if not path.is_file():
@@ -529,7 +558,82 @@ def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwa
     # Light smoothing removes the kinks of hand-digitised centre lines.
     w = max(1, int(round(6.0 / (total / n))))
     x, y = _smooth_periodic(cols[0], w), _smooth_periodic(cols[1], w)
-    return Track(name, x, y, cols[3], cols[2], default_car=kwargs.pop("car", "gt3"), **kwargs)
+    side = {**read_sidecar(path), **{k: v for k, v in kwargs.items() if v is not None}}
+    wl, wr = cols[3], cols[2]
+    if side.get("width_m") is not None:
+        wl = wr = np.full(n, float(side["width_m"]) / 2)
+    wl = np.full(n, float(side["width_left_m"])) if side.get("width_left_m") is not None else wl
+    wr = np.full(n, float(side["width_right_m"])) if side.get("width_right_m") is not None else wr
+    track = Track(
+        name, x, y, wl, wr,
+        z=_elevation(side.get("elevation"), u / total, name),
+        wall_offset=float(side.get("wall_offset_m", 4.0)), kerb_m=float(side.get("kerb_m", 1.0)),
+        grass_grip=float(side.get("grass_grip", 0.6)), default_car=str(side.get("car", "gt3")),
+        description=str(side.get("description", f"centre line from {path.name}")),
+        ai_pace=float(side.get("ai_pace", 0.9)),
+    )
+    sections = _sidecar_sections(track, side, path.name)
+    if sections is not None:
+        track = Track(
+            name, x, y, wl, wr, z=track.z, wall_offset=track.wall_left - track.width_left, kerb_m=track.kerb_m,
+            grass_grip=track.grass_grip, default_car=track.default_car, description=track.description,
+            ai_pace=track.ai_pace, sections=sections,
+        )
+    return track
+
+
+#: What a CSV's sidecar YAML may set (all optional).
+SIDECAR_KEYS = {
+    "description": "a line of text",
+    "sections": "[{name, start_m, kind}] in lap order, each running to the next (kind: straight|curve|chicane, default from curvature)",
+    "names": "{auto_name: name}: rename automatic sections (turn_3: eau_rouge)",
+    "width_m": "total width (m), both sides alike", "width_left_m": "m", "width_right_m": "m",
+    "wall_offset_m": "walls this far beyond the tarmac edge (m)", "kerb_m": "kerb width (m)",
+    "elevation": "[[lap_fraction, z_m], ...]", "ai_pace": "the built-in AI's share of the reference speed",
+    "grass_grip": "grip share off the tarmac", "car": "default car",
+}
+
+
+def read_sidecar(csv_path: Path) -> dict[str, Any]:
+    """The sidecar ``X.yaml`` of ``X.csv``, checked ({} when there is none)."""
+    side = csv_path.with_suffix(".yaml")
+    if not side.is_file():
+        return {}
+    spec = _read_yaml(side)
+    unknown = sorted(set(spec) - set(SIDECAR_KEYS))
+    if unknown:
+        raise TrackError(f"{side.name}: unknown key(s) {', '.join(unknown)}; known: {', '.join(SIDECAR_KEYS)}")
+    return spec
+
+
+def _sidecar_sections(track: Track, side: dict[str, Any], where: str) -> list[Section] | None:
+    """Sections from the sidecar: explicit starts, or renamed automatic ones (None: keep)."""
+    if side.get("sections"):
+        rows = side["sections"]
+        try:
+            starts = [(float(r["start_m"]) % track.length_m, str(r["name"]), r.get("kind")) for r in rows]
+        except (KeyError, TypeError, ValueError):
+            raise TrackError(f"{where}: sidecar sections must be a list of {{name, start_m, kind}}") from None
+        if [a for a, _, _ in starts] != sorted(a for a, _, _ in starts):
+            raise TrackError(f"{where}: sidecar sections must be in lap order (rising start_m)")
+        out = []
+        for i, (a, sec_name, kind) in enumerate(starts):
+            b = starts[(i + 1) % len(starts)][0]
+            if kind is None:
+                probe = Section(sec_name, "curve", a, b).contains(track.s, track.length_m)
+                kind = "straight" if np.abs(track.curvature[probe]).mean() < 1 / 600 else "curve"
+            out.append(Section(sec_name, str(kind), a, b))
+        return out
+    if side.get("names"):
+        names = {str(k): str(v) for k, v in dict(side["names"]).items()}
+        missing = sorted(set(names) - set(track.section_names()))
+        if missing:
+            raise TrackError(f"{where}: sidecar names sections the track does not have: {', '.join(missing)}")
+        return [dataclasses.replace(sec, name=names.get(sec.name, sec.name)) for sec in track.sections]
+    return None
+
+
+
 
 
 # ---------------------------------------------------------------------- registry
@@ -573,13 +677,9 @@ def build_track(spec: dict[str, Any], name: str | None = None) -> Track:
         csv = Path(str(geom["csv"]))
         if not csv.is_absolute():
             csv = CONF_DIR / "track" / csv
-        return load_csv(
-            csv,
-            name=name,
-            kerb_m=float(merged.get("kerb_m", 1.0)),
-            wall_offset=float(merged.get("wall_offset_m", 4.0)),
-            car=str(merged.get("car", "gt3")),
-        )
+        keys = ("description", "kerb_m", "wall_offset_m", "width_m", "width_left_m", "width_right_m",
+                "elevation", "ai_pace", "grass_grip")
+        return load_csv(csv, name=name, car=spec.get("car"), **{k: geom.get(k) for k in keys})
     return build_from_segments(merged, name)
 
 

@@ -487,6 +487,10 @@ class World:
         act = self.grid(self.active)
         valid = (behind > -self.car.length_m * 0.5) & act[:, :, None] & act[:, None, :] & self._pair_mask
         valid &= ~self.ghost[:, None, None]
+        # Only a car ahead on the same stretch of track: not one on a bridge above it.
+        s_trk = self.grid(self.s)
+        L = self.track.length_m
+        valid &= np.abs(np.mod(s_trk[:, :, None] - s_trk[:, None, :] + L / 2, L) - L / 2) < CONTACT_MAX_ALONG_M + SLIP_RANGE_M
         cut = np.where(valid, SLIP_MAX_CUT * depth * width * fast, 0.0).sum(axis=2)
         self.slipstream[:] = np.minimum(cut, SLIP_MAX_CUT).reshape(-1)
 
