@@ -17,7 +17,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
+# The layer contract of DESIGN.md first (pyproject.toml [tool.importlinter]): an upward import,
+# Ray outside orchestration or MLflow outside reports fails the build.
 test: install
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -x
 
 test-all: install

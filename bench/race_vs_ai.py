@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.core.errors import SophyInputError  # noqa: E402
 from sophy.env.rewards import load_reward  # noqa: E402
-from sophy.reports.mlflow_store import local_path  # noqa: E402
+from sophy.reports.run_store import local_path  # noqa: E402
 from sophy.selection.race import Entry, load_racer, run_race  # noqa: E402
 from sophy.selection.scoring import place_points  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402

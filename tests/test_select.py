@@ -21,7 +21,7 @@ FEATURES = {"n_course_points": 20, "max_nearby": 2}
 
 def test_nathlon_is_deterministic_under_a_seed(tmp_path, tracks, tiny_run):
     run = tiny_run(tmp_path / "run", 2)
-    cands = load_candidates(discover([str(run)], "oval", 4, "sqlite:///unused"))
+    cands = load_candidates(discover([str(run)], "oval", 4, None))
     arena = Arena(tracks["oval"], get_car("gt3"), load_reward("maggiore"), FeatureConfig(**FEATURES))
     cfg = SelectConfig(nathlon=[SkillTest("tt", "time_trial"), SkillTest("defend", "defend"), SkillTest("pass", "slipstream_pass")],
                        nathlon_seeds=[3])
@@ -36,7 +36,7 @@ def test_corrupt_and_missing_checkpoints_are_skipped_with_one_line(tmp_path, tin
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"garbage")
     msgs = []
-    cands = load_candidates(discover([str(run), str(bad), str(tmp_path / "missing.pt")], "oval", 4, "sqlite:///x"), msgs.append)
+    cands = load_candidates(discover([str(run), str(bad), str(tmp_path / "missing.pt")], "oval", 4, None), msgs.append)
     assert len(cands) == 1
     assert len(msgs) == 2 and all("\n" not in m for m in msgs)
     assert "corrupt" in msgs[0] and "no such checkpoint" in msgs[1]

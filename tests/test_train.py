@@ -221,7 +221,7 @@ def test_a_learner_update_that_explodes_raises_before_any_optimiser_step():
 
 
 def test_the_sink_counts_what_it_cannot_store():
-    from sophy.reports.mlflow_store import MlflowSink
+    from sophy.reports.run_store import MlflowSink
 
     class Client:
         def __init__(self):

@@ -33,14 +33,14 @@ def run(argv: list[str]) -> int:
     parser.add_argument("--tracking-uri", default=None, help="default: sqlite under runs/")
     args = parser.parse_args(argv)
     marks = _minutes(args.at)
-    from sophy.reports import compare, mlflow_store
+    from sophy.reports import compare, run_store
 
     import pandas as pd
 
-    uri = mlflow_store.tracking_uri(args.tracking_uri)
+    uri = run_store.tracking_uri(args.tracking_uri)
     if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
         raise SophyInputError(f"compare: no MLflow store at {uri.removeprefix('sqlite:///')}")
-    client = mlflow_store.client(uri)
+    client = run_store.client(uri)
     result = compare.compare_runs(client, args.runs, marks)
     folder = runs_dir() / "compare" / time.strftime("%Y-%m-%d_%H-%M-%S")
     paths = compare.write(result, folder)

@@ -47,7 +47,7 @@ def run(argv: list[str]) -> int:
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
     entries, features, cache = [], None, {}
-    from sophy.reports.mlflow_store import local_path
+    from sophy.reports.run_store import local_path
 
     for e in args.entries:
         if e == "ai":

@@ -54,7 +54,7 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     algo = QRSACConfig.from_dict(dict(cfg["algo"]))
     opponents = from_mapping(OpponentsConfig, cfg["opponents"], "opponents")
     if opponents.policies:
-        from sophy.reports.mlflow_store import local_path
+        from sophy.reports.run_store import local_path
 
         tracking = (cfg.get("mlflow") or {}).get("tracking_uri")
         opponents.policies = [{**p, "path": local_path(str(p["uri"]), tracking)} for p in opponents.policies]
@@ -85,7 +85,7 @@ def _check_init_from(spec: RunSpec) -> None:
 
     text = str(spec.trainer.init_from)
     if text.startswith(("models:/", "runs:/")):
-        from sophy.reports.mlflow_store import local_path
+        from sophy.reports.run_store import local_path
 
         text = local_path(text, (spec.config.get("mlflow") or {}).get("tracking_uri"))
     path = Path(text).expanduser().resolve()

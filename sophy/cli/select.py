@@ -6,10 +6,9 @@ a policy-v-policy tournament with team scoring. Everything lands in one MLflow r
 track's experiment: the tables (CSV and HTML), the plots, and a registered model version per
 candidate with the alias ``champion`` on the winner. Load the champion with::
 
-    import mlflow
     from sophy.agent.policy import Policy
-    path = mlflow.artifacts.download_artifacts("models:/sophy-<track>@champion")
-    policy = Policy.from_checkpoint(path)          # path holds checkpoint.pt
+    from sophy.reports.run_store import local_path
+    policy = Policy.from_checkpoint(local_path("models:/sophy-<track>@champion"))
 """
 
 from __future__ import annotations
@@ -66,9 +65,9 @@ def run_job(cfg) -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
-    from sophy.reports import mlflow_store
+    from sophy.reports import run_store
     from sophy.reports import selection_report as plots
-    from sophy.selection.candidates import discover, load_candidates
+    from sophy.selection.candidates import discover, load_candidates, needs_run_store
     from sophy.selection.stages import Arena, committee, filter_stage, nathlon_stage, round_robin_stage
 
     container = OmegaConf.to_container(cfg, resolve=True)
@@ -77,7 +76,8 @@ def run_job(cfg) -> None:
         configured = container["mlflow"].get("tracking_uri")
         uri = configured or f"sqlite:///{runs_dir() / 'mlflow.db'}"  # made only once there is a winner to log
         experiment = scfg.experiment or container["mlflow"].get("experiment") or track.name
-        found = discover(scfg.sources, experiment, scfg.max_per_run, uri)
+        query = run_store.MlflowRunQuery(uri) if needs_run_store(scfg.sources) else None
+        found = discover(scfg.sources, experiment, scfg.max_per_run, query)
     except SophyInputError as exc:
         discard_job_dir()
         print(f"error: {exc}", file=sys.stderr)
@@ -97,14 +97,14 @@ def run_job(cfg) -> None:
         discard_job_dir()
         print("error: no loadable candidate checkpoint", file=sys.stderr)
         raise SystemExit(2)
-    uri = mlflow_store.tracking_uri(configured)
+    uri = run_store.tracking_uri(configured)
     out_dir = Path(HydraConfig.get().runtime.output_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
-    cl = mlflow_store.client(uri)
-    exp_id = mlflow_store.ensure_experiment(cl, experiment)
+    cl = run_store.client(uri)
+    exp_id = run_store.ensure_experiment(cl, experiment)
     run = cl.create_run(exp_id, run_name=f"select-{out_dir.name}", tags={"sophy.kind": "select", "sophy.select_dir": str(out_dir)})
     run_id = run.info.run_id
-    sink = mlflow_store.MlflowSink(cl, run_id)
+    sink = run_store.MlflowSink(cl, run_id)
     status = "FAILED"
     try:
         say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
@@ -179,9 +179,9 @@ def _mapper(scfg):
         return lambda fn, items: [fn(x) for x in items]
     import os
 
-    from sophy.orchestration.parallel import ray_map
+    from sophy.orchestration.parallel import parallel_map
 
-    return lambda fn, items: ray_map(fn, items, num_cpus=None if os.environ.get("RAY_ADDRESS") else 2,
+    return lambda fn, items: parallel_map(fn, items, num_cpus=None if os.environ.get("RAY_ADDRESS") else 2,
                                      address=os.environ.get("RAY_ADDRESS"))
 
 

@@ -154,7 +154,7 @@ def resolve_resume(resume: Any, warn=None) -> tuple[Path | None, Path | None, st
             run_id = json.loads(meta.read_text()).get("mlflow_run_id")
         return ckpt, run_dir, run_id
     if re.fullmatch(r"[0-9a-f]{32}", text):
-        from sophy.reports.mlflow_store import client, tracking_uri
+        from sophy.reports.run_store import client, tracking_uri
 
         try:
             run = client(tracking_uri()).get_run(text)
@@ -187,11 +187,11 @@ def run_job(cfg) -> float:
     except SophyInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    from sophy.reports import mlflow_store
+    from sophy.reports import run_store
 
-    uri = mlflow_store.tracking_uri(ml.tracking_uri)
-    cl = mlflow_store.client(uri)
-    experiment_id = mlflow_store.ensure_experiment(cl, ml.experiment or spec.track.name)
+    uri = run_store.tracking_uri(ml.tracking_uri)
+    cl = run_store.client(uri)
+    experiment_id = run_store.ensure_experiment(cl, ml.experiment or spec.track.name)
     tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
     if hc.mode == RunMode.MULTIRUN:
         if experiment_id not in _PARENT_RUNS:
@@ -207,7 +207,7 @@ def run_job(cfg) -> float:
     else:
         name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
         run_id = cl.create_run(experiment_id, run_name=name, tags=tags).info.run_id
-    sink = mlflow_store.MlflowSink(cl, run_id)
+    sink = run_store.MlflowSink(cl, run_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     if resume_dir is None:  # written once; a resume appends a record instead
         (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
@@ -278,7 +278,9 @@ def _train(spec, sink, uri: str):
 
             start_ray(spec.cluster)
             sink.flush()
-            run = RayRun(session, uri, sink.run_id)
+            from sophy.reports.run_store import MlflowSinkFactory
+
+            run = RayRun(session, MlflowSinkFactory(uri, sink.run_id) if sink.run_id else None)
             result = run.run()
             session.replay_hist = run.replay_hist
         else:

@@ -6,7 +6,7 @@ import os
 import sys
 
 from sophy.cli.args import Parser
-from sophy.reports.mlflow_store import tracking_uri
+from sophy.reports.run_store import tracking_uri
 
 
 def run(argv: list[str]) -> int:

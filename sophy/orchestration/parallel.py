@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 
-def ray_map(fn: Callable[[Any], Any], items: Sequence[Any], num_cpus: float | None = None, address: str | None = None) -> list:
+def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], num_cpus: float | None = None, address: str | None = None) -> list:
     import ray
 
     if not ray.is_initialized():

@@ -14,13 +14,14 @@ new weights and hands it to every worker. Every actor declares its CPUs.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import ray
 from ray.exceptions import RayActorError
 
 from sophy.core.errors import SophyInputError
 from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
-from sophy.reports.mlflow_store import MlflowSink, client
 
 TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
 MAX_OWED = 4 * TRAIN_BATCH  # workers wait while the learner owes more updates than this
@@ -57,11 +58,11 @@ class TaskServerActor:
 
 @ray.remote
 class LearnerActor:
-    def __init__(self, spec: RunSpec, tracking_uri: str | None, run_id: str | None, task_server):
+    def __init__(self, spec: RunSpec, sink_factory: Callable[[], Any] | None, task_server):
         import torch
 
         torch.set_num_threads(max(1, spec.cluster.learner_threads))
-        sink = MlflowSink(client(tracking_uri), run_id) if run_id else _NullSink()
+        sink = sink_factory() if sink_factory is not None else _NullSink()
         self.sink = sink
         self.session = RunSession(spec, sink)
         self.task_server = task_server
@@ -140,12 +141,12 @@ class RolloutActor:
 class RayRun:
     """The driver loop; ``session`` is used for its spec and its progress callback only."""
 
-    def __init__(self, session: RunSession, tracking_uri: str | None = None, run_id: str | None = None):
+    def __init__(self, session: RunSession, sink_factory: Callable[[], Any] | None = None):
         self.session = session
         spec = session.spec
         c = spec.cluster
         self.task_server = TaskServerActor.options(num_cpus=0).remote(spec, session.factory.eval_time_limit_s)
-        self.learner = LearnerActor.options(num_cpus=c.cpus_learner).remote(spec, tracking_uri, run_id, self.task_server)
+        self.learner = LearnerActor.options(num_cpus=c.cpus_learner).remote(spec, sink_factory, self.task_server)
         self.workers = [
             RolloutActor.options(num_cpus=c.cpus_per_worker, max_restarts=c.max_restarts, max_task_retries=0).remote(
                 spec, i, self.task_server, self.learner)
@@ -248,5 +249,7 @@ def start_ray(cluster) -> None:
         ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
 
 
-def run_ray(session: RunSession, tracking_uri: str | None = None, run_id: str | None = None) -> RunResult:
-    return RayRun(session, tracking_uri, run_id).run()
+def run_ray(session: RunSession, sink_factory: Callable[[], Any] | None = None) -> RunResult:
+    """Run the session on Ray; the learner actor logs through ``sink_factory()`` (a picklable
+    callable that makes a metrics sink in the actor's process), or nowhere."""
+    return RayRun(session, sink_factory).run()

@@ -62,7 +62,7 @@ class Population:
         self.snapshots: list[tuple[int, dict]] = []
         self.named: list[Policy] = []
         for i, entry in enumerate(config.policies):
-            # MLflow URIs were resolved to local paths by the caller (reports.mlflow_store.local_path)
+            # MLflow URIs were resolved to local paths by the caller (reports.run_store.local_path)
             policy = Policy.from_checkpoint(str(entry.get("path") or entry["uri"]))
             if policy.obs_dim != obs_dim:
                 raise SophyInputError(

@@ -6,6 +6,7 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from sophy.agent.policy import Policy
 from sophy.core.errors import CheckpointError, SophyInputError
@@ -24,32 +25,42 @@ def _epoch_checkpoints(run_dir: Path, max_per_run: int) -> list[Path]:
     return paths[-max_per_run:] if max_per_run > 0 else paths
 
 
-def discover(sources: list[str] | None, experiment: str, max_per_run: int, tracking_uri: str) -> list[tuple[str, Path, str | None]]:
-    """(name, checkpoint path, run id) for every candidate the sources name."""
+class RunQuery(Protocol):
+    """Where training runs are recorded (the CLI passes ``reports.run_store.MlflowRunQuery``).
+    Each run is ``(label, run folder, run id)``; unknown ones raise :class:`SophyInputError`."""
+
+    def experiment_runs(self, experiment: str) -> list[tuple[str, Path, str]]: ...
+
+    def run(self, run_id: str) -> tuple[str, Path, str]: ...
+
+
+def _is_run_id(s: object) -> bool:
+    return re.fullmatch(r"[0-9a-f]{32}", str(s)) is not None
+
+
+def needs_run_store(sources: list[str] | None) -> bool:
+    """Whether the sources name runs by MLflow id (or name none: every run of the experiment)."""
+    return sources is None or any(_is_run_id(s) for s in sources)
+
+
+def discover(sources: list[str] | None, experiment: str, max_per_run: int,
+             query: RunQuery | None) -> list[tuple[str, Path, str | None]]:
+    """(name, checkpoint path, run id) for every candidate the sources name: every run of the
+    experiment when ``sources`` is None, else run ids, run folders and checkpoint files."""
     found: list[tuple[str, Path, str | None]] = []
     runs: list[tuple[str, Path, str]] = []
-    if sources is None or any(re.fullmatch(r"[0-9a-f]{32}", str(s)) for s in sources):
-        from sophy.reports.mlflow_store import client
-
-        if tracking_uri.startswith("sqlite:///") and not Path(tracking_uri[len("sqlite:///"):]).is_file():
-            raise SophyInputError(f"select: no MLflow store at {tracking_uri[len('sqlite:///'):]}; train first or name select.sources")
-        cl = client(tracking_uri)
+    if needs_run_store(sources):
+        if query is None:
+            raise SophyInputError("select: finding runs needs a run store; name select.sources as folders or files")
         if sources is None:
-            exp = cl.get_experiment_by_name(experiment)
-            if exp is None:
-                raise SophyInputError(f"select: no MLflow experiment {experiment!r} in {tracking_uri}; train first or name sources")
-            for r in cl.search_runs([exp.experiment_id], filter_string="tags.`sophy.run_dir` != ''"):
-                runs.append((r.info.run_name or r.info.run_id[:8], Path(r.data.tags["sophy.run_dir"]), r.info.run_id))
+            runs = query.experiment_runs(experiment)
         else:
-            for s in sources:
-                if re.fullmatch(r"[0-9a-f]{32}", str(s)):
-                    r = cl.get_run(str(s))
-                    runs.append((r.info.run_name or s[:8], Path(r.data.tags.get("sophy.run_dir", "")), r.info.run_id))
+            runs = [query.run(str(s)) for s in sources if _is_run_id(s)]
     for label, run_dir, run_id in runs:
         for p in _epoch_checkpoints(run_dir, max_per_run):
             found.append((f"{label}/{p.parent.name}", p, run_id))
     for s in sources or []:
-        if re.fullmatch(r"[0-9a-f]{32}", str(s)):
+        if _is_run_id(s):
             continue
         p = Path(s).expanduser()
         if p.is_dir() and (p / "checkpoints").is_dir():

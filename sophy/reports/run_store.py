@@ -11,6 +11,7 @@ import math
 import time
 from pathlib import Path
 
+from sophy.core.errors import SophyInputError
 from sophy.core.paths import runs_dir
 
 
@@ -90,6 +91,17 @@ class MlflowSink:
             self.client.log_batch(self.run_id, params=items[i : i + 100])
 
 
+class MlflowSinkFactory:
+    """A picklable recipe for an :class:`MlflowSink` on one run, for processes that log on their
+    own (a Ray learner actor): the CLI hands it down, so no lower layer imports MLflow."""
+
+    def __init__(self, tracking_uri: str, run_id: str):
+        self.tracking_uri, self.run_id = tracking_uri, run_id
+
+    def __call__(self) -> "MlflowSink":
+        return MlflowSink(client(self.tracking_uri), self.run_id)
+
+
 def local_path(uri: str, tracking: str | None = None) -> str:
     """A local path for a checkpoint path or an MLflow URI (``models:/name@alias``, ``runs:/...``).
 
@@ -144,3 +156,30 @@ def _check_model(cl, uri: str) -> None:
     except MlflowException:
         what = f"alias {alias!r}" if alias else f"version {version}"
         raise CheckpointError(f"{uri}: registered model {name!r} has no {what}") from None
+
+
+class MlflowRunQuery:
+    """:class:`sophy.selection.candidates.RunQuery` on an MLflow store: the runs sophy train
+    recorded (tagged with their folder, ``sophy.run_dir``)."""
+
+    def __init__(self, tracking_uri: str):
+        if tracking_uri.startswith("sqlite:///") and not Path(tracking_uri[len("sqlite:///"):]).is_file():
+            raise SophyInputError(f"select: no MLflow store at {tracking_uri[len('sqlite:///'):]}; train first or name select.sources")
+        self.uri = tracking_uri
+        self.client = client(tracking_uri)
+
+    def experiment_runs(self, experiment: str) -> list[tuple[str, Path, str]]:
+        exp = self.client.get_experiment_by_name(experiment)
+        if exp is None:
+            raise SophyInputError(f"select: no MLflow experiment {experiment!r} in {self.uri}; train first or name sources")
+        found = self.client.search_runs([exp.experiment_id], filter_string="tags.`sophy.run_dir` != ''")
+        return [(r.info.run_name or r.info.run_id[:8], Path(r.data.tags["sophy.run_dir"]), r.info.run_id) for r in found]
+
+    def run(self, run_id: str) -> tuple[str, Path, str]:
+        from mlflow.exceptions import MlflowException
+
+        try:
+            r = self.client.get_run(run_id)
+        except MlflowException:
+            raise SophyInputError(f"select: no MLflow run {run_id} in {self.uri}") from None
+        return r.info.run_name or run_id[:8], Path(r.data.tags.get("sophy.run_dir", "")), r.info.run_id
