@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.agent.config import QRSACConfig  # noqa: E402
-from sophy.agent.learning import load_checkpoint  # noqa: E402
+from sophy.agent.qr_sac import load_checkpoint  # noqa: E402
 from sophy.core.config import from_mapping  # noqa: E402
 from sophy.env.config import EnvConfig  # noqa: E402
 from sophy.env.features import FeatureConfig  # noqa: E402
@@ -29,8 +29,8 @@ from sophy.rollout.worker import RolloutWorker  # noqa: E402
 from sophy.scenarios.spec import ScenarioMix  # noqa: E402
 from sophy.scenarios.tasks import EVAL, Task  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
-from sophy.sim.limit import reference_lap  # noqa: E402
-from sophy.sim.track import get_track  # noqa: E402
+from sophy.sim.reference import reference_lap  # noqa: E402
+from sophy.sim.track_io import get_track  # noqa: E402
 
 
 def evaluate(path: str, track_name: str, seed: int) -> dict:

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.sim.car import car_names, get_car  # noqa: E402
 from sophy.sim.fuzz import fuzz  # noqa: E402
-from sophy.sim.track import get_track, track_names  # noqa: E402
+from sophy.sim.track_io import get_track, track_names  # noqa: E402
 
 BREACHES = ("nan", "wall_crossings", "energy_gaining_contacts", "over_speed")
 

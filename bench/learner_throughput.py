@@ -19,7 +19,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.agent.config import QRSACConfig  # noqa: E402
-from sophy.agent.learning import QRSACLearner  # noqa: E402
+from sophy.agent.qr_sac import QRSACLearner  # noqa: E402
 from sophy.core.batch import TransitionBatch  # noqa: E402
 
 ACT_DIM = 2

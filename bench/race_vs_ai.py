@@ -29,7 +29,7 @@ from sophy.reports.run_store import local_path  # noqa: E402
 from sophy.selection.race import Entry, load_racer, run_race  # noqa: E402
 from sophy.selection.scoring import place_points  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
-from sophy.sim.track import get_track, load_track_spec, track_names  # noqa: E402
+from sophy.sim.track_io import get_track, load_track_spec, track_names  # noqa: E402
 
 AGENT, AI = "agent", "builtin_ai"
 

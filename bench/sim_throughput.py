@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.drivers import BuiltinAI  # noqa: E402
-from sophy.sim.track import get_track  # noqa: E402
+from sophy.sim.track_io import get_track  # noqa: E402
 from sophy.sim.world import World  # noqa: E402
 
 GOAL_SIM = 100_000
@@ -68,7 +68,7 @@ class _Idle:
 
 def measure_env(n_worlds: int = 16, n_cars: int = 20, steps: int = 100, track: str = "maggiore") -> dict:
     """The full env step (simulator, features and rewards) with every car an agent car."""
-    from sophy.env.batched import BatchedRace
+    from sophy.env.batched_race import BatchedRace
     from sophy.env.rewards import load_reward
 
     tr = get_track(track)

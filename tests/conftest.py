@@ -8,7 +8,7 @@ os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), 
 
 @pytest.fixture(scope="session")
 def tracks():
-    from sophy.sim.track import get_track
+    from sophy.sim.track_io import get_track
 
     return {name: get_track(name) for name in ("oval", "seaside", "maggiore", "sarthe")}
 
@@ -19,7 +19,7 @@ SMOKE_FEATURES = {"n_course_points": 20, "max_nearby": 2}
 def make_tiny_run(root, n=3):
     """A run folder with n random-init epoch checkpoints (tiny networks, smoke features)."""
     from sophy.agent.config import QRSACConfig
-    from sophy.agent.learning import QRSACLearner
+    from sophy.agent.qr_sac import QRSACLearner
     from sophy.env.features import FeatureConfig, FeatureSpec
 
     dim = FeatureSpec.default(FeatureConfig(**SMOKE_FEATURES)).size

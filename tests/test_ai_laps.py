@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from sophy.scenarios.ai_check import check_ai_laps
-from sophy.sim.track import get_track, track_names
+from sophy.sim.track_io import get_track, track_names
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 CIRCUITS = ("Monza", "Suzuka", "Silverstone", "Spa")

@@ -5,7 +5,7 @@ import pytest
 
 from sophy.sim.car import car_names, get_car
 from sophy.sim.fuzz import fuzz
-from sophy.sim.track import get_track, track_names
+from sophy.sim.track_io import get_track, track_names
 from sophy.sim.world import CONTACT_FRICTION, CONTACT_RESTITUTION, World
 
 
@@ -111,7 +111,7 @@ def test_fuzz_a_million_car_steps_on_every_track_and_car():
 
 
 def test_cars_crossing_on_a_bridge_do_not_touch(tmp_path):
-    from sophy.sim.track import load_csv
+    from sophy.sim.track_io import load_csv
 
     t = np.linspace(0, 2 * np.pi, 800, endpoint=False)  # a figure eight, crossing at the origin
     csv = tmp_path / "eight.csv"

@@ -1,6 +1,5 @@
 """The demonstration table: decaying batch shares, demo tasks, and the built-in AI's transitions."""
 
-import numpy as np
 import pytest
 
 from sophy.core.errors import SophyInputError
@@ -50,7 +49,7 @@ def test_demo_worlds_are_driven_by_the_builtin_ai_into_the_demo_table():
     from sophy.env.rewards import RewardConfig
     from sophy.rollout.worker import RolloutWorker
     from sophy.sim.car import get_car
-    from sophy.sim.track import get_track
+    from sophy.sim.track_io import get_track
 
     mix = ScenarioMix.from_dict({"name": "tt", "scenarios": [{"name": "time_trial", "share": 1.0}]})
     env = EnvConfig()

@@ -5,7 +5,7 @@ import pytest
 
 from sophy.sim.car import get_car
 from sophy.sim.drivers import BuiltinAI, PIDDriver
-from sophy.sim.limit import reference_lap
+from sophy.sim.reference import reference_lap
 from sophy.sim.world import World
 
 

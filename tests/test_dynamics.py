@@ -124,7 +124,12 @@ def test_slip_ratio_estimate_inverts_the_longitudinal_curve():
     run_until(dyn, st, 0.0, 0.3, 0.2)
     kappa = st.slip_ratio[0, 2]
     assert 0 < kappa < car.long_peak_slip_ratio
-    # force from the magic formula at that slip equals the transmitted share of the peak force
+    # The magic formula at that slip gives back the force the tyre transmits: the pedal's demand
+    # (here below the grip, so nothing is capped) over the tyre's peak force, on the rising branch.
     use = np.sin(dyn.long_c * np.arctan(dyn.long_b * kappa))
     load = st.tyre_load[0, 2]
-    assert 0 < use < 1 and load > 0
+    fmax = dyn.peak_friction(np.array([load]), np.array([1.0]))[0] * load
+    demand = dyn.long_demand(np.array([0.3]), np.array([0.0]), st.vx[:1])[0, 2]
+    assert 0 < demand < fmax
+    assert use == pytest.approx(demand / fmax, rel=1e-6)
+    assert dyn.long_b * kappa < np.tan(np.pi / (2 * dyn.long_c))  # before the peak

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import sophy  # noqa: F401  (registers sophy/Race-v0)
 from sophy.core.errors import SophyInputError
-from sophy.env.batched import BatchedRace
+from sophy.env.batched_race import BatchedRace
 from sophy.env.delay import ActionDelay, DelayConfig
 from sophy.env.rewards import COMPONENTS, load_reward
 from sophy.sim.car import get_car

@@ -80,11 +80,20 @@ def test_standardisation_maps_uniform_range_to_mean_0_std_1():
 
 
 def test_computer_standardises_with_the_spec(tracks):
+    # A car at 25 m/s straight down the oval's centre line: the standardised velocity is
+    # (25 - mid) * sqrt(12) / range of the spec's bounds, worked out here by hand, and the
+    # heading to the centre line is (sin 0, cos 0) standardised on [-1, 1].
     w = world_on(tracks["oval"])
     w.reset(np.ones((1, 1), bool), 20.0, speed=25.0)
     fc = FeatureComputer(w)
-    lo, hi = fc.spec.ranges()
-    np.testing.assert_allclose(fc(np.array([0])), standardise(fc.raw(np.array([0])), lo, hi), rtol=1e-5, atol=1e-5)
+    obs = fc(np.array([0]))[0]
+    sl = fc.spec.slices()
+    feats = {f.name: f for f in fc.spec.features}
+    vel = feats["velocity"]
+    lo, hi = np.broadcast_to(vel.lo, (vel.size,))[0], np.broadcast_to(vel.hi, (vel.size,))[0]
+    assert obs[sl["velocity"]][0] == pytest.approx((25.0 - (lo + hi) / 2) * np.sqrt(12.0) / (hi - lo), abs=1e-4)
+    heading = obs[sl["heading_to_centre_line"]]
+    assert heading == pytest.approx([0.0, min(np.sqrt(3.0), CLIP)], abs=1e-4)  # cos 0 = 1 -> sqrt(12)/2
 
 
 def test_nearby_cars_in_bounds_nearest_first(tracks):

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.learning import QRSACLearner, load_checkpoint
+from sophy.agent.qr_sac import QRSACLearner, load_checkpoint
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import CheckpointError, SophyInputError

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy, squashed_log_prob
-from sophy.agent.qr_sac import (
+from sophy.agent.losses import (
     bootstrap_target,
     critic_loss,
     minimum_quantile,
@@ -197,7 +197,7 @@ def test_layer_norm_critics_match_separate_linear_layernorm_relu_stacks():
 
 def test_layer_norm_option_reaches_the_learner_and_its_gradients():
     from sophy.agent.config import QRSACConfig
-    from sophy.agent.learning import QRSACLearner
+    from sophy.agent.qr_sac import QRSACLearner
     from sophy.core.batch import TransitionBatch
 
     learner = QRSACLearner(4, 2, QRSACConfig(hidden=[8, 8], n_quantiles=4, batch_size=8, critic_layer_norm=True))

@@ -6,11 +6,12 @@ import scipy.sparse as sp
 from scipy.optimize import lsq_linear
 
 from sophy.sim.car import get_car
-from sophy.sim.limit import line_margin_m, racing_line, reference_lap
+from sophy.sim.reference import line_margin_m, racing_line, reference_lap
 from sophy.sim.racing_line import (
-    REL_TOL, LineSolveError, _curvature_residuals, box_least_squares, solve_line,
+    REL_TOL, LineSolveError, box_least_squares, solve_line,
 )
-from sophy.sim.track import Track, build_track
+from sophy.sim.track import Track
+from sophy.sim.track_io import build_track
 
 
 def _solve(track: Track, margin: float = 0.5, **kw):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sophy.core.errors import TrackError
-from sophy.sim.track import build_track, get_track, load_csv
+from sophy.sim.track_io import build_track, get_track, load_csv
 
 MONZA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Monza.csv"
 

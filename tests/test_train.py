@@ -204,7 +204,7 @@ def test_divergence_stops_the_run_with_one_line_and_marks_it_failed(tmp_path):
 
 def test_a_learner_update_that_explodes_raises_before_any_optimiser_step():
     from sophy.agent.config import QRSACConfig
-    from sophy.agent.learning import QRSACLearner
+    from sophy.agent.qr_sac import QRSACLearner
     from sophy.core.batch import TransitionBatch
     from sophy.core.errors import DivergenceError
 

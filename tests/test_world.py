@@ -188,7 +188,7 @@ def test_masked_reset_touches_only_selected_cars(tracks):
 
 
 def test_banking_pushes_the_car_towards_the_low_side():
-    from sophy.sim.track import build_track
+    from sophy.sim.track_io import build_track
 
     def oval(bank_deg):
         return build_track({"name": "banked", "geometry": {"width_m": 14, "segments": [

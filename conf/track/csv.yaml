@@ -1,7 +1,7 @@
 # Any track from a centre-line CSV (x_m,y_m,w_tr_right_m,w_tr_left_m, the TUM format):
 #   sophy train track=path/to/Suzuka.csv    (the dispatcher fills in geometry.csv and the name)
 # A sidecar Suzuka.yaml next to the CSV may name sections and set widths, walls, kerbs and an
-# elevation profile (sophy.sim.track.SIDECAR_KEYS); a key set here (not null) overrides it.
+# elevation profile (sophy.sim.track_io.SIDECAR_KEYS); a key set here (not null) overrides it.
 # It drives the GT3 with Maggiore's reward table, on a racing mix made from the track's own
 # sections (conf/scenarios/generic.yaml); every key can be overridden as usual.
 defaults:

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.learning import load_checkpoint
+from sophy.agent.qr_sac import load_checkpoint
 from sophy.agent.networks import SquashedGaussianPolicy
 
 

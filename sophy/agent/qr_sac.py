@@ -1,113 +1,269 @@
-"""QR-SAC losses as pure functions (PAPER_NOTES §5 and §9).
+"""The QR-SAC learner: one update step, and all learner state as one object with save/restore.
 
-Shapes: rewards, dones, discounts and log-probs are ``[B, 1]`` (a ``[B]`` tensor would silently
-broadcast to ``[B, B]``); quantiles are ``[B, M]``; stacked critics are ``[K, B, M]``.
+The loop that uses it::
 
-Reduction of the quantile loss: the sum over the *predicted* quantiles and the mean over the
-target quantiles and the batch, as in the paper's supplementary code. This is M times the
-``1/M^2`` double mean, and it is the scale at which the paper's critic clip (global norm 10) was
-set. The gradient norm is logged before clipping.
+    learner = QRSACLearner(obs_dim, act_dim, QRSACConfig())
+    for batch in replay.batches():          # an iterator of stratified TransitionBatch
+        metrics = learner.update(batch)     # named losses, pre-clip grad norms, timers
+        if learner.updates % epoch_len == 0:
+            broadcast(learner.policy_weights())
+            learner.save(run_dir / "checkpoint.pt", extra={"epoch": ...})
+
+A checkpoint holds the networks, the target critics, the optimisers, the counters, alpha, the
+RNG states and the config; it is written to a temporary file and renamed, so a crash never
+leaves a half-written checkpoint behind.
 """
 
 from __future__ import annotations
 
+import copy
+import io
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 import torch
 
+from sophy.agent.config import QRSACConfig
+from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
+from sophy.agent.losses import bootstrap_target, critic_loss, policy_loss, polyak_update
+from sophy.core.batch import TransitionBatch
+from sophy.core.errors import CheckpointError, DivergenceError
 
-def quantile_midpoints(m: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
-    """tau_hat_i = (2i + 1) / (2M), i = 0..M-1."""
-    return (2 * torch.arange(m, dtype=dtype, device=device) + 1) / (2 * m)
-
-
-class _QuantileHuber(torch.autograd.Function):
-    """Fused forward and analytic backward of the quantile Huber loss.
-
-    With ``u = y_j - Z_i`` and ``c = clamp(u, -kappa, kappa)``, the Huber term is
-    ``c (u - c / 2)`` and its derivative in ``u`` is ``c``; the quantile weight
-    ``w = |tau_i - 1{u < 0}|`` is piecewise constant. So ``dL/dZ_i = -mean_j w c`` and
-    ``dL/dy_j = sum_i w c / N``: one saved tensor, no autograd graph over ``[.., N, M]``.
-    """
-
-    @staticmethod
-    def forward(ctx, pred, target, kappa):
-        m, n = pred.shape[-1], target.shape[-1]
-        tau = quantile_midpoints(m, pred.dtype, pred.device)
-        u = target.unsqueeze(-1) - pred.unsqueeze(-2)  # [..., N (target j), M (pred i)]
-        c = u.clamp(-kappa, kappa)
-        weight = torch.where(u < 0, 1.0 - tau, tau)
-        wc = weight * c
-        loss = (wc * (u - 0.5 * c)).sum(dim=(-1, -2)) / (n * 1.0)
-        ctx.save_for_backward(wc)
-        ctx.n = n
-        return loss
-
-    @staticmethod
-    def backward(ctx, grad_out):
-        (wc,) = ctx.saved_tensors
-        g = grad_out.unsqueeze(-1) / ctx.n
-        grad_pred = -wc.sum(dim=-2) * g if ctx.needs_input_grad[0] else None
-        grad_target = wc.sum(dim=-1) * g if ctx.needs_input_grad[1] else None
-        return grad_pred, grad_target, None
+CHECKPOINT_FORMAT = "sophy.qr_sac/1"
 
 
-def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
-    """Per-sample quantile Huber loss of ``pred [..., B, M]`` against ``target [..., B, N]``.
-
-    ``rho_i(u) = |tau_hat_i - 1{u < 0}| * huber_kappa(u)`` with ``u = y_j - Z_i``; ``tau_hat``
-    belongs to the predicted index i. Summed over i, averaged over j; returns ``[..., B]``.
-    Leading dimensions broadcast, so all critics run in one call against one target.
-    """
-    if pred.dim() < 2 or target.dim() < 2 or pred.shape[-2] != target.shape[-2]:
-        raise ValueError(f"expected pred [B, M] and target [B, N], got {tuple(pred.shape)} and {tuple(target.shape)}")
-    return _QuantileHuber.apply(pred, target, float(kappa))
+def _grad_norm(params: list[torch.nn.Parameter]) -> torch.Tensor:
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    return torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
 
 
-def minimum_quantile(quantiles: torch.Tensor) -> torch.Tensor:
-    """Per sample, the quantiles of the critic with the smallest mean: ``[K, B, M] -> [B, M]``.
+class QRSACLearner:
+    """Soft actor-critic with quantile critics and N-step targets (PAPER_NOTES §5)."""
 
-    Equation 1 of the paper (argmin). The supplementary listing's ``argmax`` is an erratum.
-    """
-    means = quantiles.mean(dim=2)  # [K, B]
-    k = means.argmin(dim=0)  # [B]
-    return quantiles[k, torch.arange(quantiles.shape[1], device=quantiles.device)]
+    def __init__(self, obs_dim: int, act_dim: int, config: QRSACConfig | None = None):
+        self.config = config = config or QRSACConfig()
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        if config.threads > 0:
+            torch.set_num_threads(config.threads)
+        torch.manual_seed(config.seed)
+        self.policy = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
+        self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics,
+                                       config.critic_layer_norm)
+        self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        # The acting policy: an EMA of the trained one (config.policy_ema_tau), or the policy itself.
+        self.acting_policy = copy.deepcopy(self.policy).requires_grad_(False) if config.policy_ema_tau > 0 else self.policy
+        self.policy_opt = torch.optim.Adam(self.policy.parameters(), lr=config.policy_lr)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=config.critic_lr)
+        self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr) if config.auto_alpha else None
+        self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
+        self.updates = 0
+        self.samples_seen = 0
+        self.np_rng = np.random.default_rng(config.seed)
+
+    # ------------------------------------------------------------------ acting
+    @property
+    def alpha(self) -> float:
+        return float(self.log_alpha.detach().exp()) if self.config.auto_alpha else self.config.alpha
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions in [-1, 1] for a batch of observations: sampled, or the squashed mean."""
+        with torch.no_grad():
+            o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+            if explore:
+                return self.acting_policy.sample(o)[0].numpy()
+            return self.acting_policy.exploit(o).numpy()
+
+    def policy_weights(self) -> dict[str, torch.Tensor]:
+        """A detached copy of the acting policy's parameters, for the rollout workers."""
+        return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
+
+    # ------------------------------------------------------------------ update
+    def update(self, batch: TransitionBatch) -> dict[str, float]:
+        """One gradient step on the critics, then the policy (and alpha), then Polyak."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        obs, act, reward, next_obs, done, discount = self._tensors(batch)
+        alpha = self.alpha
+        loss_critic, critic_grad_norm, quantiles, target = self._critic_step(
+            obs, act, reward, next_obs, done, discount, alpha)
+        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha)
+        metrics: dict[str, float] = {}
+        if self.alpha_opt is not None:
+            loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            loss_alpha.backward()
+            self.alpha_opt.step()
+            metrics["loss_alpha"] = float(loss_alpha.detach())
+
+        polyak_update(self.target_critics, self.critics, cfg.tau)
+        if self.acting_policy is not self.policy:
+            polyak_update(self.acting_policy, self.policy, cfg.policy_ema_tau)
+        self.updates += 1
+        self.samples_seen += len(batch)
+        metrics.update(
+            loss_critic=float(loss_critic.detach()),
+            loss_policy=float(loss_policy.detach()),
+            critic_grad_norm=float(critic_grad_norm),
+            policy_grad_norm=float(policy_grad_norm),
+            alpha=alpha,
+            q_mean=float(quantiles.detach().mean()),
+            target_mean=float(target.mean()),
+            log_prob_mean=float(log_prob.detach().mean()),
+            time_learner_update_s=time.perf_counter() - t0,
+        )
+        return metrics
+
+    def _tensors(self, batch: TransitionBatch) -> tuple[torch.Tensor, ...]:
+        """obs, action, scaled reward, next obs, done, discount ([B, 1] for the scalars)."""
+        f32 = torch.float32
+        return (
+            torch.as_tensor(batch.obs, dtype=f32),
+            torch.as_tensor(batch.action, dtype=f32),
+            torch.as_tensor(batch.reward, dtype=f32).reshape(-1, 1) * self.config.reward_scale,
+            torch.as_tensor(batch.next_obs, dtype=f32),
+            torch.as_tensor(batch.done, dtype=f32).reshape(-1, 1),
+            torch.as_tensor(batch.discount, dtype=f32).reshape(-1, 1),
+        )
+
+    def _critic_step(self, obs, act, reward, next_obs, done, discount, alpha: float):
+        """Critics: y = R + gamma^k (1 - done) (Z_argmin(s', a') - alpha log pi(a'|s')); the
+        guard checks the loss, gradient and values before the optimiser steps."""
+        cfg = self.config
+        with torch.no_grad():
+            next_action, next_log_prob = self.policy.sample(next_obs)
+            target = bootstrap_target(
+                self.target_critics(next_obs, next_action), next_log_prob, reward, done, discount, alpha
+            )
+        quantiles = self.critics(obs, act)
+        loss_critic = critic_loss(quantiles, target, cfg.huber_kappa)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_critic.backward()
+        critic_params = list(self.critics.parameters())
+        if cfg.critic_clip_norm:
+            critic_grad_norm = torch.nn.utils.clip_grad_norm_(critic_params, cfg.critic_clip_norm)
+        else:
+            critic_grad_norm = _grad_norm(critic_params)
+        self._guard(critic_loss=loss_critic, critic_grad_norm=critic_grad_norm,
+                    q_abs_max=quantiles.detach().abs().max(), target_abs_max=target.abs().max())
+        self.critic_opt.step()
+        return loss_critic, critic_grad_norm, quantiles, target
+
+    def _policy_step(self, obs, alpha: float):
+        """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
+        are frozen for this pass, so the loss moves only the policy and no critic grads are computed."""
+        self.critics.requires_grad_(False)
+        action, log_prob = self.policy.sample(obs)
+        loss_policy = policy_loss(log_prob, self.critics(obs, action), alpha)
+        self.policy_opt.zero_grad(set_to_none=True)
+        loss_policy.backward()
+        self.critics.requires_grad_(True)
+        policy_grad_norm = _grad_norm(list(self.policy.parameters()))
+        self._guard(policy_loss=loss_policy, policy_grad_norm=policy_grad_norm)
+        self.policy_opt.step()
+        return loss_policy, policy_grad_norm, log_prob
+
+    def _guard(self, **values: torch.Tensor) -> None:
+        """Raise DivergenceError, before any optimiser step of this update, on a non-finite
+        value or one beyond ``divergence_bound``."""
+        bound = self.config.divergence_bound
+        for name, value in values.items():
+            x = float(value.detach()) if isinstance(value, torch.Tensor) else float(value)
+            if not math.isfinite(x) or abs(x) > bound:
+                raise DivergenceError(f"{name} = {x:.3g} at update {self.updates + 1} (bound {bound:g})")
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "policy": self.policy.state_dict(),
+            "critics": self.critics.state_dict(),
+            "target_critics": self.target_critics.state_dict(),
+            "acting_policy": self.acting_policy.state_dict() if self.acting_policy is not self.policy else None,
+            "policy_opt": self.policy_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt is not None else None,
+            "counters": {"updates": self.updates, "samples_seen": self.samples_seen},
+            "rng": {"torch": torch.get_rng_state(), "numpy": self.np_rng.bit_generator.state},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.load_weights(state)
+        self.policy_opt.load_state_dict(state["policy_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        if self.alpha_opt is not None and state.get("alpha_opt") is not None:
+            self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.updates = int(state["counters"]["updates"])
+        self.samples_seen = int(state["counters"]["samples_seen"])
+        torch.set_rng_state(state["rng"]["torch"])
+        self.np_rng.bit_generator.state = state["rng"]["numpy"]
+
+    def load_weights(self, state: dict[str, Any]) -> None:
+        """The networks and the entropy temperature of ``state``; optimisers and counters stay."""
+        self.policy.load_state_dict(state["policy"])
+        self.critics.load_state_dict(state["critics"])
+        self.target_critics.load_state_dict(state["target_critics"])
+        if self.acting_policy is not self.policy:
+            self.acting_policy.load_state_dict(state.get("acting_policy") or state["policy"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+
+    def save(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
+        """Write the whole learner state (plus ``extra``, e.g. the run config) atomically."""
+        state = self.state_dict()
+        state["extra"] = extra or {}
+        return save_atomic(state, path)
+
+    @classmethod
+    def restore(cls, path: str | os.PathLike) -> "QRSACLearner":
+        """A learner rebuilt from a checkpoint, ready to continue from the same update."""
+        state = load_checkpoint(path)
+        learner = cls(state["obs_dim"], state["act_dim"], QRSACConfig.from_dict(state["config"]))
+        learner.load_state_dict(state)
+        return learner
 
 
-def bootstrap_target(
-    next_quantiles: torch.Tensor,
-    next_log_prob: torch.Tensor,
-    reward: torch.Tensor,
-    done: torch.Tensor,
-    discount: torch.Tensor | float,
-    alpha: float,
-) -> torch.Tensor:
-    """``y_i = R + gamma^N (1 - done) (Z_k,i(s', a') - alpha log pi(a'|s'))``, ``[B, M]``.
-
-    ``discount`` is ``gamma^N`` (a scalar) or the actual per-sample discount ``[B, 1]`` of windows
-    cut short. Both the bootstrap and the entropy term are masked by ``done``; the entropy bonus
-    is applied only at the bootstrap state.
-    """
-    for name, t in (("next_log_prob", next_log_prob), ("reward", reward), ("done", done)):
-        if t.dim() != 2 or t.shape[1] != 1:
-            raise ValueError(f"{name} must be [B, 1], got {tuple(t.shape)}")
-    z = minimum_quantile(next_quantiles)
-    return reward + discount * (1.0 - done) * (z - alpha * next_log_prob)
+def save_atomic(state: dict[str, Any], path: str | os.PathLike) -> Path:
+    """``torch.save`` to a temporary file in the same folder, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buffer.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
 
-def critic_loss(quantiles: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
-    """Sum over critics of the batch-mean quantile Huber loss; ``quantiles`` is ``[K, B, M]``."""
-    return quantile_huber_loss(quantiles, target.detach(), kappa).mean(dim=-1).sum()
-
-
-def policy_loss(log_prob: torch.Tensor, quantiles: torch.Tensor, alpha: float) -> torch.Tensor:
-    """``E[alpha log pi(a|s) - min_k Q_k(s, a)]`` with ``Q_k`` the mean of critic k's quantiles."""
-    if log_prob.dim() != 2 or log_prob.shape[1] != 1:
-        raise ValueError(f"log_prob must be [B, 1], got {tuple(log_prob.shape)}")
-    q = quantiles.mean(dim=2, keepdim=True).min(dim=0).values  # [B, 1]
-    return (alpha * log_prob - q).mean()
-
-
-@torch.no_grad()
-def polyak_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
-    """``target <- (1 - tau) target + tau online``, in place (one lerp per tensor)."""
-    for t, o in zip(target.parameters(), online.parameters()):
-        t.lerp_(o, tau)
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a sophy checkpoint, or raise :class:`CheckpointError` with a one-line reason."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many types on truncated or foreign files
+        raise CheckpointError(f"{path}: corrupt checkpoint ({type(exc).__name__})") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not a sophy QR-SAC checkpoint")
+    return state

@@ -9,7 +9,7 @@ from sophy.cli.args import Parser
 from sophy.env.features import FeatureSpec
 from sophy.env.rewards import COMPONENTS, load_reward
 from sophy.sim.car import get_car
-from sophy.sim.track import get_track
+from sophy.sim.track_io import get_track
 
 
 def run(argv: list[str]) -> int:

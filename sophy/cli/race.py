@@ -25,10 +25,10 @@ def run(argv: list[str]) -> int:
     from sophy.env.rewards import load_reward
     from sophy.reports.race_video import race_gif, save_replay
     from sophy.reports.selection_report import gap_to_leader
-    from sophy.selection.race import Entry, load_racer, run_race
-    from sophy.sim.limit import reference_lap
+    from sophy.selection.race import run_race
+    from sophy.sim.reference import reference_lap
     from sophy.sim.car import get_car
-    from sophy.sim.track import get_track
+    from sophy.sim.track_io import get_track
 
     p = Parser(prog="sophy race")
     p.add_argument("entries", nargs="+", help="'ai' or a checkpoint path, one per car, pole first")
@@ -46,23 +46,7 @@ def run(argv: list[str]) -> int:
         raise SophyInputError("--rolling-start must be in [0, 1]")
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
-    entries, features, cache = [], None, {}
-    from sophy.reports.run_store import local_path
-
-    for e in args.entries:
-        if e == "ai":
-            entries.append(Entry("builtin_ai"))
-            continue
-        label = e
-        if e == "champion":
-            e = f"models:/sophy-{track.name}@champion"
-        if e not in cache:
-            cache[e], fc = load_racer(local_path(e))
-            if features is not None and fc != features:
-                raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
-            features = fc
-        name = label if "/" not in label else (Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name)
-        entries.append(Entry(name, cache[e]))
+    entries, features = _entries(args.entries, track)
     res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
                    features=features, seed=args.seed, record=True, rolling_start=args.rolling_start)
     out = runs_dir() / "race" / time.strftime("%Y-%m-%d_%H-%M-%S")
@@ -84,3 +68,28 @@ def run(argv: list[str]) -> int:
               f"{'finished' if row.finished else 'retired' if row.retired else 'did not finish'}")
     print(f"race files: {out}")
     return 0
+
+
+def _entries(names: list[str], track) -> tuple[list, object]:
+    """One race entry per name ('ai', 'champion', a checkpoint path or MLflow URI; a checkpoint
+    named twice is loaded once), and the features the policies were trained with."""
+    from sophy.reports.run_store import local_path
+    from sophy.selection.race import Entry, load_racer
+
+    entries, features, cache = [], None, {}
+
+    for e in names:
+        if e == "ai":
+            entries.append(Entry("builtin_ai"))
+            continue
+        label = e
+        if e == "champion":
+            e = f"models:/sophy-{track.name}@champion"
+        if e not in cache:
+            cache[e], fc = load_racer(local_path(e))
+            if features is not None and fc != features:
+                raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
+            features = fc
+        name = label if "/" not in label else (Path(e).parent.name if Path(e).name == "checkpoint.pt" else Path(e).name)
+        entries.append(Entry(name, cache[e]))
+    return entries, features

@@ -24,8 +24,8 @@ from sophy.scenarios.opponents import OpponentsConfig
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO_TABLE
 from sophy.sim.car import car_from_dict
-from sophy.sim.limit import reference_lap
-from sophy.sim.track import build_track
+from sophy.sim.reference import reference_lap
+from sophy.sim.track_io import build_track
 
 TOP_KEYS = {"track", "car", "reward", "scenarios", "algo", "replay", "trainer", "opponents", "cluster", "mlflow",
             "env", "seed", "resume", "run_name"}
@@ -79,7 +79,7 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
 def _check_init_from(spec: RunSpec) -> None:
     """``trainer.init_from`` must be a loadable checkpoint whose networks fit this run's; the
     path is made absolute, as Ray actors run elsewhere."""
-    from sophy.agent.learning import load_checkpoint
+    from sophy.agent.qr_sac import load_checkpoint
     from sophy.env.features import FeatureSpec
     from sophy.learner.trainer import check_warm_start
 

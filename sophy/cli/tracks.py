@@ -8,8 +8,8 @@ from rich.table import Table
 
 from sophy.core.paths import runs_dir
 from sophy.sim.car import car_names, get_car
-from sophy.sim.limit import reference_lap
-from sophy.sim.track import get_track, track_names
+from sophy.sim.reference import reference_lap
+from sophy.sim.track_io import get_track, track_names
 
 
 from sophy.cli.args import Parser as _Parser
@@ -26,19 +26,25 @@ def run(argv: list[str]) -> int:
                       help="also race 4 built-in AI cars for 2 laps: valid laps, wall contact, best AI lap / reference")
     args = parser.parse_args(argv)
     console = Console(width=max(100, Console().width))
-    if args.action == "list":
-        table = Table(title="tracks")
-        for col in ("track", "length (km)", "sections", "default car", "reference lap (s)"):
-            table.add_column(col)
-        for name in track_names():
-            track = get_track(name)
-            ref = reference_lap(track, get_car(track.default_car))
-            table.add_row(
-                name, f"{track.length_m / 1000:.3f}", str(len(track.sections)),
-                track.default_car, f"{ref.lap_time_s:.2f}",
-            )
-        console.print(table)
-        return 0
+    return _list(console) if args.action == "list" else _show(console, args)
+
+
+def _list(console: Console) -> int:
+    table = Table(title="tracks")
+    for col in ("track", "length (km)", "sections", "default car", "reference lap (s)"):
+        table.add_column(col)
+    for name in track_names():
+        track = get_track(name)
+        ref = reference_lap(track, get_car(track.default_car))
+        table.add_row(
+            name, f"{track.length_m / 1000:.3f}", str(len(track.sections)),
+            track.default_car, f"{ref.lap_time_s:.2f}",
+        )
+    console.print(table)
+    return 0
+
+
+def _show(console: Console, args) -> int:
     track = get_track(args.track)
     cars = args.car or car_names()
     default = track.default_car if track.default_car in cars else cars[0]

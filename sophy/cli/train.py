@@ -120,7 +120,7 @@ def resumed_config(run_dir: Path, overrides: list[str]) -> dict[str, Any]:
 
 def newest_loadable(run_dir: Path, warn=None) -> Path:
     """``latest``, or when it cannot be read the newest intact ``epoch_NNNN`` (one warning)."""
-    from sophy.agent.learning import load_checkpoint
+    from sophy.agent.qr_sac import load_checkpoint
 
     ckpts = run_dir / "checkpoints"
     candidates = [ckpts / "latest" / "checkpoint.pt"] + sorted(ckpts.glob("epoch_*/checkpoint.pt"), reverse=True)
@@ -170,10 +170,9 @@ def resolve_resume(resume: Any, warn=None) -> tuple[Path | None, Path | None, st
 # ---------------------------------------------------------------------- the job
 def run_job(cfg) -> float:
     from hydra.core.hydra_config import HydraConfig
-    from hydra.types import RunMode
     from omegaconf import OmegaConf
 
-    from sophy.cli.schema import build_run_spec, flat_params
+    from sophy.cli.schema import build_run_spec
 
     hc = HydraConfig.get()
     container = OmegaConf.to_container(cfg, resolve=True)
@@ -192,6 +191,43 @@ def run_job(cfg) -> float:
     uri = run_store.tracking_uri(ml.tracking_uri)
     cl = run_store.client(uri)
     experiment_id = run_store.ensure_experiment(cl, ml.experiment or spec.track.name)
+    run_id, sink, status_before = _open_run(cl, experiment_id, uri, hc, cfg, container, spec, run_dir,
+                                            ckpt, resume_dir, resume_run)
+    _interrupt_on_signals()
+    status = "FAILED"
+    result = None
+    try:
+        result, session = _train(spec, sink, uri)
+        status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
+        if result.failure:
+            cl.set_tag(run_id, "sophy.failure", result.failure[:5000])
+        _artifacts(session, sink, result, run_dir)
+    finally:
+        sink.flush()
+        if result is None and status_before is not None:
+            status = status_before  # a resume that failed to start leaves the run as it was
+        cl.set_terminated(run_id, status)
+    sink.flush()
+    if result.failure:
+        # on its own line: the progress display leaves its last line open
+        print(f"\nerror: {result.failure}; last good checkpoint: {result.checkpoint or 'none'}", file=sys.stderr)
+        raise SystemExit(1)
+    _summary(spec, result, run_id, uri)
+    ratio = result.best_lap_s / result.reference_lap_s
+    return ratio if ratio == ratio and ratio != float("inf") else 1e9
+
+
+def _open_run(cl, experiment_id: str, uri: str, hc, cfg, container: dict, spec, run_dir: Path, ckpt,
+              resume_dir: Path | None, resume_run: str | None):
+    """The run's MLflow run (a new one, nested under the sweep's in a multirun, or the resumed
+    run reopened) and its sink, and the run folder's records: ``run.json`` and ``config.yaml``
+    once, a line of ``resumes.jsonl`` per resume. Returns (run id, sink, status before a resume)."""
+    from hydra.types import RunMode
+    from omegaconf import OmegaConf
+
+    from sophy.cli.schema import flat_params
+    from sophy.reports import run_store
+
     tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
     if hc.mode == RunMode.MULTIRUN:
         if experiment_id not in _PARENT_RUNS:
@@ -218,28 +254,7 @@ def run_job(cfg) -> float:
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
                                 "overrides": [o for o in hc.overrides.task if _override_key(o) != "resume"],
                                 "mlflow_status_before": status_before}) + "\n")
-    _interrupt_on_signals()
-    status = "FAILED"
-    result = None
-    try:
-        result, session = _train(spec, sink, uri)
-        status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
-        if result.failure:
-            cl.set_tag(run_id, "sophy.failure", result.failure[:5000])
-        _artifacts(session, sink, result, run_dir)
-    finally:
-        sink.flush()
-        if result is None and status_before is not None:
-            status = status_before  # a resume that failed to start leaves the run as it was
-        cl.set_terminated(run_id, status)
-    sink.flush()
-    if result.failure:
-        # on its own line: the progress display leaves its last line open
-        print(f"\nerror: {result.failure}; last good checkpoint: {result.checkpoint or 'none'}", file=sys.stderr)
-        raise SystemExit(1)
-    _summary(spec, result, run_id, uri)
-    ratio = result.best_lap_s / result.reference_lap_s
-    return ratio if ratio == ratio and ratio != float("inf") else 1e9
+    return run_id, sink, status_before
 
 
 def _interrupt_on_signals() -> None:

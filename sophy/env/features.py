@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sophy.sim.car import GRAVITY, CarParams
+from sophy.sim.dynamics import rotate
 from sophy.sim.track import Track
 from sophy.sim.world import SLIP_MAX_CUT, World
 
@@ -198,7 +199,7 @@ class FeatureComputer:
         bank = track.bank[idx]
         pitch = slope * c_rel + bank * s_rel
         roll = bank * c_rel - slope * s_rel
-        v_along = vx * c_rel - vy * s_rel  # speed along the centre line
+        v_along = rotate(vx, vy, c_rel, s_rel)[0]  # speed along the centre line
         out[:, sl["velocity"]] = np.column_stack([vx, vy, v_along * slope])
         out[:, sl["angular_velocity"]] = np.column_stack(
             [v_along * self._dbank[idx], v_along * self._dslope[idx], yaw_rate])
@@ -268,8 +269,8 @@ class FeatureComputer:
         pick = np.take_along_axis(others, order, axis=1)  # [n, k]
         present = np.take_along_axis(inside, order, axis=1)
         c, s = np.cos(st.yaw), np.sin(st.yaw)  # every car once, then gathered
-        vxw, vyw = st.vx * c - st.vy * s, st.vx * s + st.vy * c
-        axw, ayw = st.ax * c - st.ay * s, st.ax * s + st.ay * c
+        vxw, vyw = rotate(st.vx, st.vy, c, s)
+        axw, ayw = rotate(st.ax, st.ay, c, s)
         ci, si = c[cars][:, None], s[cars][:, None]
 
         def ego(field_x, field_y):

@@ -1,4 +1,4 @@
-"""A PettingZoo ``ParallelEnv`` over one world of :class:`~sophy.env.batched.BatchedRace`.
+"""A PettingZoo ``ParallelEnv`` over one world of :class:`~sophy.env.batched_race.BatchedRace`.
 
 Agents ``car_0 .. car_{k-1}`` are policy cars; ``n_opponents`` more cars are driven by the
 built-in AI. Each agent has the spaces of ``sophy/Race-v0`` (626 standardised features by
@@ -25,13 +25,13 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sophy.core.errors import SophyInputError
-from sophy.env.batched import BatchedRace, IdleDriver
+from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.features import CLIP
 from sophy.env.rewards import load_reward
 from sophy.sim.car import get_car
 from sophy.sim.drivers import BuiltinAI
-from sophy.sim.limit import reference_lap
-from sophy.sim.track import get_track
+from sophy.sim.reference import reference_lap
+from sophy.sim.track_io import get_track
 
 PACK_GAP_M = 10.0
 

@@ -48,15 +48,15 @@ import gymnasium as gym
 import numpy as np
 
 from sophy.core.errors import SophyInputError
-from sophy.env.batched import BatchedRace
+from sophy.env.batched_race import BatchedRace
 from sophy.env.delay import DelayConfig
 from sophy.env.features import CLIP
 from sophy.env.render import TopDownRenderer
 from sophy.env.rewards import load_reward
 from sophy.sim.car import get_car
 from sophy.sim.drivers import BuiltinAI
-from sophy.sim.limit import reference_lap
-from sophy.sim.track import get_track
+from sophy.sim.reference import reference_lap
+from sophy.sim.track_io import get_track
 
 SCENARIOS = ("time_trial", "race")
 

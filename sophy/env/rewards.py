@@ -1,4 +1,5 @@
-"""The eight reward components of GT Sophy (PAPER_NOTES §4), on the transition (s, s').
+"""The reward components, on the transition (s, s'): GT Sophy's eight (PAPER_NOTES §4), with the
+off-course penalty in both its paper forms (squared and linear in speed), so nine arrays.
 
 Each component is returned as its own named array over the agent cars, signed as in the paper
 (penalties are negative); the reward is ``sum_k weight_k * component_k``. Units: speeds in
@@ -36,6 +37,7 @@ import yaml
 from sophy.core.errors import SophyInputError
 from sophy.core.paths import CONF_DIR
 from sophy.env.race_stats import swiping, unsporting
+from sophy.sim.dynamics import rotate
 from sophy.sim.world import World
 
 COMPONENTS = (
@@ -177,8 +179,7 @@ class RewardComputer:
         contact = w.contact[world_of, slot] & real  # [n, C]
         kind = w.contact_kind[world_of, slot]  # the agent's part touching car j
         out["collision"] = -contact.any(axis=1).astype(np.float64)
-        vxw = st.vx * np.cos(st.yaw) - st.vy * np.sin(st.yaw)
-        vyw = st.vx * np.sin(st.yaw) + st.vy * np.cos(st.yaw)
+        vxw, vyw = rotate(st.vx, st.vy, np.cos(st.yaw), np.sin(st.yaw))
         dv2 = (vxw[others] - vxw[cars][:, None]) ** 2 + (vyw[others] - vyw[cars][:, None]) ** 2
         ahead = gap_after > 0
         out["rear_end"] = -np.where(contact & ahead, dv2, 0.0).sum(axis=1)

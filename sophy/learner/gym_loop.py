@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.learning import QRSACLearner
+from sophy.agent.qr_sac import QRSACLearner
 from sophy.replay import MultiTableReplay, NStepWriter, ReplayConfig
 
 

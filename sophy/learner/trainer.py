@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.learning import QRSACLearner, load_checkpoint
+from sophy.agent.qr_sac import QRSACLearner, load_checkpoint
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import DivergenceError, SophyInputError
 from sophy.replay import MultiTableReplay, ReplayConfig
@@ -105,7 +105,7 @@ class Trainer:
             tables[DEMO_TABLE] = config.demo_share * sum(shares.values()) / (1 - config.demo_share)
         self.replay = MultiTableReplay(replay, tables, obs_dim, 2, algo.batch_size)
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
-        self.replay.limiter.samples_per_insert = 0.0
+        self.replay.set_ratio(0.0)
         self.run_dir = Path(run_dir)
         self.epoch = 0
         self.updates_in_epoch = 0
@@ -178,9 +178,8 @@ class Trainer:
         self._metric_sums, self._metric_count = {}, 0
         for name, size in self.replay.fill().items():
             out[f"replay_size/{name}"] = float(size)
-        if self.replay.sampler.last_counts:
-            for name, count in self.replay.sampler.last_counts.items():
-                out[f"replay_batch/{name}"] = float(count)
+        for name, count in self.replay.last_batch_counts().items():
+            out[f"replay_batch/{name}"] = float(count)
         return out
 
     # ------------------------------------------------------------------ checkpoints
@@ -243,14 +242,4 @@ def check_warm_start(state: dict[str, Any], obs_dim: int, algo: QRSACConfig, pat
 def replay_positions(trainer: Trainer, progress: slice, bins: int = 60) -> dict[str, np.ndarray]:
     """Histogram of each table's transitions by lap fraction, read from the progress feature
     (standardised sin and cos of the lap phase: ``x * sqrt(3)`` on [-1, 1])."""
-    out = {}
-    for name, table in trainer.replay.tables.items():
-        n = len(table)
-        if n == 0:
-            out[name] = np.zeros(bins)
-            continue
-        sin = table.obs[:n, progress.start].astype(np.float64)
-        cos = table.obs[:n, progress.start + 1].astype(np.float64)
-        frac = np.mod(np.arctan2(sin, cos) / (2 * np.pi), 1.0)
-        out[name] = np.histogram(frac, bins=bins, range=(0.0, 1.0))[0].astype(float)
-    return out
+    return trainer.replay.phase_histogram(progress.start, progress.start + 1, bins)

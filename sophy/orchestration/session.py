@@ -31,7 +31,7 @@ from sophy.scenarios.opponents import OpponentsConfig, Population
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, TaskFactory
 from sophy.sim.car import CarParams
-from sophy.sim.limit import reference_lap
+from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 
 Sink = Callable[[dict[str, float], int], None]

@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
+import numpy as np
+
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import SophyInputError
 from sophy.replay.limiter import RateLimiter
@@ -97,3 +99,23 @@ class MultiTableReplay:
 
     def fill(self) -> dict[str, int]:
         return {name: len(t) for name, t in self.tables.items()}
+
+    def set_ratio(self, samples_per_insert: float) -> None:
+        """The limiter's sample-to-insert ratio (0: only the minimum fill gates sampling)."""
+        self.limiter.samples_per_insert = float(samples_per_insert)
+
+    def last_batch_counts(self) -> dict[str, int]:
+        """Rows per table in the last stratified batch ({} before the first)."""
+        return dict(self.sampler.last_counts or {})
+
+    def phase_histogram(self, sin_col: int, cos_col: int, bins: int = 60) -> dict[str, np.ndarray]:
+        """Each table's rows by the phase angle whose sine and cosine (any common scale) sit in
+        observation columns ``sin_col`` and ``cos_col``, in ``bins`` bins of [0, 1) of a turn."""
+        out = {}
+        for name, table in self.tables.items():
+            n = len(table)
+            sin = table.obs[:n, sin_col].astype(np.float64)
+            cos = table.obs[:n, cos_col].astype(np.float64)
+            frac = np.mod(np.arctan2(sin, cos) / (2 * np.pi), 1.0)
+            out[name] = np.histogram(frac, bins=bins, range=(0.0, 1.0))[0].astype(float)
+        return out

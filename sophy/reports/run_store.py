@@ -7,8 +7,10 @@ Metrics are buffered and sent with ``log_batch`` (about 50x faster than one call
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from sophy.core.errors import SophyInputError
@@ -89,6 +91,29 @@ class MlflowSink:
         items = [Param(k, v) for k, v in params.items()]
         for i in range(0, len(items), 100):
             self.client.log_batch(self.run_id, params=items[i : i + 100])
+
+
+@contextlib.contextmanager
+def tracked_run(mlflow_client, experiment_id: str, run_name: str, tags: dict[str, str] | None = None,
+                parent_run_id: str | None = None) -> Iterator["MlflowSink"]:
+    """An MLflow run for the ``with`` block, and its sink: FINISHED when the block ends,
+    KILLED on Ctrl-C, FAILED on any other error (which propagates); the sink is flushed first.
+    With ``parent_run_id`` the run is nested under that one."""
+    tags = dict(tags or {})
+    if parent_run_id:
+        tags["mlflow.parentRunId"] = parent_run_id
+    run = mlflow_client.create_run(experiment_id, run_name=run_name, tags=tags)
+    sink = MlflowSink(mlflow_client, run.info.run_id)
+    status = "FAILED"
+    try:
+        yield sink
+        status = "FINISHED"
+    except KeyboardInterrupt:
+        status = "KILLED"
+        raise
+    finally:
+        sink.flush()
+        mlflow_client.set_terminated(run.info.run_id, status)
 
 
 class MlflowSinkFactory:
@@ -183,3 +208,27 @@ class MlflowRunQuery:
         except MlflowException:
             raise SophyInputError(f"select: no MLflow run {run_id} in {self.uri}") from None
         return r.info.run_name or run_id[:8], Path(r.data.tags.get("sophy.run_dir", "")), r.info.run_id
+
+
+def register_models(mlflow_client, run_id: str, model: str, candidates: list[tuple[str, Path]], winner: str,
+                    sink: "MlflowSink") -> dict[str, str]:
+    """A model version per candidate (its checkpoint logged under ``candidates/``), the alias
+    ``champion`` on the winner's; returns the version of each candidate."""
+    import re
+
+    from mlflow.exceptions import MlflowException
+
+    try:
+        mlflow_client.get_registered_model(model)
+    except MlflowException:
+        mlflow_client.create_registered_model(model, description="sophy policies chosen by sophy select")
+    run = mlflow_client.get_run(run_id)
+    versions = {}
+    for name, path in candidates:
+        sub = f"candidates/{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}"
+        sink.log_artifact(path, sub)
+        mv = mlflow_client.create_model_version(model, source=f"{run.info.artifact_uri}/{sub}", run_id=run_id,
+                                                tags={"candidate": name, "checkpoint": str(path)})
+        versions[name] = mv.version
+    mlflow_client.set_registered_model_alias(model, "champion", versions[winner])
+    return versions

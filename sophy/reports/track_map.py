@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sophy.sim.limit import ReferenceLap, slowest_corners
+from sophy.sim.reference import ReferenceLap, slowest_corners
 from sophy.sim.track import Track
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from sophy.agent.config import QRSACConfig
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
-from sophy.env.batched import BatchedRace, IdleDriver
+from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.config import EnvConfig
 from sophy.env.race_stats import RaceStats
 from sophy.env.rewards import COMPONENTS, RewardConfig
@@ -34,7 +34,7 @@ from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
 from sophy.sim.car import CarParams
 from sophy.sim.drivers import BuiltinAI
-from sophy.sim.limit import reference_lap
+from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT
 

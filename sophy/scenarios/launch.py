@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sophy.scenarios.spec import ScenarioSpec
-from sophy.sim.limit import ReferenceLap
+from sophy.sim.reference import ReferenceLap
 from sophy.sim.track import Track
 
 MPH = 0.44704

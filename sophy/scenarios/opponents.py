@@ -18,7 +18,7 @@ from sophy.agent.policy import Policy
 from sophy.core.errors import SophyInputError
 from sophy.env.features import FeatureComputer
 from sophy.sim.drivers import BuiltinAI, PIDDriver
-from sophy.sim.limit import ReferenceLap
+from sophy.sim.reference import ReferenceLap
 from sophy.sim.world import World
 
 KIND_NONE, KIND_AI, KIND_PID, KIND_POLICY = 0, 1, 2, 3

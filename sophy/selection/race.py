@@ -18,14 +18,14 @@ import numpy as np
 import pandas as pd
 
 from sophy.agent.policy import Policy
-from sophy.env.batched import BatchedRace, IdleDriver
+from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
 from sophy.scenarios.opponents import MixedDriver
 from sophy.sim.car import CarParams
-from sophy.sim.limit import reference_lap
+from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT
 
@@ -61,7 +61,7 @@ RETIRE_M = 10.0
 
 def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
     """The acting policy of a checkpoint file or folder, and the features it was trained with."""
-    from sophy.agent.learning import load_checkpoint
+    from sophy.agent.qr_sac import load_checkpoint
     from sophy.core.config import from_mapping
 
     policy = Policy.from_checkpoint(path)
@@ -94,6 +94,53 @@ def run_race(
     if not 0.0 <= rolling_start <= 1.0 or retire_after_s <= 0:
         raise ValueError("rolling_start must be in [0, 1] and retire_after_s > 0")
     ref = reference_lap(track, car)
+    race = _start(track, car, entries, ref, reward, features, seed, launch, start_distance_m, rolling_start)
+    world = race.world
+    stats = RaceStats(world)
+    # The finish is the start/finish line `laps` laps after the first line crossing ahead of the
+    # leader, so every car's last lap is a timed lap.
+    finish_m = (np.floor(world.distance_m.max() / track.length_m) + 1 + laps) * track.length_m
+    limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
+    retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
+    drive = _Drivers(race, entries, switch)
+    obs = race.observe()
+    finished_at = np.full(n, np.nan)
+    retired = np.zeros(n, bool)
+    progress_ring = np.tile(world.distance_m, (retire_steps, 1))
+    gaps, trace = [], {"x": [], "y": [], "yaw": []}
+    section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
+    passes_before = np.zeros(n, np.int64)
+    for t in range(int(limit / STEP_DT)):
+        obs = race.step(drive.actions(obs)).obs
+        stats.update()
+        for k in np.flatnonzero(stats.passes > passes_before):
+            section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
+        passes_before = stats.passes.copy()
+        dist = world.distance_m.copy()
+        racing = np.isnan(finished_at) & ~retired
+        newly = racing & (dist >= finish_m)
+        finished_at[newly] = (t + 1) * STEP_DT
+        slot = t % retire_steps
+        stuck = racing & ~newly & (t >= retire_steps) & (dist - progress_ring[slot] < RETIRE_M)
+        retired |= stuck
+        progress_ring[slot] = dist
+        if (newly | stuck).any():
+            world.deactivate(newly | stuck)  # parked, out of contacts and slipstream
+        gaps.append(gaps_s(dist, np.where(world.active, world.speed(), 0.0)))
+        if record:
+            for key in trace:
+                trace[key].append(getattr(world.state, key).copy())
+        if not (np.isnan(finished_at) & ~retired).any():
+            break
+    table = _result_table(entries, world, stats, finished_at, retired)
+    return RaceResult(table, np.array(gaps), section_of_pass, {k: np.array(v) for k, v in trace.items()} if record else {})
+
+
+def _start(track: Track, car: CarParams, entries: list[Entry], ref, reward: RewardConfig | None,
+           features: FeatureConfig | None, seed: int, launch: Launch | None, start_distance_m: float | None,
+           rolling_start: float) -> BatchedRace:
+    """The race on its grid (or at ``launch``), every non-policy entry given its driver."""
+    n = len(entries)
     agents = np.array([[e.policy is not None for e in entries]])
     race = BatchedRace(track, car, 1, n, agents, reward or RewardConfig(), features=features,
                        opponents=IdleDriver(1, n), time_limit_s=1e9, seed=seed)
@@ -113,64 +160,40 @@ def run_race(
     if pid.any():
         k = np.flatnonzero(pid)
         driver.assign_pid(k, np.array([entries[i].pid_offset_m for i in k]), np.array([entries[i].pid_speed_mps for i in k]))
-    world = race.world
-    stats = RaceStats(world)
-    # The finish is the start/finish line `laps` laps after the first line crossing ahead of the
-    # leader, so every car's last lap is a timed lap.
-    finish_m = (np.floor(world.distance_m.max() / track.length_m) + 1 + laps) * track.length_m
-    limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
-    steps = int(limit / STEP_DT)
-    retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
-    by_policy: dict[int, tuple[Policy, np.ndarray]] = {}
-    for k, e in enumerate(entries):
-        if e.policy is not None:
-            key = id(e.policy)
-            pol, cars = by_policy.get(key, (e.policy, np.zeros(0, int)))
-            by_policy[key] = (pol, np.append(cars, k))
-    agent_index = {int(c): i for i, c in enumerate(race.agent_cars)}
-    obs = race.observe()
-    finished_at = np.full(n, np.nan)
-    retired = np.zeros(n, bool)
-    progress_ring = np.tile(world.distance_m, (retire_steps, 1))
-    gaps, trace = [], {"x": [], "y": [], "yaw": []}
-    section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
-    passes_before = np.zeros(n, np.int64)
-    start_dist = world.distance_m.copy()
-    starter_cars = next(iter(by_policy.values()))[1] if (switch and by_policy) else np.zeros(0, int)
-    for t in range(steps):
-        actions = np.zeros((race.n_agents, 2))
-        for pol, cars in by_policy.values():
-            rows = [agent_index[int(c)] for c in cars]
+    return race
+
+
+class _Drivers:
+    """The policies' actions for their cars, one batched call per distinct policy; with
+    ``switch``, the first policy's cars hand over once they have driven its distance."""
+
+    def __init__(self, race: BatchedRace, entries: list[Entry], switch: tuple[Policy, float] | None):
+        self.race, self.switch = race, switch
+        self.by_policy: dict[int, tuple[Policy, np.ndarray]] = {}
+        for k, e in enumerate(entries):
+            if e.policy is not None:
+                pol, cars = self.by_policy.get(id(e.policy), (e.policy, np.zeros(0, int)))
+                self.by_policy[id(e.policy)] = (pol, np.append(cars, k))
+        self.agent_index = {int(c): i for i, c in enumerate(race.agent_cars)}
+        self.start_dist = race.world.distance_m.copy()
+        self.starter_cars = next(iter(self.by_policy.values()))[1] if (switch and self.by_policy) else np.zeros(0, int)
+
+    def actions(self, obs: np.ndarray) -> np.ndarray:
+        actions = np.zeros((self.race.n_agents, 2))
+        for pol, cars in self.by_policy.values():
+            rows = [self.agent_index[int(c)] for c in cars]
             actions[rows] = pol.act(obs[rows], explore=False)
-        if switch is not None and starter_cars.size:
-            late = starter_cars[world.distance_m[starter_cars] - start_dist[starter_cars] >= switch[1]]
+        if self.switch is not None and self.starter_cars.size:
+            dist = self.race.world.distance_m
+            late = self.starter_cars[dist[self.starter_cars] - self.start_dist[self.starter_cars] >= self.switch[1]]
             if late.size:
-                rows = [agent_index[int(c)] for c in late]
-                actions[rows] = switch[0].act(obs[rows], explore=False)
-        out = race.step(actions)
-        obs = out.obs
-        stats.update()
-        for k in np.flatnonzero(stats.passes > passes_before):
-            section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
-        passes_before = stats.passes.copy()
-        dist = world.distance_m.copy()
-        racing = np.isnan(finished_at) & ~retired
-        newly = racing & (dist >= finish_m)
-        finished_at[newly] = (t + 1) * STEP_DT
-        slot = t % retire_steps
-        stuck = racing & ~newly & (t >= retire_steps) & (dist - progress_ring[slot] < RETIRE_M)
-        retired |= stuck
-        progress_ring[slot] = dist
-        if (newly | stuck).any():
-            world.deactivate(newly | stuck)  # parked, out of contacts and slipstream
-        speed_now = world.speed()
-        gaps.append(gaps_s(dist, np.where(world.active, speed_now, 0.0)))
-        if record:
-            trace["x"].append(world.state.x.copy())
-            trace["y"].append(world.state.y.copy())
-            trace["yaw"].append(world.state.yaw.copy())
-        if not (np.isnan(finished_at) & ~retired).any():
-            break
+                rows = [self.agent_index[int(c)] for c in late]
+                actions[rows] = self.switch[0].act(obs[rows], explore=False)
+        return actions
+
+
+def _result_table(entries: list[Entry], world, stats: RaceStats, finished_at: np.ndarray,
+                  retired: np.ndarray) -> pd.DataFrame:
     final_dist = world.distance_m.copy()
     place = standings(final_dist, finished_at)
     counts = stats.per_car()
@@ -185,5 +208,4 @@ def run_race(
             "at_fault_collisions": int(counts["at_fault_collisions"][k]), "passes": int(counts["passes"][k]),
             "clean_passes": int(counts["clean_passes"][k]), "distance_m": float(final_dist[k] - final_dist.min()),
         })
-    return RaceResult(pd.DataFrame(rows), np.array(gaps), section_of_pass,
-                      {k: np.array(v) for k, v in trace.items()} if record else {})
+    return pd.DataFrame(rows)

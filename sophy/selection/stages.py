@@ -35,7 +35,7 @@ from sophy.selection.race import Entry, Launch, RaceResult, run_race
 from sophy.selection.round_robin import schedule
 from sophy.selection.scoring import team_points
 from sophy.sim.car import CarParams
-from sophy.sim.limit import reference_lap
+from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 
 Progress = Callable[[str], None]

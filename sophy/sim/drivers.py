@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sophy.sim.limit import ReferenceLap, line_margin_m, reference_lap
+from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
 from sophy.sim.world import World
 
 YAW_DAMPING = 0.05

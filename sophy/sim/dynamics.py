@@ -40,6 +40,8 @@ import numpy as np
 from sophy.sim.car import AIR_DENSITY, GRAVITY, CarParams
 
 FRAME_DT = 1.0 / 60.0
+FRAMES_PER_STEP = 6  # an agent step of the world
+STEP_DT = FRAMES_PER_STEP * FRAME_DT  # 0.1 s
 BLEND_LO = 3.0  # m/s: fully kinematic below
 BLEND_HI = 8.0  # m/s: fully dynamic above
 ACCEL_FILTER = 0.5  # first-order filter on the accelerations used for load transfer
@@ -47,6 +49,13 @@ MIN_LOAD_N = 0.0
 
 # Tyre order everywhere: front-left, front-right, rear-left, rear-right.
 TYRES = ("fl", "fr", "rl", "rr")
+
+
+def rotate(x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` rotated by the angle whose cosine and sine are ``c`` and ``s``: with a car's yaw,
+    its body frame to the world's; pass ``-s`` for the world to the body. The one frame rotation
+    of the simulator, the env and the drivers."""
+    return x * c - y * s, x * s + y * c
 
 
 @dataclasses.dataclass
@@ -127,7 +136,12 @@ class Dynamics:
         np.maximum(out, MIN_LOAD_N, out=out)
         return out
 
+    def resistance(self, speed: np.ndarray, drag_scale: np.ndarray | float = 1.0) -> np.ndarray:
+        """Aerodynamic drag plus rolling resistance (N); rolling resistance grows with downforce."""
+        return self.k_drag * drag_scale * speed**2 + self.car.rolling_resistance * (self.m * GRAVITY + self.k_down * speed**2)
+
     def peak_friction(self, load: np.ndarray, surface_grip: np.ndarray) -> np.ndarray:
+        """The load-sensitive peak friction coefficient of each tyre (the one friction law)."""
         c = self.car
         mu = c.tyre_mu * (1.0 - c.tyre_load_sensitivity * (load / self.nominal_load - 1.0))
         return np.maximum(mu, 0.3 * c.tyre_mu) * surface_grip
@@ -141,6 +155,8 @@ class Dynamics:
         return drive[:, None] * self.drive_share - brake_f[:, None] * self.brake_share
 
     # ------------------------------------------------------------------ the frame
+    # Over 60 lines on purpose: the simulator's hot path, six calls a step on every car; the
+    # stages share a dozen [n, 4] temporaries that split functions would pass around or recompute.
     def integrate_frame(
         self,
         st: CarState,
@@ -212,11 +228,7 @@ class Dynamics:
         fxr = fx[:, 2] + fx[:, 3]
         fyr = fy[:, 2] + fy[:, 3]
         cos_d, sin_d = np.cos(delta), np.sin(delta)
-        down = self.k_down * speed**2
-        resist = (
-            self.k_drag * drag_scale * speed**2
-            + self.car.rolling_resistance * (self.m * GRAVITY + down)
-        ) * (vx > 0.01)
+        resist = self.resistance(speed, drag_scale) * (vx > 0.01)
         grade = self.m * GRAVITY * slope / np.sqrt(1.0 + slope**2)
         force_x = fxf * cos_d - fyf * sin_d + fxr - resist - grade
         force_y = fxf * sin_d + fyf * cos_d + fyr
@@ -231,8 +243,9 @@ class Dynamics:
         # vy*r, -vx*r terms would grow |v| by sqrt(1 + (r dt)^2) a frame, energy from nowhere
         # in a spin), then add the forces.
         cos_r, sin_r = np.cos(r * dt), np.sin(r * dt)
-        vx_new = vx * cos_r + vy * sin_r + ax_spec * dt
-        vy_new = vy * cos_r - vx * sin_r + ay_spec * dt
+        vx_rot, vy_rot = rotate(vx, vy, cos_r, -sin_r)
+        vx_new = vx_rot + ax_spec * dt
+        vy_new = vy_rot + ay_spec * dt
         r_new = r + yaw_moment / self.car.yaw_inertia_kgm2 * dt
         np.maximum(vx_new, 0.0, out=vx_new)  # no reverse gear
 
@@ -246,8 +259,9 @@ class Dynamics:
         st.vx[:] = vx_new
 
         cos_y, sin_y = np.cos(st.yaw), np.sin(st.yaw)
-        st.x += (st.vx * cos_y - st.vy * sin_y) * dt
-        st.y += (st.vx * sin_y + st.vy * cos_y) * dt
+        vxw, vyw = rotate(st.vx, st.vy, cos_y, sin_y)
+        st.x += vxw * dt
+        st.y += vyw * dt
         st.yaw += st.yaw_rate * dt
         st.ax += ACCEL_FILTER * (ax_spec - st.ax)
         st.ay += ACCEL_FILTER * (ay_spec - st.ay)

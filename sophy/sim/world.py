@@ -1,8 +1,9 @@
 """The batched multi-car world: ``[worlds, cars]`` of one car class on one track.
 
 ``World.step(actions)`` advances one agent step (0.1 s) as 6 physics frames of 1/60 s. Each frame
-integrates the dynamics, projects every car onto the track, applies walls and the off-course
-surface, and resolves car-car contacts. Once per step it computes slipstream and lap timing.
+integrates the dynamics, projects every car onto the track, applies walls (``walls.py``) and the
+off-course surface, and resolves car-car contacts (``contacts.py``). Once per step it computes
+slipstream (``slipstream.py``) and lap timing.
 
 Per-car state is stored flat (``worlds * cars``) and exposed as ``[worlds, cars]`` views by
 :meth:`World.grid`. Per-pair contact state is ``[worlds, cars, cars]``:
@@ -18,31 +19,19 @@ from __future__ import annotations
 import numpy as np
 
 from sophy.sim.car import CarParams
-from sophy.sim.dynamics import FRAME_DT, CarState, Dynamics
+from sophy.sim.contacts import (  # noqa: F401  (the contact parts are part of the world's API)
+    CONTACT_FRICTION, CONTACT_FRONT, CONTACT_MAX_ALONG_M, CONTACT_NONE, CONTACT_REAR, CONTACT_RESTITUTION,
+    CONTACT_SIDE, ContactsMixin,
+)
+from sophy.sim.dynamics import FRAME_DT, FRAMES_PER_STEP, STEP_DT, CarState, Dynamics, rotate  # noqa: F401
+from sophy.sim.slipstream import SLIP_MAX_CUT, SlipstreamMixin  # noqa: F401
 from sophy.sim.track import Track
-
-FRAMES_PER_STEP = 6
-STEP_DT = FRAMES_PER_STEP * FRAME_DT  # 0.1 s
-
-CONTACT_NONE, CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE = 0, 1, 2, 3
-
-# Slipstream: the drag cut is full up to SLIP_NEAR_M behind a car, fading to 0 at SLIP_RANGE_M,
-# inside a cone that widens behind the leader; it scales with the leader's speed.
-SLIP_MAX_CUT = 0.35
-SLIP_NEAR_M = 8.0
-SLIP_RANGE_M = 35.0
-SLIP_CONE_DEG = 6.0
-SLIP_FULL_SPEED_MPS = 40.0
-
-CONTACT_RESTITUTION = 0.2
-CONTACT_MAX_ALONG_M = 40.0  # cars further apart than this along the centre line never touch
-CONTACT_FRICTION = 0.3
-WALL_RESTITUTION = 0.1
-WALL_FRICTION = 0.4
-WALL_SCRUB_PER_FRAME = 0.02
+from sophy.sim.walls import WallsMixin
 
 
-class World:
+
+
+class World(WallsMixin, ContactsMixin, SlipstreamMixin):
     """Batched race worlds. All arrays are allocated once and written in place."""
 
     def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1, seed: int = 0):
@@ -263,7 +252,7 @@ class World:
     def lateral_speed(self) -> np.ndarray:
         """Each car's speed across the track (m/s, + towards the left edge)."""
         rel = self.state.yaw - self.track_heading
-        return self.state.vx * np.sin(rel) + self.state.vy * np.cos(rel)
+        return rotate(self.state.vx, self.state.vy, np.cos(rel), np.sin(rel))[1]
 
     def tyre_lateral(self) -> np.ndarray:
         """Lateral offset of each tyre's contact patch [n, 4] (m, + left)."""
@@ -286,213 +275,6 @@ class World:
             self.tyre_out[sel] = out[sel]
             self.off_course[sel] = out[sel].sum(axis=1) >= 3
             self.surface_grip[sel] = np.where(out[sel], self.track.grass_grip, 1.0)
-
-    def _walls(self) -> None:
-        st = self.state
-        extent = self._half_wid * np.abs(self._rel_cos) + self._half_len * np.abs(self._rel_sin)
-        idx = self.track_index
-        pen_left = self.lateral + extent - self.track.wall_left[idx]
-        pen_right = -self.lateral + extent - self.track.wall_right[idx]
-        hit = ((pen_left > 0) | (pen_right > 0)) & self.active
-        self.wall_contact_frame = hit
-        if not hit.any():
-            return
-        self.wall_contact |= hit
-        k = np.flatnonzero(hit)
-        side = np.where(pen_left[k] > 0, 1.0, -1.0)  # +1: left wall
-        push = -side * np.maximum(np.where(side > 0, pen_left[k], pen_right[k]), 0.0)
-        nx = -np.sin(self.track_heading[k])  # left normal of the centre line
-        ny = np.cos(self.track_heading[k])
-        st.x[k] += push * nx
-        st.y[k] += push * ny
-        self.lateral[k] += push
-        # World velocity; remove the component into the wall, then scrub the tangential part.
-        cy, sy = np.cos(st.yaw[k]), np.sin(st.yaw[k])
-        vwx = st.vx[k] * cy - st.vy[k] * sy
-        vwy = st.vx[k] * sy + st.vy[k] * cy
-        vn = (vwx * nx + vwy * ny) * side  # > 0: moving into the wall
-        into = np.maximum(vn, 0.0)
-        vwx -= side * (1 + WALL_RESTITUTION) * into * nx
-        vwy -= side * (1 + WALL_RESTITUTION) * into * ny
-        tx, ty = ny, -nx
-        vt = vwx * tx + vwy * ty
-        vt_new = np.sign(vt) * np.maximum(np.abs(vt) * (1 - WALL_SCRUB_PER_FRAME) - WALL_FRICTION * into, 0.0)
-        vwx += (vt_new - vt) * tx
-        vwy += (vt_new - vt) * ty
-        st.vx[k] = np.maximum(vwx * cy + vwy * sy, 0.0)
-        st.vy[k] = -vwx * sy + vwy * cy
-        st.yaw_rate[k] *= 0.7
-
-    # ------------------------------------------------------------------ cars
-    def _contact_candidates(self) -> None:
-        """Pairs that may touch during the coming step: the broad phase, once per step.
-
-        A pair is a candidate when its distance is below the contact radius plus the distance the
-        two cars can close in one step (their speeds, with a 50 % and 1 m margin for impulses).
-        """
-        st = self.state
-        x, y = self.grid(st.x), self.grid(st.y)
-        dx = x[:, None, :] - x[:, :, None]  # [w, i, j] = x_j - x_i
-        dy = y[:, None, :] - y[:, :, None]
-        v = self.grid(st.speed())
-        reach = np.sqrt(self._broad_r2) + 1.5 * STEP_DT * (v[:, :, None] + v[:, None, :]) + 1.0
-        act = self.grid(self.active)
-        near = (dx * dx + dy * dy < reach * reach) & self._upper & act[:, :, None] & act[:, None, :]
-        near &= ~self.ghost[:, None, None]
-        # Cars far apart along the lap are on different levels of a crossover (a bridge over the
-        # track), however close in x, y.
-        L = self.track.length_m
-        s = self.grid(self.s)
-        along = np.abs(np.mod(s[:, None, :] - s[:, :, None] + L / 2, L) - L / 2)
-        near &= along < CONTACT_MAX_ALONG_M
-        self._candidates = np.nonzero(near)
-
-    def _contacts(self) -> None:
-        """Oriented-rectangle contacts: separate every overlap, exchange an impulse."""
-        if self.n_cars < 2:
-            return
-        st = self.state
-        w, i, j = self._candidates
-        if w.size == 0:
-            return
-        gi = w * self.n_cars + i
-        gj = w * self.n_cars + j
-        dxk, dyk = st.x[gj] - st.x[gi], st.y[gj] - st.y[gi]
-        near = dxk * dxk + dyk * dyk < self._broad_r2
-        if not near.any():
-            return
-        w, i, j, gi, gj, dxk, dyk = w[near], i[near], j[near], gi[near], gj[near], dxk[near], dyk[near]
-        yi, yj = st.yaw[gi], st.yaw[gj]
-        axes = np.stack(
-            [
-                np.stack([np.cos(yi), np.sin(yi)], 1),
-                np.stack([-np.sin(yi), np.cos(yi)], 1),
-                np.stack([np.cos(yj), np.sin(yj)], 1),
-                np.stack([-np.sin(yj), np.cos(yj)], 1),
-            ],
-            1,
-        )  # [k, 4 axes, 2]
-        hl, hw = self._half_len, self._half_wid
-
-        def radius(yaw: np.ndarray) -> np.ndarray:
-            u = np.stack([np.cos(yaw), np.sin(yaw)], 1)[:, None, :]
-            v = np.stack([-np.sin(yaw), np.cos(yaw)], 1)[:, None, :]
-            return hl * np.abs((axes * u).sum(-1)) + hw * np.abs((axes * v).sum(-1))
-
-        dist = np.abs(axes[..., 0] * dxk[:, None] + axes[..., 1] * dyk[:, None])
-        overlap = radius(yi) + radius(yj) - dist  # [k, 4]
-        hit = np.all(overlap > 0, axis=1)
-        if not hit.any():
-            return
-        w, i, j, gi, gj = w[hit], i[hit], j[hit], gi[hit], gj[hit]
-        overlap, axes = overlap[hit], axes[hit]
-        dxk, dyk = dxk[hit], dyk[hit]
-        best = np.argmin(overlap, axis=1)
-        k = np.arange(len(best))
-        depth = overlap[k, best]
-        nrm = axes[k, best]
-        flip = np.where(nrm[:, 0] * dxk + nrm[:, 1] * dyk < 0, -1.0, 1.0)
-        nx, ny = nrm[:, 0] * flip, nrm[:, 1] * flip  # from i to j
-        # Position correction: move each car half the depth (plus a small slop) apart.
-        corr = 0.5 * depth + 0.01
-        np.add.at(st.x, gi, -corr * nx)
-        np.add.at(st.y, gi, -corr * ny)
-        np.add.at(st.x, gj, corr * nx)
-        np.add.at(st.y, gj, corr * ny)
-        # Impulses, one contact after another (a car may touch several others in one frame).
-        ci, si = np.cos(st.yaw[gi]), np.sin(st.yaw[gi])
-        cj, sj = np.cos(st.yaw[gj]), np.sin(st.yaw[gj])
-        self._impulses(gi, gj, nx, ny, dxk / 2, dyk / 2)
-        # Contact flags and the geometry seen from each car.
-        self.contact[w, i, j] = True
-        self.contact[w, j, i] = True
-        self.contact_kind[w, i, j] = _kind(nx * ci + ny * si, -nx * si + ny * ci)
-        self.contact_kind[w, j, i] = _kind(-(nx * cj + ny * sj), -(-nx * sj + ny * cj))
-
-    def _impulses(self, gi: np.ndarray, gj: np.ndarray, nx: np.ndarray, ny: np.ndarray,
-                  rx: np.ndarray, ry: np.ndarray) -> None:
-        """Rigid-body contact impulses between the car pairs (gi, gj), applied in turn.
-
-        ``n`` is the contact normal from i to j and the contact point sits at ``+r`` from i's
-        centre (``-r`` from j's). Each pair takes a normal impulse that leaves its closing speed
-        at the point times ``-CONTACT_RESTITUTION``, then a friction impulse that at most stops
-        the sliding there, capped at ``CONTACT_FRICTION`` times the normal one. Each impulse
-        uses the current velocities and the pair's effective mass (mass and yaw inertia), so
-        momentum is conserved and no impulse adds kinetic energy. The velocities go back to
-        the body frame with the forward speed floored at 0, which only removes energy.
-        """
-        st = self.state
-        touched = np.unique(np.concatenate([gi, gj]))
-        slot = {int(c): k for k, c in enumerate(touched)}
-        cy, sy = np.cos(st.yaw[touched]), np.sin(st.yaw[touched])
-        vx = (st.vx[touched] * cy - st.vy[touched] * sy).tolist()  # world frame, per touched car
-        vy = (st.vx[touched] * sy + st.vy[touched] * cy).tolist()
-        om = st.yaw_rate[touched].tolist()
-        inv_m = 1.0 / self.dyn.m
-        inv_i = 1.0 / self.car.yaw_inertia_kgm2
-        e, mu = CONTACT_RESTITUTION, CONTACT_FRICTION
-        for a, b, n_x, n_y, r_x, r_y in zip(gi.tolist(), gj.tolist(), nx.tolist(), ny.tolist(), rx.tolist(), ry.tolist()):
-            a, b = slot[a], slot[b]
-            t_x, t_y = -n_y, n_x
-            normal = 0.0
-            for d_x, d_y, restitution in ((n_x, n_y, e), (t_x, t_y, None)):
-                # relative velocity of j's point against i's along d (i's point at +r, j's at -r)
-                rel = (vx[b] + om[b] * r_y - vx[a] + om[a] * r_y) * d_x + (vy[b] - om[b] * r_x - vy[a] - om[a] * r_x) * d_y
-                arm = r_x * d_y - r_y * d_x  # r x d (j's arm is -r x d)
-                k = 2.0 * inv_m + 2.0 * arm * arm * inv_i
-                if restitution is not None:
-                    if rel >= 0.0:
-                        break  # parting already: no impulse, no friction
-                    lam = -(1.0 + restitution) * rel / k
-                    normal = lam
-                else:
-                    lam = min(max(-rel / k, -mu * normal), mu * normal)
-                vx[b] += lam * d_x * inv_m
-                vy[b] += lam * d_y * inv_m
-                om[b] -= lam * arm * inv_i
-                vx[a] -= lam * d_x * inv_m
-                vy[a] -= lam * d_y * inv_m
-                om[a] -= lam * arm * inv_i
-        vwx, vwy = np.array(vx), np.array(vy)
-        before = self.kinetic_energy(touched).sum()
-        st.vx[touched] = np.maximum(vwx * cy + vwy * sy, 0.0)
-        st.vy[touched] = -vwx * sy + vwy * cy
-        st.yaw_rate[touched] = np.array(om)
-        # An audit kept for the fuzz checks: contact resolutions that raised the energy.
-        self.energy_gaining_contacts += int(self.kinetic_energy(touched).sum() > before * (1 + 1e-9) + 1e-6)
-
-    def kinetic_energy(self, cars: np.ndarray | None = None) -> np.ndarray:
-        """Translational plus yaw kinetic energy of each car (J)."""
-        st = self.state
-        sel = slice(None) if cars is None else cars
-        return 0.5 * self.dyn.m * (st.vx[sel] ** 2 + st.vy[sel] ** 2) + 0.5 * self.car.yaw_inertia_kgm2 * st.yaw_rate[sel] ** 2
-
-    def _slipstream(self) -> None:
-        if self.n_cars < 2:
-            self.slipstream[:] = 0.0
-            return
-        st = self.state
-        x, y, yaw = self.grid(st.x), self.grid(st.y), self.grid(st.yaw)
-        dx = x[:, :, None] - x[:, None, :]  # [w, i, j] = x_i - x_j (follower i, leader j)
-        dy = y[:, :, None] - y[:, None, :]
-        c, s = np.cos(yaw)[:, None, :], np.sin(yaw)[:, None, :]
-        along = dx * c + dy * s  # i's position along j's heading
-        side = -dx * s + dy * c
-        behind = -along - self.car.length_m
-        cone = self._half_wid + 0.5 + np.maximum(behind, 0.0) * np.tan(np.deg2rad(SLIP_CONE_DEG))
-        depth = np.clip((SLIP_RANGE_M - behind) / (SLIP_RANGE_M - SLIP_NEAR_M), 0.0, 1.0)
-        width = np.clip(1.0 - np.abs(side) / cone, 0.0, 1.0)
-        lead_speed = self.grid(self.state.speed())[:, None, :]
-        fast = np.clip(lead_speed / SLIP_FULL_SPEED_MPS, 0.0, 1.0) ** 2
-        act = self.grid(self.active)
-        valid = (behind > -self.car.length_m * 0.5) & act[:, :, None] & act[:, None, :] & self._pair_mask
-        valid &= ~self.ghost[:, None, None]
-        # Only a car ahead on the same stretch of track: not one on a bridge above it.
-        s_trk = self.grid(self.s)
-        L = self.track.length_m
-        valid &= np.abs(np.mod(s_trk[:, :, None] - s_trk[:, None, :] + L / 2, L) - L / 2) < CONTACT_MAX_ALONG_M + SLIP_RANGE_M
-        cut = np.where(valid, SLIP_MAX_CUT * depth * width * fast, 0.0).sum(axis=2)
-        self.slipstream[:] = np.minimum(cut, SLIP_MAX_CUT).reshape(-1)
 
     # ------------------------------------------------------------------ laps
     def _laps(self, s_before: np.ndarray) -> None:
@@ -521,12 +303,3 @@ class World:
         self.lap_start_time[k] = t_cross
         self.lap_off_course_time[k] = 0.0
         self.next_line_m[k] += L
-
-
-def _kind(bx: np.ndarray, by: np.ndarray) -> np.ndarray:
-    """Contact part from the contact normal in the car's body frame (x forward)."""
-    return np.where(
-        np.abs(bx) >= np.abs(by),
-        np.where(bx > 0, CONTACT_FRONT, CONTACT_REAR),
-        CONTACT_SIDE,
-    ).astype(np.int8)

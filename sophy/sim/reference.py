@@ -97,79 +97,81 @@ def _lateral_limit_table(dyn: Dynamics, v_grid: np.ndarray) -> np.ndarray:
     """Steady-state acceleration the tyres allow at each speed (m/s^2), with downforce."""
     car = dyn.car
     load = (car.mass_kg * GRAVITY + dyn.k_down * v_grid**2) / 4
-    mu = car.tyre_mu * (1 - car.tyre_load_sensitivity * (load / dyn.nominal_load - 1))
-    mu = np.maximum(mu, 0.3 * car.tyre_mu)
-    return GRIP_USE * mu * 4 * load / car.mass_kg
+    return GRIP_USE * dyn.peak_friction(load, 1.0) * 4 * load / car.mass_kg
+
+
+class _Envelope:
+    """The car's g-g-v envelope: the tyres' grip by speed (with downforce), and the forward and
+    braking accelerations it leaves at a curvature and slope, on the friction ellipse."""
+
+    def __init__(self, car: CarParams):
+        self.car, self.dyn, self.m = car, Dynamics(car), car.mass_kg
+        self.v_grid = np.linspace(1.0, 160.0, 640)
+        self.a_grip = _lateral_limit_table(self.dyn, self.v_grid)
+        self.drive_axle = (1 - car.drive_front_share) * car.cg_to_front_m / car.wheelbase_m + (
+            car.drive_front_share * car.cg_to_rear_m / car.wheelbase_m
+        )
+
+    def corner_speed(self, kabs: np.ndarray) -> np.ndarray:
+        """The largest grid speed whose cornering demand the grip allows (the table is monotone enough)."""
+        ok = self.v_grid[None, :] ** 2 * kabs[:, None] <= self.a_grip[None, :]
+        vmax_idx = np.where(ok.any(1), ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1), 0)
+        return self.v_grid[vmax_idx]
+
+    def _ellipse(self, v: float, k: float) -> float:
+        g = float(np.interp(v, self.v_grid, self.a_grip))
+        return g * np.sqrt(max(0.0, 1.0 - (v * v * k / g) ** 2))
+
+    def accel(self, v: float, k: float, sl: float) -> float:
+        car, m = self.car, self.m
+        drive = min(car.max_drive_force_n, car.power_w / max(v, 1.0)) / m
+        drive = min(drive, car.aid_level * self._ellipse(v, k) * 2 * self.drive_axle)
+        return drive - float(self.dyn.resistance(v)) / m - GRAVITY * sl
+
+    def decel(self, v: float, k: float, sl: float) -> float:
+        brake = min(self.car.max_brake_force_n / self.m, self.car.aid_level * self._ellipse(v, k))
+        return brake + float(self.dyn.resistance(v)) / self.m + GRAVITY * sl
+
+    def forward(self, v0: float, k: np.ndarray, d: np.ndarray, sl: np.ndarray, cap: np.ndarray,
+                floor: float = 0.0) -> np.ndarray:
+        """Speeds at n + 1 points accelerating from ``v0``, never above ``cap`` (the next point's)."""
+        n = len(k)
+        v = np.empty(n + 1)
+        v[0] = v0
+        for i in range(n):
+            v2 = v[i] ** 2 + 2 * self.accel(max(v[i], floor), k[i], sl[i]) * d[i]
+            v[i + 1] = min(np.sqrt(max(v2, 0.0)), cap[(i + 1) % n])
+        return v
+
+    def backward(self, vf: np.ndarray, k: np.ndarray, d: np.ndarray, sl: np.ndarray) -> np.ndarray:
+        """The forward profile ``vf`` limited by braking into every point from the one after."""
+        n = len(k)
+        vb = np.empty(n + 1)
+        vb[n] = vf[n]
+        for i in range(n - 1, -1, -1):
+            v2 = vb[i + 1] ** 2 + 2 * self.decel(vb[i + 1], k[i], sl[i]) * d[i]
+            vb[i] = min(np.sqrt(max(v2, 0.0)), vf[i])
+        return vb
 
 
 def speed_profile(
     curvature: np.ndarray, ds: np.ndarray, slope: np.ndarray, car: CarParams
 ) -> tuple[np.ndarray, float, float]:
     """QSS limit speeds (m/s) at each point, the flying lap time and the standing lap time."""
-    dyn = Dynamics(car)
-    v_grid = np.linspace(1.0, 160.0, 640)
-    a_grip = _lateral_limit_table(dyn, v_grid)
+    env = _Envelope(car)
     kabs = np.abs(curvature)
-    ok = v_grid[None, :] ** 2 * kabs[:, None] <= a_grip[None, :]
-    # The largest grid speed that satisfies the cornering limit (the table is monotone enough).
-    vmax_idx = np.where(ok.any(1), ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1), 0)
-    v_corner = v_grid[vmax_idx]
-    m = car.mass_kg
-    drive_axle = (1 - car.drive_front_share) * car.cg_to_front_m / car.wheelbase_m + (
-        car.drive_front_share * car.cg_to_rear_m / car.wheelbase_m
-    )
-
-    def grip(v: float) -> float:
-        return float(np.interp(v, v_grid, a_grip))
-
-    def accel(v: float, k: float, sl: float) -> float:
-        g = grip(v)
-        ellipse = g * np.sqrt(max(0.0, 1.0 - (v * v * k / g) ** 2))
-        drive = min(car.max_drive_force_n, car.power_w / max(v, 1.0)) / m
-        drive = min(drive, car.aid_level * ellipse * 2 * drive_axle)
-        resist = (dyn.k_drag * v * v + car.rolling_resistance * (m * GRAVITY + dyn.k_down * v * v)) / m
-        return drive - resist - GRAVITY * sl
-
-    def decel(v: float, k: float, sl: float) -> float:
-        g = grip(v)
-        ellipse = g * np.sqrt(max(0.0, 1.0 - (v * v * k / g) ** 2))
-        brake = min(car.max_brake_force_n / m, car.aid_level * ellipse)
-        resist = (dyn.k_drag * v * v + car.rolling_resistance * (m * GRAVITY + dyn.k_down * v * v)) / m
-        return brake + resist + GRAVITY * sl
-
+    v_corner = env.corner_speed(kabs)
+    # The flying lap from the slowest corner, where the speed is known: forward, then braking.
     n = len(curvature)
-    start = int(np.argmin(v_corner))
-    order = np.roll(np.arange(n), -start)
-    vc = v_corner[order]
-    k = kabs[order]
-    d = ds[order]
-    sl = slope[order]
-
-    def forward(v0: float) -> np.ndarray:
-        v = np.empty(n + 1)
-        v[0] = v0
-        for i in range(n):
-            v2 = v[i] ** 2 + 2 * accel(v[i], k[i], sl[i]) * d[i]
-            v[i + 1] = min(np.sqrt(max(v2, 0.0)), vc[(i + 1) % n])
-        return v
-
-    vf = forward(vc[0])
-    vb = np.empty(n + 1)
-    vb[n] = vf[n]
-    for i in range(n - 1, -1, -1):
-        v2 = vb[i + 1] ** 2 + 2 * decel(vb[i + 1], k[i], sl[i]) * d[i]
-        vb[i] = min(np.sqrt(max(v2, 0.0)), vf[i])
-    v = vb[:n]
+    order = np.roll(np.arange(n), -int(np.argmin(v_corner)))
+    vc, k, d, sl = v_corner[order], kabs[order], ds[order], slope[order]
+    v = env.backward(env.forward(vc[0], k, d, sl, vc), k, d, sl)[:n]
     speed = np.empty(n)
     speed[order] = v
     seg_v = 0.5 * (speed + np.roll(speed, -1))
     flying = float(np.sum(ds / np.maximum(seg_v, 0.1)))
     # Standing start from s = 0: forward from rest, never above the flying profile.
-    vs = np.empty(n + 1)
-    vs[0] = 0.0
-    for i in range(n):
-        v2 = vs[i] ** 2 + 2 * accel(max(vs[i], 0.1), kabs[i], slope[i]) * ds[i]
-        vs[i + 1] = min(np.sqrt(max(v2, 0.0)), speed[(i + 1) % n])
+    vs = env.forward(0.0, kabs, ds, slope, speed, floor=0.1)
     standing = float(np.sum(ds / np.maximum(0.5 * (vs[:-1] + vs[1:]), 0.1)))
     return speed, flying, standing
 

@@ -1,0 +1,113 @@
+"""QR-SAC losses as pure functions (PAPER_NOTES §5 and §9).
+
+Shapes: rewards, dones, discounts and log-probs are ``[B, 1]`` (a ``[B]`` tensor would silently
+broadcast to ``[B, B]``); quantiles are ``[B, M]``; stacked critics are ``[K, B, M]``.
+
+Reduction of the quantile loss: the sum over the *predicted* quantiles and the mean over the
+target quantiles and the batch, as in the paper's supplementary code. This is M times the
+``1/M^2`` double mean, and it is the scale at which the paper's critic clip (global norm 10) was
+set. The gradient norm is logged before clipping.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def quantile_midpoints(m: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
+    """tau_hat_i = (2i + 1) / (2M), i = 0..M-1."""
+    return (2 * torch.arange(m, dtype=dtype, device=device) + 1) / (2 * m)
+
+
+class _QuantileHuber(torch.autograd.Function):
+    """Fused forward and analytic backward of the quantile Huber loss.
+
+    With ``u = y_j - Z_i`` and ``c = clamp(u, -kappa, kappa)``, the Huber term is
+    ``c (u - c / 2)`` and its derivative in ``u`` is ``c``; the quantile weight
+    ``w = |tau_i - 1{u < 0}|`` is piecewise constant. So ``dL/dZ_i = -mean_j w c`` and
+    ``dL/dy_j = sum_i w c / N``: one saved tensor, no autograd graph over ``[.., N, M]``.
+    """
+
+    @staticmethod
+    def forward(ctx, pred, target, kappa):
+        m, n = pred.shape[-1], target.shape[-1]
+        tau = quantile_midpoints(m, pred.dtype, pred.device)
+        u = target.unsqueeze(-1) - pred.unsqueeze(-2)  # [..., N (target j), M (pred i)]
+        c = u.clamp(-kappa, kappa)
+        weight = torch.where(u < 0, 1.0 - tau, tau)
+        wc = weight * c
+        loss = (wc * (u - 0.5 * c)).sum(dim=(-1, -2)) / (n * 1.0)
+        ctx.save_for_backward(wc)
+        ctx.n = n
+        return loss
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        (wc,) = ctx.saved_tensors
+        g = grad_out.unsqueeze(-1) / ctx.n
+        grad_pred = -wc.sum(dim=-2) * g if ctx.needs_input_grad[0] else None
+        grad_target = wc.sum(dim=-1) * g if ctx.needs_input_grad[1] else None
+        return grad_pred, grad_target, None
+
+
+def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
+    """Per-sample quantile Huber loss of ``pred [..., B, M]`` against ``target [..., B, N]``.
+
+    ``rho_i(u) = |tau_hat_i - 1{u < 0}| * huber_kappa(u)`` with ``u = y_j - Z_i``; ``tau_hat``
+    belongs to the predicted index i. Summed over i, averaged over j; returns ``[..., B]``.
+    Leading dimensions broadcast, so all critics run in one call against one target.
+    """
+    if pred.dim() < 2 or target.dim() < 2 or pred.shape[-2] != target.shape[-2]:
+        raise ValueError(f"expected pred [B, M] and target [B, N], got {tuple(pred.shape)} and {tuple(target.shape)}")
+    return _QuantileHuber.apply(pred, target, float(kappa))
+
+
+def minimum_quantile(quantiles: torch.Tensor) -> torch.Tensor:
+    """Per sample, the quantiles of the critic with the smallest mean: ``[K, B, M] -> [B, M]``.
+
+    Equation 1 of the paper (argmin). The supplementary listing's ``argmax`` is an erratum.
+    """
+    means = quantiles.mean(dim=2)  # [K, B]
+    k = means.argmin(dim=0)  # [B]
+    return quantiles[k, torch.arange(quantiles.shape[1], device=quantiles.device)]
+
+
+def bootstrap_target(
+    next_quantiles: torch.Tensor,
+    next_log_prob: torch.Tensor,
+    reward: torch.Tensor,
+    done: torch.Tensor,
+    discount: torch.Tensor | float,
+    alpha: float,
+) -> torch.Tensor:
+    """``y_i = R + gamma^N (1 - done) (Z_k,i(s', a') - alpha log pi(a'|s'))``, ``[B, M]``.
+
+    ``discount`` is ``gamma^N`` (a scalar) or the actual per-sample discount ``[B, 1]`` of windows
+    cut short. Both the bootstrap and the entropy term are masked by ``done``; the entropy bonus
+    is applied only at the bootstrap state.
+    """
+    for name, t in (("next_log_prob", next_log_prob), ("reward", reward), ("done", done)):
+        if t.dim() != 2 or t.shape[1] != 1:
+            raise ValueError(f"{name} must be [B, 1], got {tuple(t.shape)}")
+    z = minimum_quantile(next_quantiles)
+    return reward + discount * (1.0 - done) * (z - alpha * next_log_prob)
+
+
+def critic_loss(quantiles: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
+    """Sum over critics of the batch-mean quantile Huber loss; ``quantiles`` is ``[K, B, M]``."""
+    return quantile_huber_loss(quantiles, target.detach(), kappa).mean(dim=-1).sum()
+
+
+def policy_loss(log_prob: torch.Tensor, quantiles: torch.Tensor, alpha: float) -> torch.Tensor:
+    """``E[alpha log pi(a|s) - min_k Q_k(s, a)]`` with ``Q_k`` the mean of critic k's quantiles."""
+    if log_prob.dim() != 2 or log_prob.shape[1] != 1:
+        raise ValueError(f"log_prob must be [B, 1], got {tuple(log_prob.shape)}")
+    q = quantiles.mean(dim=2, keepdim=True).min(dim=0).values  # [B, 1]
+    return (alpha * log_prob - q).mean()
+
+
+@torch.no_grad()
+def polyak_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
+    """``target <- (1 - tau) target + tau online``, in place (one lerp per tensor)."""
+    for t, o in zip(target.parameters(), online.parameters()):
+        t.lerp_(o, tau)
