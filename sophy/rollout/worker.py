@@ -15,6 +15,7 @@ The loop that uses it (in-process or inside a Ray actor)::
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -54,6 +55,33 @@ class TaskReport:
     car_steps: int
     metrics: dict[str, float] = field(default_factory=dict)
     mistakes: list[dict] = field(default_factory=list)
+
+
+@dataclass
+class MistakePoint:
+    """Where an eval car was shortly before it lost control: a launch point for mistake learning."""
+
+    s: float
+    lateral: float
+    speed: float
+    heading: float
+
+
+@dataclass
+class TaskStats:
+    """What one world's task has gathered so far: reward sums of training tasks, and the laps,
+    times and mistakes of evals."""
+
+    version: int  # the policy version that drove it
+    reward: np.ndarray = field(default_factory=lambda: np.zeros(len(COMPONENTS) + 1))  # per component, then the total
+    steps: int = 0  # agent car-steps summed into ``reward``
+    laps: list[float] = field(default_factory=list)  # valid lap times
+    clean_cars: set[int] = field(default_factory=set)  # cars with at least one valid lap
+    invalid_laps: int = 0
+    off_course_s: float = 0.0  # summed over the agent cars
+    wall_s: float = 0.0
+    flagged: set[int] = field(default_factory=set)  # cars whose loss of control is recorded
+    mistakes: list[MistakePoint] = field(default_factory=list)
 
 
 @dataclass
@@ -120,7 +148,7 @@ class RolloutWorker:
         self.start_distance = np.zeros(n)
         self.lookback = max(1, int(round(mistake_lookback_s / STEP_DT)))
         self.history = np.zeros((self.lookback, n, 4))  # s, lateral, speed, heading_rel
-        self._stats: list[dict] = [{} for _ in range(w)]
+        self._stats: list[TaskStats] = [TaskStats(0) for _ in range(w)]
         self.car_steps_total = 0
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
@@ -161,9 +189,7 @@ class RolloutWorker:
         self.task_time[w] = 0.0
         self.task_steps[w] = 0
         self.start_distance[cars] = self.world.distance_m[cars]
-        self._stats[w] = {"reward": np.zeros(len(COMPONENTS) + 1), "steps": 0, "laps": [], "off": 0.0, "wall": 0.0,
-                          "lost_control": 0, "version": self.version,
-                          "clean_cars": set()}
+        self._stats[w] = TaskStats(self.version)
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task) -> None:
         world = self.world
@@ -339,9 +365,9 @@ class RolloutWorker:
         for w in np.unique(cars[training] // world.n_cars):
             sel = (cars // world.n_cars) == w
             st = self._stats[w]
-            st["reward"][:-1] += [float(step.components[k][sel].sum()) for k in COMPONENTS]
-            st["reward"][-1] += float(step.reward[sel].sum())
-            st["steps"] += int(sel.sum())
+            st.reward[:-1] += [float(step.components[k][sel].sum()) for k in COMPONENTS]
+            st.reward[-1] += float(step.reward[sel].sum())
+            st.steps += int(sel.sum())
 
     def _observe_eval(self, cars, car_kind, step) -> None:
         ev = car_kind == EVAL
@@ -362,49 +388,46 @@ class RolloutWorker:
             st = self._stats[w]
             info = step.info
             laps = info["lap_completed"][sel] & info["lap_valid"][sel]
-            st["laps"].extend(info["last_lap_time"][sel][laps].tolist())
-            st["clean_cars"].update(agents[laps].tolist())
-            st["invalid_laps"] = st.get("invalid_laps", 0) + int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
-            st["off"] = float(info["off_course_time"][sel].sum())
-            st["wall"] = float(info["wall_time"][sel].sum())
+            st.laps.extend(info["last_lap_time"][sel][laps].tolist())
+            st.clean_cars.update(agents[laps].tolist())
+            st.invalid_laps += int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
+            st.off_course_s = float(info["off_course_time"][sel].sum())
+            st.wall_s = float(info["wall_time"][sel].sum())
             lost = info["off_course"][sel] | info["wall_contact"][sel] | (np.abs(state[agents, 3]) > LOSS_OF_CONTROL_RAD)
-            flagged = st.setdefault("flagged", set())
             for k in np.flatnonzero(lost):
                 car = int(agents[k])
-                if car not in flagged and self.task_steps[w] > self.lookback:
-                    flagged.add(car)
+                if car not in st.flagged and self.task_steps[w] > self.lookback:
+                    st.flagged.add(car)
                     s, lat, v, hdg = oldest[car]
-                    st.setdefault("mistakes", []).append({"s": float(s), "lateral": float(lat), "speed": float(v), "heading": float(hdg)})
+                    st.mistakes.append(MistakePoint(float(s), float(lat), float(v), float(hdg)))
 
     def _report(self, w: int) -> TaskReport:
         task, st = self.tasks[w], self._stats[w]
         agents = self.race.agent_cars[self.race.agent_world == w]
+        cars = max(len(agents), 1)
         metrics: dict[str, float] = {}
         if task.kind == EVAL:
-            laps = st["laps"]
             metrics.update({
-                "laps": float(len(laps)),
+                "laps": float(len(st.laps)),
                 "cars": float(len(agents)),
                 # consistency: the share of the eval's agent cars with at least one clean lap
-                "clean_share": len(st["clean_cars"]) / max(len(agents), 1),
-                "best_lap_s": float(min(laps)) if laps else float("nan"),
-                "mean_lap_s": float(np.mean(laps)) if laps else float("nan"),
-                "invalid_laps": float(st.get("invalid_laps", 0)),
-                "off_course_s": st["off"] / max(len(agents), 1),
-                "wall_s": st["wall"] / max(len(agents), 1),
-                **{k: float(v.sum()) / max(len(agents), 1) for k, v in self.race_stats.per_car(agents).items()
-                   if k in EVAL_COUNTS},
+                "clean_share": len(st.clean_cars) / cars,
+                "best_lap_s": float(min(st.laps)) if st.laps else float("nan"),
+                "mean_lap_s": float(np.mean(st.laps)) if st.laps else float("nan"),
+                "invalid_laps": float(st.invalid_laps),
+                "off_course_s": st.off_course_s / cars,
+                "wall_s": st.wall_s / cars,
+                **{k: float(v.sum()) / cars for k, v in self.race_stats.per_car(agents).items() if k in EVAL_COUNTS},
                 "distance_m": float(np.mean(self.world.distance_m[agents] - self.start_distance[agents])) if agents.size else 0.0,
                 "opponents": float(task.eval_opponents),
-                "lost_control": float(len(st.get("mistakes", []))),
+                "lost_control": float(len(st.mistakes)),
             })
-        elif st["steps"]:
+        elif st.steps:
             for i, k in enumerate(COMPONENTS):
-                metrics[f"reward_{k}"] = float(st["reward"][i] / st["steps"])
-            metrics["reward"] = float(st["reward"][-1] / st["steps"])
-        return TaskReport(task.kind, task.scenario, task.epoch, st["version"], int(self.task_steps[w] * max(len(agents), 1)),
-                          metrics, st.get("mistakes", []))
-
+                metrics[f"reward_{k}"] = float(st.reward[i] / st.steps)
+            metrics["reward"] = float(st.reward[-1] / st.steps)
+        return TaskReport(task.kind, task.scenario, task.epoch, st.version, int(self.task_steps[w] * cars),
+                          metrics, [dataclasses.asdict(m) for m in st.mistakes])
 
 def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
     out = np.zeros(n)
