@@ -20,8 +20,10 @@ import copy
 import io
 import math
 import os
+import pickle
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -262,7 +264,8 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         raise CheckpointError(f"{path}: no such checkpoint")
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises many types on truncated or foreign files
+    except (RuntimeError, ValueError, EOFError, OSError, KeyError, AttributeError, ImportError,
+            pickle.UnpicklingError, zipfile.BadZipFile) as exc:  # what torch raises on truncated or foreign files
         raise CheckpointError(f"{path}: corrupt checkpoint ({type(exc).__name__})") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a sophy QR-SAC checkpoint")

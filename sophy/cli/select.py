@@ -94,8 +94,8 @@ def run_job(cfg) -> None:
     cl = run_store.client(uri)
     exp_id = run_store.ensure_experiment(cl, experiment)
     tags = {"sophy.kind": "select", "sophy.select_dir": str(out_dir)}
-    with run_store.tracked_run(cl, exp_id, f"select-{out_dir.name}", tags) as sink:
-        run_id = sink.run_id
+    with run_store.tracked_run(cl, exp_id, f"select-{out_dir.name}", tags) as tracked:
+        sink, run_id = tracked.sink, tracked.run_id
         say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
         arena = Arena(track, car, reward, feats[cands[0].name], scfg.start.rolling, scfg.start.retire_after_s)
         say(f"sophy select: {len(cands)} candidates on {track.name} / {car.name}")

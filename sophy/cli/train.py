@@ -154,16 +154,15 @@ def resolve_resume(resume: Any, warn=None) -> tuple[Path | None, Path | None, st
             run_id = json.loads(meta.read_text()).get("mlflow_run_id")
         return ckpt, run_dir, run_id
     if re.fullmatch(r"[0-9a-f]{32}", text):
-        from sophy.reports.run_store import client, tracking_uri
+        from sophy.reports.run_store import MlflowRunQuery, tracking_uri
 
         try:
-            run = client(tracking_uri()).get_run(text)
-        except Exception:
-            raise CheckpointError(f"resume: no MLflow run {text} in {tracking_uri()}") from None
-        run_dir = run.data.tags.get("sophy.run_dir")
-        if not run_dir:
+            _, run_dir, _ = MlflowRunQuery(tracking_uri()).run(text)
+        except SophyInputError as exc:
+            raise CheckpointError(f"resume: {exc}") from None
+        if not str(run_dir) or str(run_dir) == ".":
             raise CheckpointError(f"resume: MLflow run {text} has no sophy.run_dir tag")
-        return resolve_resume(run_dir, warn)[0], Path(run_dir), text
+        return resolve_resume(str(run_dir), warn)[0], Path(run_dir), text
     raise CheckpointError(f"resume: {text!r} is neither a run folder nor an MLflow run id")
 
 
@@ -191,22 +190,19 @@ def run_job(cfg) -> float:
     uri = run_store.tracking_uri(ml.tracking_uri)
     cl = run_store.client(uri)
     experiment_id = run_store.ensure_experiment(cl, ml.experiment or spec.track.name)
-    run_id, sink, status_before = _open_run(cl, experiment_id, uri, hc, cfg, container, spec, run_dir,
-                                            ckpt, resume_dir, resume_run)
-    _interrupt_on_signals()
-    status = "FAILED"
-    result = None
-    try:
+    tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
+    name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
+    with run_store.tracked_run(cl, experiment_id, name, tags, _sweep_parent(cl, experiment_id, hc),
+                               reopen=resume_run) as tracked:
+        run_id, sink = tracked.run_id, tracked.sink
+        _record_run(run_dir, hc, cfg, container, sink, run_id, experiment_id, uri, ckpt, resume_dir, tracked.status_before)
+        _interrupt_on_signals()
         result, session = _train(spec, sink, uri)
-        status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
+        tracked.started = True
+        tracked.status = "KILLED" if result.stopped_by == "interrupted" else "FAILED" if result.failure else "FINISHED"
         if result.failure:
             cl.set_tag(run_id, "sophy.failure", result.failure[:5000])
         _artifacts(session, sink, result, run_dir)
-    finally:
-        sink.flush()
-        if result is None and status_before is not None:
-            status = status_before  # a resume that failed to start leaves the run as it was
-        cl.set_terminated(run_id, status)
     sink.flush()
     if result.failure:
         # on its own line: the progress display leaves its last line open
@@ -217,33 +213,27 @@ def run_job(cfg) -> float:
     return ratio if ratio == ratio and ratio != float("inf") else 1e9
 
 
-def _open_run(cl, experiment_id: str, uri: str, hc, cfg, container: dict, spec, run_dir: Path, ckpt,
-              resume_dir: Path | None, resume_run: str | None):
-    """The run's MLflow run (a new one, nested under the sweep's in a multirun, or the resumed
-    run reopened) and its sink, and the run folder's records: ``run.json`` and ``config.yaml``
-    once, a line of ``resumes.jsonl`` per resume. Returns (run id, sink, status before a resume)."""
+def _sweep_parent(cl, experiment_id: str, hc) -> str | None:
+    """In a multirun, the sweep's parent MLflow run (one per experiment, finished at exit)."""
     from hydra.types import RunMode
+
+    if hc.mode != RunMode.MULTIRUN:
+        return None
+    if experiment_id not in _PARENT_RUNS:
+        parent = cl.create_run(experiment_id, run_name=f"sweep-{Path(hc.sweep.dir).name}", tags={"sophy.sweep": hc.sweep.dir})
+        _PARENT_RUNS[experiment_id] = parent.info.run_id
+        atexit.register(cl.set_terminated, parent.info.run_id, "FINISHED")
+    return _PARENT_RUNS[experiment_id]
+
+
+def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, experiment_id: str, uri: str, ckpt,
+                resume_dir: Path | None, status_before: str | None) -> None:
+    """The run folder's records: ``run.json`` and ``config.yaml`` (and the params) once, a line of
+    ``resumes.jsonl`` per resume."""
     from omegaconf import OmegaConf
 
     from sophy.cli.schema import flat_params
-    from sophy.reports import run_store
 
-    tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
-    if hc.mode == RunMode.MULTIRUN:
-        if experiment_id not in _PARENT_RUNS:
-            parent = cl.create_run(experiment_id, run_name=f"sweep-{Path(hc.sweep.dir).name}", tags={"sophy.sweep": hc.sweep.dir})
-            _PARENT_RUNS[experiment_id] = parent.info.run_id
-            atexit.register(cl.set_terminated, parent.info.run_id, "FINISHED")
-        tags["mlflow.parentRunId"] = _PARENT_RUNS[experiment_id]
-    status_before = None
-    if resume_run:
-        run_id = resume_run
-        status_before = cl.get_run(run_id).info.status
-        cl.update_run(run_id, status="RUNNING")
-    else:
-        name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
-        run_id = cl.create_run(experiment_id, run_name=name, tags=tags).info.run_id
-    sink = run_store.MlflowSink(cl, run_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     if resume_dir is None:  # written once; a resume appends a record instead
         (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
@@ -254,7 +244,6 @@ def _open_run(cl, experiment_id: str, uri: str, hc, cfg, container: dict, spec, 
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
                                 "overrides": [o for o in hc.overrides.task if _override_key(o) != "resume"],
                                 "mlflow_status_before": status_before}) + "\n")
-    return run_id, sink, status_before
 
 
 def _interrupt_on_signals() -> None:

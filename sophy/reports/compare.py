@@ -57,9 +57,11 @@ def resolve(client, ids: list[str]):
         raise SophyInputError("compare: give a multirun parent run id or two or more run ids")
     runs = []
     for run_id in ids:
+        from mlflow.exceptions import MlflowException
+
         try:
             runs.append(client.get_run(run_id))
-        except Exception:
+        except MlflowException:
             raise SophyInputError(f"compare: no MLflow run {run_id!r}") from None
     if len(runs) == 1:
         parent = runs[0]

@@ -93,27 +93,47 @@ class MlflowSink:
             self.client.log_batch(self.run_id, params=items[i : i + 100])
 
 
+class TrackedRun:
+    """The run of a :func:`tracked_run` block: its id and sink, and the status it ends with
+    (FINISHED unless the block sets another). ``status_before``: a reopened run's status."""
+
+    def __init__(self, mlflow_client, run_id: str, status_before: str | None):
+        self.client, self.run_id, self.status_before = mlflow_client, run_id, status_before
+        self.sink = MlflowSink(mlflow_client, run_id)
+        self.status = "FINISHED"
+        self.started = False  # set once the work has begun: a reopened run that fails before keeps its status
+
+
 @contextlib.contextmanager
 def tracked_run(mlflow_client, experiment_id: str, run_name: str, tags: dict[str, str] | None = None,
-                parent_run_id: str | None = None) -> Iterator["MlflowSink"]:
-    """An MLflow run for the ``with`` block, and its sink: FINISHED when the block ends,
-    KILLED on Ctrl-C, FAILED on any other error (which propagates); the sink is flushed first.
-    With ``parent_run_id`` the run is nested under that one."""
-    tags = dict(tags or {})
-    if parent_run_id:
-        tags["mlflow.parentRunId"] = parent_run_id
-    run = mlflow_client.create_run(experiment_id, run_name=run_name, tags=tags)
-    sink = MlflowSink(mlflow_client, run.info.run_id)
-    status = "FAILED"
+                parent_run_id: str | None = None, reopen: str | None = None) -> Iterator[TrackedRun]:
+    """The one owner of an MLflow run's lifecycle, for a ``with`` block: a new run (nested under
+    ``parent_run_id`` if given) or the run ``reopen`` set RUNNING again. It ends with the block's
+    ``status`` (FINISHED by default), KILLED on Ctrl-C, FAILED on any other error (which
+    propagates); a reopened run whose work never started goes back to its status before. The
+    sink is flushed first."""
+    status_before = None
+    if reopen:
+        status_before = mlflow_client.get_run(reopen).info.status
+        mlflow_client.update_run(reopen, status="RUNNING")
+        run_id = reopen
+    else:
+        tags = dict(tags or {})
+        if parent_run_id:
+            tags["mlflow.parentRunId"] = parent_run_id
+        run_id = mlflow_client.create_run(experiment_id, run_name=run_name, tags=tags).info.run_id
+    run = TrackedRun(mlflow_client, run_id, status_before)
     try:
-        yield sink
-        status = "FINISHED"
+        yield run
     except KeyboardInterrupt:
-        status = "KILLED"
+        run.status = "KILLED"
+        raise
+    except BaseException:
+        run.status = status_before if (status_before is not None and not run.started) else "FAILED"
         raise
     finally:
-        sink.flush()
-        mlflow_client.set_terminated(run.info.run_id, status)
+        run.sink.flush()
+        mlflow_client.set_terminated(run_id, run.status)
 
 
 class MlflowSinkFactory:
@@ -145,9 +165,11 @@ def local_path(uri: str, tracking: str | None = None) -> str:
     mlflow.set_tracking_uri(store)
     if uri.startswith("models:/"):
         _check_model(client(store), uri)
+    from mlflow.exceptions import MlflowException
+
     try:
         return mlflow.artifacts.download_artifacts(artifact_uri=uri)
-    except Exception as exc:
+    except (MlflowException, OSError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
         raise CheckpointError(f"{uri}: cannot download ({first})") from None
 
@@ -189,7 +211,7 @@ class MlflowRunQuery:
 
     def __init__(self, tracking_uri: str):
         if tracking_uri.startswith("sqlite:///") and not Path(tracking_uri[len("sqlite:///"):]).is_file():
-            raise SophyInputError(f"select: no MLflow store at {tracking_uri[len('sqlite:///'):]}; train first or name select.sources")
+            raise SophyInputError(f"no MLflow store at {tracking_uri[len('sqlite:///'):]}; train first (or name select.sources)")
         self.uri = tracking_uri
         self.client = client(tracking_uri)
 
@@ -206,7 +228,7 @@ class MlflowRunQuery:
         try:
             r = self.client.get_run(run_id)
         except MlflowException:
-            raise SophyInputError(f"select: no MLflow run {run_id} in {self.uri}") from None
+            raise SophyInputError(f"no MLflow run {run_id} in {self.uri}") from None
         return r.info.run_name or run_id[:8], Path(r.data.tags.get("sophy.run_dir", "")), r.info.run_id
 
 
