@@ -287,7 +287,7 @@ def test_run_survives_a_rollout_worker_killed_mid_run(tmp_path, monkeypatch):
     import ray
 
     from sophy.orchestration.ray_runner import RayRun
-    from sophy.orchestration.session import RunSession
+    from sophy.orchestration.run_session import RunSession
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
     cfg = composed(["experiment=smoke", "trainer.max_epochs=4", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5"])

@@ -18,7 +18,7 @@ from sophy.env.config import EnvConfig
 from sophy.env.rewards import RewardConfig
 from sophy.learner.trainer import TrainerConfig
 from sophy.orchestration.config import ClusterConfig
-from sophy.orchestration.session import RunSpec
+from sophy.orchestration.run_session import RunSpec
 from sophy.replay import ReplayConfig
 from sophy.scenarios.opponents import OpponentsConfig
 from sophy.scenarios.spec import ScenarioMix

@@ -262,7 +262,7 @@ def _train(spec, sink, uri: str):
     from rich.console import Console
     from rich.live import Live
 
-    from sophy.orchestration.session import RunSession
+    from sophy.orchestration.run_session import RunSession
 
     console = Console(stderr=True)
     live = Live(console=console, refresh_per_second=2, transient=False)

@@ -7,7 +7,7 @@ each epoch end the weights go to every worker. Used by the tests and by ``cluste
 
 from __future__ import annotations
 
-from sophy.orchestration.session import RunResult, RunSession
+from sophy.orchestration.run_session import RunResult, RunSession
 
 
 def run_inprocess(session: RunSession) -> RunResult:

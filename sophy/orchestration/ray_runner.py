@@ -21,7 +21,7 @@ import ray
 from ray.exceptions import RayActorError
 
 from sophy.core.errors import SophyInputError
-from sophy.orchestration.session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
+from sophy.orchestration.run_session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
 
 TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
 MAX_OWED = 4 * TRAIN_BATCH  # workers wait while the learner owes more updates than this
