@@ -276,7 +276,7 @@ class FeatureComputer:
         def ego(field_x, field_y):
             dx = field_x[pick] - field_x[cars][:, None]
             dy = field_y[pick] - field_y[cars][:, None]
-            return dx * ci + dy * si, dy * ci - dx * si
+            return rotate(dx, dy, ci, -si)
 
         px, py = ego(st.x, st.y)
         rvx, rvy = ego(vxw, vyw)

@@ -41,8 +41,6 @@ class ContactsMixin:
         near &= along < CONTACT_MAX_ALONG_M
         self._candidates = np.nonzero(near)
 
-    # Over 60 lines on purpose: the contact phase of every frame (narrow phase, push-apart and
-    # flags on the same gathered pair arrays); the impulses are their own method.
     def _contacts(self) -> None:
         """Oriented-rectangle contacts: separate every overlap, exchange an impulse."""
         if self.n_cars < 2:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
+from sophy.sim.dynamics import rotate
 from sophy.sim.world import World
 
 YAW_DAMPING = 0.05
@@ -54,8 +55,8 @@ def follow_path(
     px, py = world.track.position(target_s, target_offset)
     dx, dy = px - st.x, py - st.y
     c, s = np.cos(st.yaw), np.sin(st.yaw)
-    ahead = np.maximum(dx * c + dy * s, 1.0)
-    left = -dx * s + dy * c
+    ahead, left = rotate(dx, dy, c, -s)  # the target in the car's frame
+    ahead = np.maximum(ahead, 1.0)
     kappa = 2.0 * left / (ahead * ahead + left * left)
     # Yaw damping and counter-steer (along the body's side-slip when the rear steps out). Both
     # fade with speed: at 10 Hz a fast car answers within one step, and high gains oscillate.

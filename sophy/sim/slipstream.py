@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from sophy.sim.contacts import CONTACT_MAX_ALONG_M
+from sophy.sim.dynamics import rotate
 
 SLIP_MAX_CUT = 0.35
 SLIP_NEAR_M = 8.0
@@ -27,8 +28,7 @@ class SlipstreamMixin:
         dx = x[:, :, None] - x[:, None, :]  # [w, i, j] = x_i - x_j (follower i, leader j)
         dy = y[:, :, None] - y[:, None, :]
         c, s = np.cos(yaw)[:, None, :], np.sin(yaw)[:, None, :]
-        along = dx * c + dy * s  # i's position along j's heading
-        side = -dx * s + dy * c
+        along, side = rotate(dx, dy, c, -s)  # i's position in j's frame
         behind = -along - self.car.length_m
         cone = self._half_wid + 0.5 + np.maximum(behind, 0.0) * np.tan(np.deg2rad(SLIP_CONE_DEG))
         depth = np.clip((SLIP_RANGE_M - behind) / (SLIP_RANGE_M - SLIP_NEAR_M), 0.0, 1.0)

@@ -258,7 +258,7 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         """Lateral offset of each tyre's contact patch [n, 4] (m, + left)."""
         c, s = self._rel_cos, self._rel_sin
         d = self.dyn
-        return self.lateral[:, None] + d.wheel_x * s[:, None] + d.wheel_y * c[:, None]
+        return self.lateral[:, None] + rotate(d.wheel_x, d.wheel_y, c[:, None], s[:, None])[1]
 
     def _surface(self, sel: np.ndarray | None = None) -> None:
         tl = self.tyre_lateral()
