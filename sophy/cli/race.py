@@ -23,7 +23,8 @@ from sophy.core.paths import runs_dir
 
 def run(argv: list[str]) -> int:
     from sophy.env.rewards import load_reward
-    from sophy.reports.race_video import race_gif, save_replay
+    from sophy.reports.race_render import FORMATS, parse_follow, render_race
+    from sophy.reports.race_video import save_replay
     from sophy.reports.selection_report import gap_to_leader
     from sophy.selection.race import run_race
     from sophy.sim.reference import reference_lap
@@ -38,12 +39,20 @@ def run(argv: list[str]) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rolling-start", type=float, default=0.0, metavar="FRACTION",
                    help="0: a standing start; else the grid rolls off at this share of the reference speed")
-    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--video", choices=FORMATS, default="gif",
+                   help="the race video: mp4 (imageio-ffmpeg's ffmpeg), gif, or none (default gif)")
+    p.add_argument("--follow", default="leader", metavar="leader|all|N",
+                   help="the video's camera: the leader, the whole track, or car N (its grid slot)")
+    p.add_argument("--no-video", action="store_true", help="the same as --video none")
     args = p.parse_args(argv)
     if not 1 <= len(args.entries) <= 20:
         raise SophyInputError("a race takes 1 to 20 entries")
     if not 0.0 <= args.rolling_start <= 1.0:
         raise SophyInputError("--rolling-start must be in [0, 1]")
+    try:
+        follow = parse_follow(args.follow, len(args.entries))
+    except ValueError as exc:
+        raise SophyInputError(str(exc)) from None
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
     entries, features = _entries(args.entries, track)
@@ -55,8 +64,11 @@ def run(argv: list[str]) -> int:
     res.cars.to_csv(out / "results.csv", index=False)
     save_replay(out / "replay.npz", res.trace, labels, track.name)
     gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
-    if not args.no_video:
-        race_gif(track, res.trace, [e.name for e in entries], out / "race.gif")
+    if args.video != "none" and not args.no_video:
+        stats = render_race(track, res.trace, [e.name for e in entries], out / f"race.{args.video}", args.video,
+                            follow, every=1 if args.video == "mp4" else 2, fps=10 if args.video == "mp4" else 5,
+                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m))
+        print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
     print(res.cars.sort_values("place").to_string(index=False))
     ref_s = reference_lap(track, car).lap_time_s
     for label, entry, row in zip(labels, entries, res.cars.itertuples()):

@@ -90,7 +90,8 @@ def selection_plots(sel, tests: list[str], out_dir: Path, track) -> list[Path]:
     """Every plot of a selection (``sophy.selection.pipeline.Selection``) under ``out_dir``: the
     Pareto scatter and the n-athlon heatmap; with a round robin the cross table, the final race's
     gap to the leader and passes by section, its replay (``final_race.npz``) and GIF."""
-    from sophy.reports.race_video import race_gif, save_replay
+    from sophy.reports.race_render import render_race
+    from sophy.reports.race_video import save_replay
 
     paths = [pareto_scatter(sel.tables["filter"], out_dir / "pareto.png"),
              nathlon_heatmap(sel.ranked, tests, out_dir / "nathlon.png")]
@@ -103,5 +104,6 @@ def selection_plots(sel, tests: list[str], out_dir: Path, track) -> list[Path]:
               gap_to_leader(last.gap_s, labels, out_dir / "gap_to_leader.png"),
               passes_by_section(rr["passes"], out_dir / "passes_by_section.png")]
     save_replay(out_dir / "final_race.npz", last.trace, labels, track.name)
-    paths.append(race_gif(track, last.trace, list(last.cars["entry"]), out_dir / "final_race.gif", every=10))
+    paths.append(render_race(track, last.trace, list(last.cars["entry"]), out_dir / "final_race.gif", "gif",
+                             every=10, fps=5, gap_s=last.gap_s).path)
     return paths

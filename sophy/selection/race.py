@@ -69,6 +69,12 @@ def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
     return policy, from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
 
 
+#: What a recorded race keeps per step and car (for replays and videos): pose, progress, laps.
+TRACE_KEYS = {"x": ("state", "x"), "y": ("state", "y"), "yaw": ("state", "yaw"),
+              "distance": ("world", "distance_m"), "laps": ("world", "laps_completed"),
+              "last_lap": ("world", "last_lap_time")}
+
+
 def run_race(
     track: Track,
     car: CarParams,
@@ -107,7 +113,7 @@ def run_race(
     finished_at = np.full(n, np.nan)
     retired = np.zeros(n, bool)
     progress_ring = np.tile(world.distance_m, (retire_steps, 1))
-    gaps, trace = [], {"x": [], "y": [], "yaw": []}
+    gaps, trace = [], {key: [] for key in TRACE_KEYS}
     section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
     passes_before = np.zeros(n, np.int64)
     for t in range(int(limit / STEP_DT)):
@@ -128,8 +134,8 @@ def run_race(
             world.deactivate(newly | stuck)  # parked, out of contacts and slipstream
         gaps.append(gaps_s(dist, np.where(world.active, world.speed(), 0.0)))
         if record:
-            for key in trace:
-                trace[key].append(getattr(world.state, key).copy())
+            for key, (holder, attr) in TRACE_KEYS.items():
+                trace[key].append(getattr(world.state if holder == "state" else world, attr).copy())
         if not (np.isnan(finished_at) & ~retired).any():
             break
     table = _result_table(entries, world, stats, finished_at, retired)
