@@ -10,13 +10,14 @@ from __future__ import annotations
 import atexit
 import itertools
 import json
-import re
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from sophy.core.errors import CheckpointError, SophyInputError
+from sophy.core.errors import SophyInputError
+from sophy.orchestration.resume import override_key, resumed_config
+from sophy.orchestration.resume import resolve_resume as _resolve_resume
 
 _PARENT_RUNS: dict[str, str] = {}  # experiment id -> parent run of this multirun
 
@@ -78,95 +79,23 @@ def _first_line(exc: Exception) -> str:
 
 
 # ---------------------------------------------------------------------- resume
-#: What a resumed run may change: its time limits and the cluster's size.
-RESUME_SAFE = (
-    "trainer.max_minutes", "trainer.max_epochs", "cluster.runner", "cluster.address", "cluster.num_cpus",
-    "cluster.rollout_workers", "cluster.cpus_per_worker", "cluster.cpus_learner", "cluster.learner_threads",
-    "cluster.max_restarts",
-)
-
-
-def _override_key(override: str) -> str:
-    return override.split("=", 1)[0].lstrip("+~")
-
-
 def _resume_arg(overrides: list[str]) -> str | None:
-    values = [o.split("=", 1)[1] for o in overrides if _override_key(o) == "resume" and "=" in o]
+    values = [o.split("=", 1)[1] for o in overrides if override_key(o) == "resume" and "=" in o]
     return values[-1] if values and values[-1] not in ("", "null") else None
 
 
-def resumed_config(run_dir: Path, overrides: list[str]) -> dict[str, Any]:
-    """The run's own composed config (its ``config.yaml``) with the safe overrides on top."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+def _find_run(run_id: str) -> Path:
+    """A recorded run's folder, from the MLflow store."""
+    from sophy.reports.run_store import MlflowRunQuery, tracking_uri
 
-    path = run_dir / "config.yaml"
-    if not path.is_file():
-        raise CheckpointError(f"resume: {run_dir} has no config.yaml")
-    rest = [o for o in overrides if _override_key(o) != "resume" and not o.startswith("-")
-            and not _override_key(o).startswith("hydra.")]
-    unsafe = [o for o in rest if _override_key(o) not in RESUME_SAFE]
-    if unsafe:
-        raise SophyInputError(f"resume: {unsafe[0]!r} would change the run; a resumed run may change only "
-                              f"{', '.join(RESUME_SAFE)}")
-    try:
-        cfg = OmegaConf.load(path)
-        cfg.merge_with(OmegaConf.from_dotlist([o.lstrip("+") for o in rest]))
-        cfg.resume = str(run_dir)
-        return OmegaConf.to_container(cfg, resolve=True)
-    except (OmegaConfBaseException, ValueError) as exc:
-        raise SophyInputError(f"resume: {path}: {str(exc).splitlines()[0]}") from None
+    return MlflowRunQuery(tracking_uri()).run(run_id)[1]
 
 
-def newest_loadable(run_dir: Path, warn=None) -> Path:
-    """``latest``, or when it cannot be read the newest intact ``epoch_NNNN`` (one warning)."""
-    from sophy.agent.qr_sac import load_checkpoint
-
-    ckpts = run_dir / "checkpoints"
-    candidates = [ckpts / "latest" / "checkpoint.pt"] + sorted(ckpts.glob("epoch_*/checkpoint.pt"), reverse=True)
-    first_error = None
-    for path in candidates:
-        if not path.is_file():
-            continue
-        try:
-            load_checkpoint(path)
-        except CheckpointError as exc:
-            first_error = first_error or str(exc)
-            continue
-        if first_error and warn:
-            warn(f"warning: {first_error}; resuming from {path.parent.name}")
-        return path
-    raise CheckpointError(first_error or f"resume: {run_dir} has no checkpoint")
+def resolve_resume(resume: Any, warn=None):
+    """:func:`sophy.orchestration.resume.resolve_resume` with MLflow as the run store."""
+    return _resolve_resume(resume, warn, _find_run)
 
 
-def resolve_resume(resume: Any, warn=None) -> tuple[Path | None, Path | None, str | None]:
-    """(checkpoint, run folder, MLflow run id) for ``resume=<run folder | MLflow run id>``."""
-    if resume in (None, "", "null"):
-        return None, None, None
-    text = str(resume)
-    path = Path(text).expanduser()
-    if path.is_dir():
-        run_dir = path.resolve()
-        ckpt = newest_loadable(run_dir, warn)
-        run_id = None
-        meta = run_dir / "run.json"
-        if meta.is_file():
-            run_id = json.loads(meta.read_text()).get("mlflow_run_id")
-        return ckpt, run_dir, run_id
-    if re.fullmatch(r"[0-9a-f]{32}", text):
-        from sophy.reports.run_store import MlflowRunQuery, tracking_uri
-
-        try:
-            _, run_dir, _ = MlflowRunQuery(tracking_uri()).run(text)
-        except SophyInputError as exc:
-            raise CheckpointError(f"resume: {exc}") from None
-        if not str(run_dir) or str(run_dir) == ".":
-            raise CheckpointError(f"resume: MLflow run {text} has no sophy.run_dir tag")
-        return resolve_resume(str(run_dir), warn)[0], Path(run_dir), text
-    raise CheckpointError(f"resume: {text!r} is neither a run folder nor an MLflow run id")
-
-
-# ---------------------------------------------------------------------- the job
 def run_job(cfg) -> float:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
@@ -242,7 +171,7 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
     else:
         with open(run_dir / "resumes.jsonl", "a") as f:
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
-                                "overrides": [o for o in hc.overrides.task if _override_key(o) != "resume"],
+                                "overrides": [o for o in hc.overrides.task if override_key(o) != "resume"],
                                 "mlflow_status_before": status_before}) + "\n")
 
 
