@@ -176,13 +176,13 @@ class _Scene:
         return np.argsort(-dist[t], kind="stable")
 
     def _camera(self, t: int, x: np.ndarray, y: np.ndarray, order: np.ndarray) -> None:
+        aspect = 0.68 * SIZE_PX[0] / SIZE_PX[1]  # the main view's width over its height
         if self.follow == "all":
             x0, x1, y0, y1 = self.extent
-            cx, cy, half = (x0 + x1) / 2, (y0 + y1) / 2, max((x1 - x0) / 0.68 * 9 / 16, y1 - y0) / 2
+            cx, cy, half = (x0 + x1) / 2, (y0 + y1) / 2, max((x1 - x0) / aspect, y1 - y0) / 2
         else:
             k = order[0] if self.follow == "leader" else int(self.follow) - 1
             cx, cy, half = float(x[k]), float(y[k]), VIEW_HALF_M
-        aspect = 0.68 * SIZE_PX[0] / SIZE_PX[1]
         self.ax.set_xlim(cx - half * aspect, cx + half * aspect)
         self.ax.set_ylim(cy - half, cy + half)
 

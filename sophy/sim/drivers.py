@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
+from sophy.sim.car import GRAVITY
 from sophy.sim.dynamics import rotate
+from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
 from sophy.sim.world import World
 
 YAW_DAMPING = 0.05
@@ -90,7 +91,7 @@ def follow_line(
     lateral = np.arctan(rejoin / (v + 2.0))
     fade = np.minimum(1.0, FADE_SPEED / v)
     # The front tyres' slip at the line's lateral acceleration, as a share of the peak slip.
-    load = (dyn.m * 9.81 + dyn.k_down * v * v) / 4
+    load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
     grip_share = np.clip(v * v * path_curvature * dyn.m / (dyn.peak_friction(load, 1.0) * 4 * load), -1.0, 1.0)
     slip = UNDERSTEER_SHARE * grip_share * np.deg2rad(dyn.car.lat_peak_slip_deg)
     delta = np.arctan(dyn.L * path_curvature) + slip - fade * HEADING_GAIN * heading_error - lateral
@@ -106,7 +107,7 @@ def _controls(world: World, delta: np.ndarray, target_speed: np.ndarray) -> np.n
     st = world.state
     dyn = world.dyn
     v = np.maximum(st.speed(), 1.0)
-    load = (dyn.m * 9.81 + dyn.k_down * v * v) / 4
+    load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
     kappa_max = 0.95 * dyn.peak_friction(load, 1.0) * 4 * load / dyn.m / (v * v)
     limit = np.arctan(dyn.L * kappa_max) + np.clip(25.0 / v, 0.35, 1.0) * np.deg2rad(dyn.car.lat_peak_slip_deg)
     steer = np.clip(np.clip(delta, -limit, limit) / dyn.max_steer, -1.0, 1.0)
@@ -192,12 +193,13 @@ class BuiltinAI:
         path_n = np.clip(tr.interp(ref.offset, w.s) + self.line_bias + (target_n - line_n), here_lo, here_hi)
         heading = tr.interp_angle(ref.heading, w.s)
         kappa = tr.interp(ref.curvature, w.s + 0.1 * np.maximum(v, 5.0))
-        on_line = follow_line(w, path_n, heading, kappa, target_v)
+        actions = follow_line(w, path_n, heading, kappa, target_v)
         # In traffic (passing, holding a lane) pure pursuit of the moved point: it moves across
         # gently, where the line tracker would close the gap to the new line at once.
         in_traffic = np.abs(target_n - line_n) > 0.05
-        pursuit = follow_path(w, look, target_n, target_v)
-        return w.grid(np.where(in_traffic[:, None], pursuit, on_line))
+        if in_traffic.any():
+            actions = np.where(in_traffic[:, None], follow_path(w, look, target_n, target_v), actions)
+        return w.grid(actions)
 
     def _traffic(self, target_n: np.ndarray, target_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Brake for a slower car ahead, or pull out to pass it when there is room."""
