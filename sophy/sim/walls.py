@@ -22,7 +22,7 @@ class WallsMixin:
         pen_left = self.lateral + extent - self.track.wall_left[idx]
         pen_right = -self.lateral + extent - self.track.wall_right[idx]
         hit = ((pen_left > 0) | (pen_right > 0)) & self.active
-        self.wall_contact_frame = hit
+        self.wall_contact_frame[:] = hit
         if not hit.any():
             return
         self.wall_contact |= hit

@@ -28,13 +28,19 @@ from sophy.sim.slipstream import SLIP_MAX_CUT, SlipstreamMixin  # noqa: F401
 from sophy.sim.track import Track
 from sophy.sim.walls import WallsMixin
 
+#: ``numba``: the compiled frame loop of ``kernel.py`` (the default); ``numpy``: the reference path.
+BACKENDS = ("numba", "numpy")
+
 
 
 
 class World(WallsMixin, ContactsMixin, SlipstreamMixin):
     """Batched race worlds. All arrays are allocated once and written in place."""
 
-    def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1, seed: int = 0):
+    def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1, seed: int = 0,
+                 backend: str = "numba"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if not 1 <= n_cars <= 20:
             raise ValueError(f"n_cars must be in 1..20 (the game's limit), got {n_cars}")
         if n_worlds < 1:
@@ -62,6 +68,7 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         self.off_course = np.zeros(n, bool)
         self.off_course_time = np.zeros(n)
         self.wall_contact = np.zeros(n, bool)
+        self.wall_contact_frame = np.zeros(n, bool)
         self.wall_time = np.zeros(n)
         self.slipstream = np.zeros(n)
         # Laps
@@ -90,6 +97,26 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         self._banked = bool(np.any(track.bank != 0.0))
         self._rel_cos = np.ones(n)
         self._rel_sin = np.zeros(n)
+        self.backend = backend
+        if backend == "numba":
+            self._init_kernel()
+
+    def _init_kernel(self) -> None:
+        """The compiled path's views: named tuples over the world's own arrays (never replaced)."""
+        from sophy.sim import kernel
+
+        st = self.state
+        self._k_cars = kernel.CarArrays(
+            st.x, st.y, st.yaw, st.vx, st.vy, st.yaw_rate, st.steer, st.ax, st.ay, st.tyre_load, st.slip_angle,
+            st.slip_ratio, st.throttle, st.brake, self.active, self.s, self.lateral, self.track_heading,
+            self.track_index, self.section, self.tyre_out, self.surface_grip, self.off_course, self.off_course_time,
+            self.lap_off_course_time, self.wall_contact, self.wall_contact_frame, self.wall_time, self._rel_cos,
+            self._rel_sin, self.slipstream,
+        )
+        self._k_track = kernel.track_arrays(self.track, self._banked)
+        self._k_car = kernel.car_consts(self.dyn, self.car.length_m, self.car.width_m)
+        self._k_pairs = kernel.pair_arrays(self.n_worlds, self.n_cars, self.contact, self.contact_kind, self.ghost)
+        self._no_hold = np.zeros(self.n, np.int64)
 
     # ------------------------------------------------------------------ views
     def grid(self, flat: np.ndarray) -> np.ndarray:
@@ -183,6 +210,27 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         self.contact_kind[:] = 0
         self.wall_contact[:] = False
         self.lap_completed[:] = False
+        if self.backend == "numba":
+            self._step_kernel(a, held, hold)
+        else:
+            self._step_numpy(a, held, hold)
+        self._laps(s_before)
+        self.time_s += STEP_DT
+        self.steps += 1
+
+    def _step_kernel(self, a: np.ndarray, held: np.ndarray, hold: np.ndarray | None) -> None:
+        from sophy.sim import kernel
+
+        cars, pairs, car = self._k_cars, self._k_pairs, self._k_car
+        kernel.slipstream(cars, pairs, car, self.n_cars, self.track.length_m)
+        if self.n_cars > 1:
+            kernel.broad_phase(cars, pairs, car, self.n_cars, self.track.length_m)
+        hold = self._no_hold if hold is None else np.ascontiguousarray(hold, np.int64)
+        self.energy_gaining_contacts += kernel.step_frames(
+            cars, self._k_track, car, pairs, self.n_cars, np.ascontiguousarray(a), np.ascontiguousarray(held), hold)
+
+    def _step_numpy(self, a: np.ndarray, held: np.ndarray, hold: np.ndarray | None) -> None:
+        """The reference path: the same frames as whole-array numpy calls."""
         self._slipstream()
         if self.n_cars > 1:
             self._contact_candidates()
@@ -207,9 +255,6 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
             self.off_course_time += self.off_course * FRAME_DT
             self.lap_off_course_time += self.off_course * FRAME_DT
             self.wall_time += self.wall_contact_frame * FRAME_DT
-        self._laps(s_before)
-        self.time_s += STEP_DT
-        self.steps += 1
 
     def _clean(self, actions: np.ndarray) -> np.ndarray:
         a = np.asarray(actions, np.float64).reshape(self.n, 2)
@@ -246,8 +291,8 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
     def _relative_heading(self) -> None:
         """Cosine and sine of the heading relative to the centre line, shared within a frame."""
         rel = self.state.yaw - self.track_heading
-        self._rel_cos = np.cos(rel)
-        self._rel_sin = np.sin(rel)
+        np.cos(rel, out=self._rel_cos)
+        np.sin(rel, out=self._rel_sin)
 
     def lateral_speed(self) -> np.ndarray:
         """Each car's speed across the track (m/s, + towards the left edge)."""

@@ -1,0 +1,674 @@
+"""The compiled frame loop of :class:`sophy.sim.world.World` (numba, cached on disk).
+
+This is the same physics as the numpy path (``dynamics.py``, ``world.py``, ``walls.py``,
+``contacts.py``, ``slipstream.py``), written car by car instead of array by array: the numpy
+path spends its time dispatching a few hundred small calls a frame, this one in arithmetic.
+Every formula keeps the numpy path's order of operations, so the two agree to rounding
+(``tests/test_sim_kernel.py`` holds them together over 10 s of a 20-car race on every shipped
+track). The numpy path stays the readable reference and the one the dynamics tests check
+against the slow single-car model.
+
+Order within a frame, per world: each car's dynamics, parking of inactive cars, projection
+onto the centre line, relative heading and walls; then the world's car-car contacts; then each
+car's surface and its off-course and wall timers. Worlds are independent, so doing one world
+after another is the numpy path's order.
+
+The kernels take their arrays as named tuples (:class:`CarConsts`, :class:`TrackArrays`,
+:class:`CarArrays`, :class:`PairArrays`) built once by the world over its own arrays, which
+are written in place.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from sophy.sim.car import GRAVITY
+from sophy.sim.contacts import (
+    CONTACT_FRICTION, CONTACT_FRONT, CONTACT_MAX_ALONG_M, CONTACT_REAR, CONTACT_RESTITUTION, CONTACT_SIDE,
+)
+from sophy.sim.dynamics import ACCEL_FILTER, BLEND_HI, BLEND_LO, FRAME_DT, FRAMES_PER_STEP, MIN_LOAD_N, STEP_DT
+from sophy.sim.slipstream import SLIP_CONE_DEG, SLIP_FULL_SPEED_MPS, SLIP_MAX_CUT, SLIP_NEAR_M, SLIP_RANGE_M
+from sophy.sim.walls import WALL_FRICTION, WALL_RESTITUTION, WALL_SCRUB_PER_FRAME
+
+JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
+SLIP_CONE_TAN = math.tan(math.radians(SLIP_CONE_DEG))
+
+
+class CarConsts(NamedTuple):
+    """One car class's constants (``dynamics.Dynamics`` and the world's body sizes)."""
+
+    m: float
+    a: float
+    b: float
+    L: float
+    half_track: float
+    static_front: float
+    static_rear: float
+    nominal_load: float
+    k_drag: float
+    k_down: float
+    lat_b: float
+    lat_c: float
+    long_b: float
+    long_c: float
+    max_steer: float
+    steer_step: float
+    has_aid_drive: bool
+    aid_drive: float
+    has_aid_brake: bool
+    aid_brake: float
+    cg_height: float
+    track_width: float
+    aero_front_share: float
+    roll_front_share: float
+    tyre_mu: float
+    load_sensitivity: float
+    max_drive_force: float
+    power: float
+    max_brake_force: float
+    rolling_resistance: float
+    yaw_inertia: float
+    long_peak_slip: float
+    length: float
+    half_len: float
+    half_wid: float
+    broad_r2: float
+    wheel_x: np.ndarray
+    wheel_y: np.ndarray
+    drive_share: np.ndarray
+    brake_share: np.ndarray
+
+
+class TrackArrays(NamedTuple):
+    x: np.ndarray
+    y: np.ndarray
+    tan_x: np.ndarray
+    tan_y: np.ndarray
+    s: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    width_left: np.ndarray
+    width_right: np.ndarray
+    wall_left: np.ndarray
+    wall_right: np.ndarray
+    slope: np.ndarray
+    bank: np.ndarray
+    section_id: np.ndarray
+    length_m: float
+    kerb_m: float
+    grass_grip: float
+    window: int
+    banked: bool
+
+
+class CarArrays(NamedTuple):
+    """The world's per-car arrays (flat, ``worlds * cars``), the same objects the world holds."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    yaw_rate: np.ndarray
+    steer: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    tyre_load: np.ndarray
+    slip_angle: np.ndarray
+    slip_ratio: np.ndarray
+    throttle: np.ndarray
+    brake: np.ndarray
+    active: np.ndarray
+    s: np.ndarray
+    lateral: np.ndarray
+    track_heading: np.ndarray
+    track_index: np.ndarray
+    section: np.ndarray
+    tyre_out: np.ndarray
+    surface_grip: np.ndarray
+    off_course: np.ndarray
+    off_course_time: np.ndarray
+    lap_off_course_time: np.ndarray
+    wall_contact: np.ndarray
+    wall_contact_frame: np.ndarray
+    wall_time: np.ndarray
+    rel_cos: np.ndarray
+    rel_sin: np.ndarray
+    slipstream: np.ndarray
+
+
+class PairArrays(NamedTuple):
+    """Per-world pair state: the contact flags and kinds, ghosts, the step's broad-phase candidates
+    and the scratch of one world's frame of contacts."""
+
+    contact: np.ndarray  # [w, c, c] bool
+    contact_kind: np.ndarray  # [w, c, c] int8
+    ghost: np.ndarray  # [w] bool
+    cand_n: np.ndarray  # [w] int64
+    cand_i: np.ndarray  # [w, pairs] int64
+    cand_j: np.ndarray
+    hit_f: np.ndarray  # [pairs, 5] float: nx, ny, depth, dx, dy
+    hit_ij: np.ndarray  # [pairs, 2] int64: i, j (in-world indices)
+    touched: np.ndarray  # [c] int64: slot of each car in this frame's impulses, -1 if none
+    vel: np.ndarray  # [c, 5] float: world vx, vy, yaw rate, cos and sin of yaw
+    axes: np.ndarray  # [4, 2] float: the separating axes of one pair
+    tyres: np.ndarray  # [3, 4] float: one car's tyre loads and forces
+
+
+def car_consts(dyn, length_m: float, width_m: float) -> CarConsts:
+    """The kernels' constants of one car class from its :class:`~sophy.sim.dynamics.Dynamics`."""
+    c = dyn.car
+    return CarConsts(
+        dyn.m, dyn.a, dyn.b, dyn.L, dyn.half_track, dyn.static_front, dyn.static_rear, dyn.nominal_load,
+        dyn.k_drag, dyn.k_down, dyn.lat_b, dyn.lat_c, dyn.long_b, dyn.long_c, dyn.max_steer, dyn.steer_step,
+        dyn.aid_drive is not None, float(dyn.aid_drive or 0.0), dyn.aid_brake is not None, float(dyn.aid_brake or 0.0),
+        c.cg_height_m, c.track_width_m, c.aero_front_share, c.roll_front_share, c.tyre_mu, c.tyre_load_sensitivity,
+        c.max_drive_force_n, c.power_w, c.max_brake_force_n, c.rolling_resistance, c.yaw_inertia_kgm2,
+        c.long_peak_slip_ratio, length_m, length_m / 2, width_m / 2, (length_m**2 + width_m**2) * 1.05,
+        dyn.wheel_x.copy(), dyn.wheel_y.copy(), dyn.drive_share.copy(), dyn.brake_share.copy(),
+    )
+
+
+def track_arrays(track, banked: bool) -> TrackArrays:
+    return TrackArrays(
+        track.x, track.y, np.ascontiguousarray(track.tangent[:, 0]), np.ascontiguousarray(track.tangent[:, 1]),
+        track.s, track.heading, track.curvature, track.width_left, track.width_right, track.wall_left,
+        track.wall_right, track.slope, track.bank, track.section_id, float(track.length_m), float(track.kerb_m),
+        float(track.grass_grip), int(track._window), bool(banked),
+    )
+
+
+def pair_arrays(n_worlds: int, n_cars: int, contact: np.ndarray, contact_kind: np.ndarray,
+                ghost: np.ndarray) -> PairArrays:
+    pairs = max(1, n_cars * (n_cars - 1) // 2)
+    return PairArrays(
+        contact, contact_kind, ghost, np.zeros(n_worlds, np.int64), np.zeros((n_worlds, pairs), np.int64),
+        np.zeros((n_worlds, pairs), np.int64), np.zeros((pairs, 5)), np.zeros((pairs, 2), np.int64),
+        np.full(n_cars, -1, np.int64), np.zeros((n_cars, 5)), np.zeros((4, 2)), np.zeros((3, 4)),
+    )
+
+
+# ---------------------------------------------------------------------- the car's frame
+@njit(inline="always", _nrt=False)
+def _clip(v, lo, hi):
+    return min(max(v, lo), hi)
+
+
+@njit(inline="always", _nrt=False)
+def _sign(v):
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+@njit(inline="always", _nrt=False)
+def _mod(x, length):
+    """``x % length`` for ``x`` in ``[-length, 2 length)``, as Python and numpy round it, without
+    the library call."""
+    if x < 0.0:
+        return x + length
+    if x >= length:
+        return x - length
+    return x
+
+
+@njit(inline="always", _nrt=False)
+def _along_apart(s_a, s_b, length):
+    """Distance along the lap between two arc lengths in ``[0, length)`` (the shorter way)."""
+    return abs(_mod(s_a - s_b + length / 2, length) - length / 2)
+
+
+@njit(inline="always", **JIT)
+def _tyre_loads(k, st, ck, speed, load):
+    """Per-tyre loads of car ``k`` into ``load[4]`` (``Dynamics.tyre_loads``)."""
+    down = ck.k_down * speed**2
+    long_shift = ck.m * st.ax[k] * ck.cg_height / ck.L
+    lat_shift = ck.m * st.ay[k] * ck.cg_height / ck.track_width
+    front = 0.5 * (ck.static_front + down * ck.aero_front_share - long_shift)
+    rear = 0.5 * (ck.static_rear + down * (1 - ck.aero_front_share) + long_shift)
+    lf = lat_shift * ck.roll_front_share
+    lr = lat_shift * (1 - ck.roll_front_share)
+    load[0] = max(front - lf, MIN_LOAD_N)
+    load[1] = max(front + lf, MIN_LOAD_N)
+    load[2] = max(rear - lr, MIN_LOAD_N)
+    load[3] = max(rear + lr, MIN_LOAD_N)
+    for t in range(4):
+        st.tyre_load[k, t] = load[t]
+
+
+@njit(inline="always", **JIT)
+def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
+    """Slip angles, then each tyre's longitudinal and lateral force into ``fx``/``fy``
+    (``Dynamics.integrate_frame``: the magic formula, the aids and the friction ellipse)."""
+    vx, vy, r = st.vx[k], st.vy[k], st.yaw_rate[k]
+    drive = throttle * min(ck.max_drive_force, ck.power / max(vx, 1.0))
+    brake_f = brake * ck.max_brake_force * (1.0 if vx > 0.05 else 0.0)
+    for t in range(4):
+        mu = ck.tyre_mu * (1.0 - ck.load_sensitivity * (load[t] / ck.nominal_load - 1.0))
+        fmax = max(mu, 0.3 * ck.tyre_mu) * st.surface_grip[k, t] * load[t]
+        wvx = vx - r * ck.wheel_y[t]
+        wvy = vy + r * ck.wheel_x[t]
+        alpha = (delta if t < 2 else 0.0) - math.atan2(wvy, max(abs(wvx), 1.0))
+        st.slip_angle[k, t] = alpha
+        fy0 = fmax * math.sin(ck.lat_c * math.atan(ck.lat_b * alpha))
+        demand = drive * ck.drive_share[t] - brake_f * ck.brake_share[t]
+        safe_fmax = max(fmax, 1e-6)
+        spare = math.sqrt(max(fmax * fmax - fy0 * fy0, 0.0))
+        if demand >= 0:
+            cap = spare * ck.aid_drive if ck.has_aid_drive else fmax
+            aided = ck.has_aid_drive
+        else:
+            cap = spare * ck.aid_brake if ck.has_aid_brake else fmax
+            aided = ck.has_aid_brake
+        f_x = _clip(demand, -cap, cap)
+        if report:
+            use = abs(f_x) / safe_fmax
+            excess = 0.0 if aided else max(abs(demand) / safe_fmax - 1.0, 0.0)
+            kappa = math.tan(math.asin(min(use, 1.0)) / ck.long_c) / ck.long_b
+            if excess > 0:
+                kappa = ck.long_peak_slip * (1 + 4 * excess)
+            st.slip_ratio[k, t] = _sign(f_x) * min(kappa, 1.0)
+        lat_cap = math.sqrt(max(fmax * fmax - f_x * f_x, 0.0))
+        fx[t] = f_x
+        fy[t] = _clip(fy0, -lat_cap, lat_cap)
+
+
+@njit(inline="always", **JIT)
+def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, banked, report, scratch):
+    """Advance car ``k`` by one frame (``Dynamics.integrate_frame`` for one row)."""
+    dt = FRAME_DT
+    target = _clip(steer_cmd, -1.0, 1.0) * ck.max_steer
+    st.steer[k] += _clip(target - st.steer[k], -ck.steer_step, ck.steer_step)
+    delta = st.steer[k]
+    pedal = _clip(pedal_cmd, -1.0, 1.0)
+    throttle = max(pedal, 0.0)
+    brake = max(-pedal, 0.0)
+    st.throttle[k] = throttle
+    st.brake[k] = brake
+    vx, vy, r = st.vx[k], st.vy[k], st.yaw_rate[k]
+    speed = math.hypot(vx, vy)
+    load, fx, fy = scratch[0], scratch[1], scratch[2]
+    _tyre_loads(k, st, ck, speed, load)
+    _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report)
+    fxf, fyf = fx[0] + fx[1], fy[0] + fy[1]
+    fxr, fyr = fx[2] + fx[3], fy[2] + fy[3]
+    cos_d, sin_d = math.cos(delta), math.sin(delta)
+    resist = ck.k_drag * drag_scale * speed**2 + ck.rolling_resistance * (ck.m * GRAVITY + ck.k_down * speed**2)
+    resist = resist * (1.0 if vx > 0.01 else 0.0)
+    grade = ck.m * GRAVITY * slope / math.sqrt(1.0 + slope**2)
+    force_x = fxf * cos_d - fyf * sin_d + fxr - resist - grade
+    force_y = fxf * sin_d + fyf * cos_d + fyr
+    if banked:
+        force_y = force_y + ck.m * GRAVITY * math.sin(bank)
+    yaw_moment = ck.a * (fxf * sin_d + fyf * cos_d) - ck.b * fyr
+    yaw_moment += ck.half_track * ((fx[1] + fx[3]) - (fx[0] + fx[2]))
+    ax_spec = force_x / ck.m
+    ay_spec = force_y / ck.m
+    cos_r, sin_r = math.cos(r * dt), math.sin(r * dt)
+    vx_new = max(vx * cos_r - vy * -sin_r + ax_spec * dt, 0.0)
+    vy_new = vx * -sin_r + vy * cos_r + ay_spec * dt
+    r_new = r + yaw_moment / ck.yaw_inertia * dt
+    w = _clip((speed - BLEND_LO) / (BLEND_HI - BLEND_LO), 0.0, 1.0)
+    r_kin = vx_new * math.tan(delta) / ck.L
+    st.yaw_rate[k] = w * r_new + (1 - w) * r_kin
+    st.vy[k] = w * vy_new + (1 - w) * (r_kin * ck.b)
+    st.vx[k] = vx_new
+    cos_y, sin_y = math.cos(st.yaw[k]), math.sin(st.yaw[k])
+    st.x[k] += (st.vx[k] * cos_y - st.vy[k] * sin_y) * dt
+    st.y[k] += (st.vx[k] * sin_y + st.vy[k] * cos_y) * dt
+    st.yaw[k] += st.yaw_rate[k] * dt
+    st.ax[k] += ACCEL_FILTER * (ax_spec - st.ax[k])
+    st.ay[k] += ACCEL_FILTER * (ay_spec - st.ay[k])
+
+
+# ---------------------------------------------------------------------- track, walls, surface
+@njit(inline="always", **JIT)
+def _nearest_point(tr, px, py, hint):
+    """The nearest centre-line point: a window around ``hint``, else the whole line
+    (``Track.project``'s search, first minimum on ties as ``argmin``)."""
+    n = tr.x.shape[0]
+    best, arg, at = np.inf, 0, 0
+    first = hint - tr.window
+    for o in range(2 * tr.window + 1):
+        c = first + o
+        if c < 0:
+            c += n
+        elif c >= n:
+            c -= n
+        d2 = (tr.x[c] - px) ** 2 + (tr.y[c] - py) ** 2
+        if d2 < best:
+            best, arg, at = d2, c, o
+    if at == 0 or at == 2 * tr.window or best > (tr.wall_left[arg] + tr.wall_right[arg] + 20.0) ** 2:
+        return _global_nearest(tr, px, py)
+    return arg
+
+
+@njit(**JIT)
+def _global_nearest(tr, px, py):
+    best, arg = np.inf, 0
+    for c in range(tr.x.shape[0]):
+        d2 = (px - tr.x[c]) ** 2 + (py - tr.y[c]) ** 2
+        if d2 < best:
+            best, arg = d2, c
+    return arg
+
+
+@njit(inline="always", **JIT)
+def _project_car(k, st, tr):
+    """Arc length, lateral offset, heading and index of car ``k``, and its relative heading."""
+    idx = _nearest_point(tr, st.x[k], st.y[k], st.track_index[k])
+    dx, dy = st.x[k] - tr.x[idx], st.y[k] - tr.y[idx]
+    tx, ty = tr.tan_x[idx], tr.tan_y[idx]
+    along = dx * tx + dy * ty
+    lat = -dx * ty + dy * tx
+    denom = max(1.0 - tr.curvature[idx] * lat, 0.2)
+    st.s[k] = _mod(tr.s[idx] + along / denom, tr.length_m)
+    st.lateral[k] = lat
+    st.track_heading[k] = tr.heading[idx] + tr.curvature[idx] * along / denom
+    st.track_index[k] = idx
+    st.section[k] = tr.section_id[idx]
+    rel = st.yaw[k] - st.track_heading[k]
+    st.rel_cos[k] = math.cos(rel)
+    st.rel_sin[k] = math.sin(rel)
+
+
+@njit(inline="always", **JIT)
+def _wall_car(k, st, tr, ck):
+    """Push car ``k`` out of a wall and take its speed into it (``WallsMixin._walls``)."""
+    extent = ck.half_wid * abs(st.rel_cos[k]) + ck.half_len * abs(st.rel_sin[k])
+    idx = st.track_index[k]
+    pen_left = st.lateral[k] + extent - tr.wall_left[idx]
+    pen_right = -st.lateral[k] + extent - tr.wall_right[idx]
+    hit = (pen_left > 0 or pen_right > 0) and st.active[k]
+    st.wall_contact_frame[k] = hit
+    if not hit:
+        return
+    st.wall_contact[k] = True
+    side = 1.0 if pen_left > 0 else -1.0
+    push = -side * max(pen_left if side > 0 else pen_right, 0.0)
+    nx, ny = -math.sin(st.track_heading[k]), math.cos(st.track_heading[k])
+    st.x[k] += push * nx
+    st.y[k] += push * ny
+    st.lateral[k] += push
+    cy, sy = math.cos(st.yaw[k]), math.sin(st.yaw[k])
+    vwx = st.vx[k] * cy - st.vy[k] * sy
+    vwy = st.vx[k] * sy + st.vy[k] * cy
+    into = max((vwx * nx + vwy * ny) * side, 0.0)
+    vwx -= side * (1 + WALL_RESTITUTION) * into * nx
+    vwy -= side * (1 + WALL_RESTITUTION) * into * ny
+    tx, ty = ny, -nx
+    vt = vwx * tx + vwy * ty
+    vt_new = _sign(vt) * max(abs(vt) * (1 - WALL_SCRUB_PER_FRAME) - WALL_FRICTION * into, 0.0)
+    vwx += (vt_new - vt) * tx
+    vwy += (vt_new - vt) * ty
+    st.vx[k] = max(vwx * cy + vwy * sy, 0.0)
+    st.vy[k] = -vwx * sy + vwy * cy
+    st.yaw_rate[k] *= 0.7
+
+
+@njit(inline="always", **JIT)
+def _surface_car(k, st, tr, ck):
+    """Tyres off the tarmac and kerb, the off-course flag and the surface grip of car ``k``."""
+    idx = st.track_index[k]
+    left, right = tr.width_left[idx] + tr.kerb_m, -(tr.width_right[idx] + tr.kerb_m)
+    out = 0
+    for t in range(4):
+        tl = st.lateral[k] + (ck.wheel_x[t] * st.rel_sin[k] + ck.wheel_y[t] * st.rel_cos[k])
+        o = tl > left or tl < right
+        st.tyre_out[k, t] = o
+        st.surface_grip[k, t] = tr.grass_grip if o else 1.0
+        out += o
+    st.off_course[k] = out >= 3 and st.active[k]
+    if st.off_course[k]:
+        st.off_course_time[k] += FRAME_DT
+        st.lap_off_course_time[k] += FRAME_DT
+    if st.wall_contact_frame[k]:
+        st.wall_time[k] += FRAME_DT
+
+
+# ---------------------------------------------------------------------- cars against cars
+@njit(**JIT)
+def broad_phase(st, pr, ck, n_cars, length_m):
+    """The step's candidate pairs of each world (``ContactsMixin._contact_candidates``)."""
+    reach0 = math.sqrt(ck.broad_r2)
+    for w in range(pr.cand_n.shape[0]):
+        n = 0
+        if not pr.ghost[w]:
+            for i in range(n_cars):
+                gi = w * n_cars + i
+                if not st.active[gi]:
+                    continue
+                vi = math.hypot(st.vx[gi], st.vy[gi])
+                for j in range(i + 1, n_cars):
+                    gj = w * n_cars + j
+                    if not st.active[gj]:
+                        continue
+                    dx, dy = st.x[gj] - st.x[gi], st.y[gj] - st.y[gi]
+                    reach = reach0 + 1.5 * STEP_DT * (vi + math.hypot(st.vx[gj], st.vy[gj])) + 1.0
+                    along = _along_apart(st.s[gj], st.s[gi], length_m)
+                    if dx * dx + dy * dy < reach * reach and along < CONTACT_MAX_ALONG_M:
+                        pr.cand_i[w, n] = i
+                        pr.cand_j[w, n] = j
+                        n += 1
+        pr.cand_n[w] = n
+
+
+@njit(**JIT)
+def _radius(cy, sy, a0, a1, hl, hw):
+    """Half the extent of a car (yaw cosine ``cy``, sine ``sy``) along the axis ``(a0, a1)``."""
+    return hl * abs(a0 * cy + a1 * sy) + hw * abs(a0 * -sy + a1 * cy)
+
+
+@njit(**JIT)
+def _narrow_phase(w, st, pr, ck, n_cars):
+    """Oriented-rectangle overlaps of world ``w``'s candidates, into ``pr.hit_*``; their count."""
+    hits = 0
+    axes = pr.axes
+    for q in range(pr.cand_n[w]):
+        i, j = pr.cand_i[w, q], pr.cand_j[w, q]
+        gi, gj = w * n_cars + i, w * n_cars + j
+        dxk, dyk = st.x[gj] - st.x[gi], st.y[gj] - st.y[gi]
+        if not dxk * dxk + dyk * dyk < ck.broad_r2:
+            continue
+        ci, si, cj, sj = math.cos(st.yaw[gi]), math.sin(st.yaw[gi]), math.cos(st.yaw[gj]), math.sin(st.yaw[gj])
+        axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1] = ci, si, -si, ci
+        axes[2, 0], axes[2, 1], axes[3, 0], axes[3, 1] = cj, sj, -sj, cj
+        best, depth = -1, np.inf
+        for a in range(4):
+            a0, a1 = axes[a, 0], axes[a, 1]
+            overlap = (_radius(ci, si, a0, a1, ck.half_len, ck.half_wid) + _radius(cj, sj, a0, a1, ck.half_len, ck.half_wid)
+                       - abs(a0 * dxk + a1 * dyk))
+            if overlap <= 0:
+                best = -1
+                break
+            if overlap < depth:
+                best, depth = a, overlap
+        if best < 0:
+            continue
+        flip = -1.0 if axes[best, 0] * dxk + axes[best, 1] * dyk < 0 else 1.0
+        pr.hit_f[hits, 0], pr.hit_f[hits, 1] = axes[best, 0] * flip, axes[best, 1] * flip
+        pr.hit_f[hits, 2], pr.hit_f[hits, 3], pr.hit_f[hits, 4] = depth, dxk, dyk
+        pr.hit_ij[hits, 0], pr.hit_ij[hits, 1] = i, j
+        hits += 1
+    return hits
+
+
+@njit(**JIT)
+def _kind(bx, by):
+    if abs(bx) >= abs(by):
+        return CONTACT_FRONT if bx > 0 else CONTACT_REAR
+    return CONTACT_SIDE
+
+
+@njit(**JIT)
+def _contacts_world(w, st, pr, ck, n_cars):
+    """Separate world ``w``'s overlapping pairs, exchange their impulses in order and flag them
+    (``ContactsMixin._contacts`` and ``_impulses``). Returns 1 if the impulses raised the energy."""
+    hits = _narrow_phase(w, st, pr, ck, n_cars)
+    if hits == 0:
+        return 0
+    base = w * n_cars
+    for h in range(hits):
+        gi, gj = base + pr.hit_ij[h, 0], base + pr.hit_ij[h, 1]
+        nx, ny, corr = pr.hit_f[h, 0], pr.hit_f[h, 1], 0.5 * pr.hit_f[h, 2] + 0.01
+        st.x[gi] += -corr * nx
+        st.y[gi] += -corr * ny
+        st.x[gj] += corr * nx
+        st.y[gj] += corr * ny
+    pr.touched[:] = -1
+    for h in range(hits):
+        pr.touched[pr.hit_ij[h, 0]] = 1
+        pr.touched[pr.hit_ij[h, 1]] = 1
+    before = 0.0
+    for c in range(n_cars):
+        if pr.touched[c] > 0:
+            g = base + c
+            cy, sy = math.cos(st.yaw[g]), math.sin(st.yaw[g])
+            pr.vel[c, 0] = st.vx[g] * cy - st.vy[g] * sy
+            pr.vel[c, 1] = st.vx[g] * sy + st.vy[g] * cy
+            pr.vel[c, 2], pr.vel[c, 3], pr.vel[c, 4] = st.yaw_rate[g], cy, sy
+            before += _energy(st.vx[g], st.vy[g], st.yaw_rate[g], ck)
+    for h in range(hits):
+        i, j = pr.hit_ij[h, 0], pr.hit_ij[h, 1]
+        nx, ny = pr.hit_f[h, 0], pr.hit_f[h, 1]
+        _impulse(pr.vel, i, j, nx, ny, pr.hit_f[h, 3] / 2, pr.hit_f[h, 4] / 2, ck)
+        ci, si, cj, sj = pr.vel[i, 3], pr.vel[i, 4], pr.vel[j, 3], pr.vel[j, 4]
+        pr.contact[w, i, j] = True
+        pr.contact[w, j, i] = True
+        pr.contact_kind[w, i, j] = _kind(nx * ci - ny * -si, nx * -si + ny * ci)
+        pr.contact_kind[w, j, i] = _kind(-nx * cj - -ny * -sj, -nx * -sj + -ny * cj)
+    after = 0.0
+    for c in range(n_cars):
+        if pr.touched[c] > 0:
+            g = base + c
+            vwx, vwy, cy, sy = pr.vel[c, 0], pr.vel[c, 1], pr.vel[c, 3], pr.vel[c, 4]
+            st.vx[g] = max(vwx * cy - vwy * -sy, 0.0)
+            st.vy[g] = vwx * -sy + vwy * cy
+            st.yaw_rate[g] = pr.vel[c, 2]
+            after += _energy(st.vx[g], st.vy[g], st.yaw_rate[g], ck)
+    return 1 if after > before * (1 + 1e-9) + 1e-6 else 0
+
+
+@njit(**JIT)
+def _energy(vx, vy, r, ck):
+    return 0.5 * ck.m * (vx**2 + vy**2) + 0.5 * ck.yaw_inertia * r**2
+
+
+@njit(**JIT)
+def _impulse(vel, a, b, n_x, n_y, r_x, r_y, ck):
+    """The normal then the friction impulse between cars ``a`` and ``b`` (world-frame ``vel``
+    rows: vx, vy, yaw rate), as ``ContactsMixin._impulses`` applies one pair."""
+    inv_m = 1.0 / ck.m
+    inv_i = 1.0 / ck.yaw_inertia
+    normal = 0.0
+    for phase in range(2):
+        d_x, d_y = (n_x, n_y) if phase == 0 else (-n_y, n_x)
+        rel = ((vel[b, 0] + vel[b, 2] * r_y - vel[a, 0] + vel[a, 2] * r_y) * d_x
+               + (vel[b, 1] - vel[b, 2] * r_x - vel[a, 1] - vel[a, 2] * r_x) * d_y)
+        arm = r_x * d_y - r_y * d_x
+        k = 2.0 * inv_m + 2.0 * arm * arm * inv_i
+        if phase == 0:
+            if rel >= 0.0:
+                return
+            lam = -(1.0 + CONTACT_RESTITUTION) * rel / k
+            normal = lam
+        else:
+            lam = min(max(-rel / k, -CONTACT_FRICTION * normal), CONTACT_FRICTION * normal)
+        vel[b, 0] += lam * d_x * inv_m
+        vel[b, 1] += lam * d_y * inv_m
+        vel[b, 2] -= lam * arm * inv_i
+        vel[a, 0] -= lam * d_x * inv_m
+        vel[a, 1] -= lam * d_y * inv_m
+        vel[a, 2] -= lam * arm * inv_i
+
+
+# ---------------------------------------------------------------------- the step
+@njit(**JIT)
+def slipstream(st, pr, ck, n_cars, length_m):
+    """Each car's drag cut from the cars ahead of it (``SlipstreamMixin._slipstream``)."""
+    lead = pr.vel  # per car of the world: the speed factor, cos and sin of the yaw
+    for w in range(pr.ghost.shape[0]):
+        base = w * n_cars
+        for j in range(n_cars):
+            g = base + j
+            lead[j, 0] = _clip(math.hypot(st.vx[g], st.vy[g]) / SLIP_FULL_SPEED_MPS, 0.0, 1.0) ** 2
+            lead[j, 3], lead[j, 4] = math.cos(st.yaw[g]), math.sin(st.yaw[g])
+        for i in range(n_cars):
+            gi = base + i
+            cut = 0.0
+            if n_cars > 1 and not pr.ghost[w] and st.active[gi]:
+                for j in range(n_cars):
+                    gj = base + j
+                    if j == i or not st.active[gj]:
+                        continue
+                    cut += _slip_cut(st, ck, gi, gj, lead[j, 0], lead[j, 3], lead[j, 4], length_m)
+            st.slipstream[gi] = min(cut, SLIP_MAX_CUT)
+
+
+@njit(inline="always", **JIT)
+def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
+    """The drag cut that leader ``gj`` gives follower ``gi``."""
+    dx, dy = st.x[gi] - st.x[gj], st.y[gi] - st.y[gj]
+    behind = -(dx * c - dy * -s) - ck.length
+    if not behind > -ck.length * 0.5:
+        return 0.0
+    ds = _along_apart(st.s[gi], st.s[gj], length_m)
+    if not ds < CONTACT_MAX_ALONG_M + SLIP_RANGE_M:
+        return 0.0
+    side = dx * -s + dy * c
+    cone = ck.half_wid + 0.5 + max(behind, 0.0) * SLIP_CONE_TAN
+    depth = _clip((SLIP_RANGE_M - behind) / (SLIP_RANGE_M - SLIP_NEAR_M), 0.0, 1.0)
+    width = _clip(1.0 - abs(side) / cone, 0.0, 1.0)
+    return SLIP_MAX_CUT * depth * width * fast
+
+
+# Over 60 lines on purpose: the frame loop itself, whose order (dynamics, parking, projection,
+# walls, contacts, surface) is the physics; each stage is its own kernel above.
+@njit(**JIT)
+def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
+    """Six frames of every world: the numpy path's ``World.step`` between its slipstream and its
+    lap timing. ``actions``/``held`` are ``[n, 2]``; car k drives ``held`` for its first
+    ``hold[k]`` frames. Returns the number of contact resolutions that raised the energy."""
+    n_worlds = pr.ghost.shape[0]
+    scratch = pr.tyres
+    gained = 0
+    for w in range(n_worlds):
+        base = w * n_cars
+        for frame in range(FRAMES_PER_STEP):
+            report = frame == FRAMES_PER_STEP - 1
+            for c in range(n_cars):
+                k = base + c
+                a = held if frame < hold[k] else actions
+                drag_scale = 1.0 - st.slipstream[k]
+                slope = tr.slope[st.track_index[k]] * st.rel_cos[k]
+                bank = tr.bank[st.track_index[k]] * st.rel_cos[k]
+                _integrate_car(k, st, ck, a[k, 0], a[k, 1], drag_scale, slope, bank, tr.banked, report, scratch)
+                if not st.active[k]:
+                    st.vx[k] = 0.0
+                    st.vy[k] = 0.0
+                    st.yaw_rate[k] = 0.0
+                _project_car(k, st, tr)
+                _wall_car(k, st, tr, ck)
+            if n_cars > 1:
+                gained += _contacts_world(w, st, pr, ck, n_cars)
+            for c in range(n_cars):
+                _surface_car(base + c, st, tr, ck)
+    return gained
+
+
+def warm_up() -> float:
+    """Compile (or load from the on-disk cache) every kernel on a one-car world; seconds taken."""
+    from sophy.sim.car import get_car
+    from sophy.sim.track import Track
+    from sophy.sim.world import World
+
+    t0 = time.perf_counter()
+    angle = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
+    world = World(ring, get_car("gt3"), 1, 2, backend="numba")
+    world.reset(np.ones((1, 2), bool), np.array([[0.0, 5.0]]), speed=10.0)
+    world.step(np.zeros((1, 2, 2)))
+    return time.perf_counter() - t0
