@@ -63,8 +63,9 @@ class BatchedRace:
         opponents=None,
         time_limit_s: float = 150.0,
         seed: int = 0,
+        backend: str = "numba",
     ):
-        self.world = World(track, car, n_worlds, n_cars, seed=seed)
+        self.world = World(track, car, n_worlds, n_cars, seed=seed, backend=backend)
         self.features = FeatureComputer(self.world, features)
         self.rewards = RewardComputer(self.world, reward)
         self.delay = ActionDelay(self.world.n, delay or DelayConfig(), seed=seed + 1)

@@ -31,9 +31,8 @@ import numpy as np
 from sophy.sim.car import GRAVITY, CarParams
 from sophy.sim.dynamics import rotate
 from sophy.sim.track import Track
+from sophy.env.kernels import CLIP
 from sophy.sim.world import SLIP_MAX_CUT, World
-
-CLIP = 5.0
 
 
 @dataclass(frozen=True)
@@ -180,6 +179,40 @@ class FeatureComputer:
         self._frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
         self._dslope = np.gradient(track.slope, track.ds_m)
         self._dbank = np.gradient(track.bank, track.ds_m)
+        self._packs = self._kernel_packs() if world.backend == "numba" else None
+
+    def _kernel_packs(self) -> tuple:
+        """The compiled path's arguments (``env/kernels.py``): views of the world's arrays."""
+        from sophy.env import kernels
+
+        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
+        assert tuple(self.slices) == kernels.FEATURE_ORDER, "features.py and env/kernels.py disagree on the blocks"
+        starts = np.array([sl.start for sl in self.slices.values()], np.int64)
+        return (
+            (st.vx, st.vy, st.yaw_rate, st.yaw, st.ax, st.ay, st.tyre_load, st.slip_angle, st.steer, st.throttle,
+             st.brake, st.x, st.y),
+            (w.track_index, w.track_heading, w.s, w.wall_contact, w.off_course, w.slipstream, w.distance_m, w.active),
+            (track.slope, track.bank, self._dbank, self._dslope, track.z),
+            (float(track.length_m), float(self._inv_fine_ds), float(cfg.lookahead_s), float(cfg.min_span_m),
+             float(cfg.rear_m), float(cfg.forward_m)),
+            np.ascontiguousarray(np.stack(self._lines, axis=1)[:, :, :3]), self._frac.astype(np.float64), w.contact, starts,
+            self._mean, self._inv_std, (int(w.n_cars), int(cfg.max_nearby)),
+        )
+
+    def _run_kernel(self, cars: np.ndarray, standardise: bool, out: np.ndarray | None) -> np.ndarray:
+        from sophy.env import kernels
+
+        cars = np.ascontiguousarray(cars, np.int64)
+        if out is None or out.dtype != np.float32 or not out.flags.c_contiguous:
+            dest = np.empty((len(cars), self.size), np.float32)
+        else:
+            dest = out
+        n = self.world.n_cars
+        kernels.features(dest, cars, *self._packs, standardise, np.empty(n, np.int64), np.empty(n))
+        if out is not None and dest is not out:
+            out[:] = dest
+            return out
+        return dest
 
     @property
     def size(self) -> int:
@@ -187,6 +220,12 @@ class FeatureComputer:
 
     def raw(self, cars: np.ndarray) -> np.ndarray:
         """Unstandardised float32 features ``[len(cars), size]`` for flat car indices ``cars``."""
+        if self._packs is not None:
+            return self._run_kernel(cars, False, None)
+        return self.raw_numpy(cars)
+
+    def raw_numpy(self, cars: np.ndarray) -> np.ndarray:
+        """:meth:`raw` by whole-array numpy calls: the reference of the compiled path."""
         w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
         n = len(cars)
         out = np.zeros((n, self.size), np.float32)
@@ -225,6 +264,8 @@ class FeatureComputer:
 
     def __call__(self, cars: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Standardised, clipped float32 observations ``[len(cars), size]``."""
+        if self._packs is not None:
+            return self._run_kernel(cars, True, out)
         z = self.raw(cars)
         z -= self._mean
         z *= self._inv_std

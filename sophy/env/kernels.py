@@ -1,0 +1,175 @@
+"""Compiled observation features and pair rewards (numba, cached on disk), for worlds on the
+compiled simulator path (``World(backend="numba")``).
+
+:func:`features` writes the whole observation of each agent car in one pass, the same features
+as ``FeatureComputer.raw`` (``features.py``, the readable reference). :func:`pair_rewards`
+computes the four components that look at other cars (passing, collision, rear-end,
+unsporting) as ``RewardComputer.components`` does. ``tests/test_env_kernels.py`` holds both
+against their numpy paths. Like the simulator's kernels they never allocate (``_nrt=False``).
+
+Two documented differences, both at rounding level: the course points here are computed in
+float64 from the car's exact position and heading, where the numpy path multiplies float32
+matrices (its world-to-car offsets lose ~1e-4 m to float32 rounding); and sums over the other
+cars run in index order, where numpy sums pairwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sophy.sim.contacts import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE
+
+JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
+CLIP = 5.0  # standardised features are clipped to [-CLIP, CLIP]
+
+#: The order of ``build_features``; ``starts[i]`` is where block i begins in a row.
+FEATURE_ORDER = (
+    "velocity", "angular_velocity", "acceleration", "tyre_load", "slip_angle", "progress", "inclination",
+    "heading_to_centre_line", "course_left", "course_centre", "course_right", "wall_contact", "off_course",
+    "steering", "throttle", "brake", "car_contact", "slipstream", "nearby_position", "nearby_velocity",
+    "nearby_acceleration", "nearby_present",
+)
+(F_VEL, F_ANG, F_ACC, F_LOAD, F_SLIP, F_PROG, F_INCL, F_HEAD, F_LEFT, F_CENTRE, F_RIGHT, F_WALL, F_OFF, F_STEER,
+ F_THROTTLE, F_BRAKE, F_CONTACT, F_SLIPSTREAM, F_NPOS, F_NVEL, F_NACC, F_NPRES) = range(len(FEATURE_ORDER))
+
+
+@njit(**JIT)
+def _standardise(row, mean, inv_std):
+    """``clip((x - mean) * inv_std, -CLIP, CLIP)`` over a row, in float32 (a vector loop)."""
+    lo, hi = np.float32(-CLIP), np.float32(CLIP)
+    for f in range(row.shape[0]):
+        x = (row[f] - mean[f]) * inv_std[f]
+        row[f] = min(max(x, lo), hi)
+
+
+@njit(**JIT)
+def _scalars(row, o, k, st, wd, tr, tf):
+    """The car's own blocks (velocity to heading, the flags and pedals) into ``row``."""
+    vx, vy = st[0][k], st[1][k]
+    idx = wd[0][k]
+    rel = st[3][k] - wd[1][k]
+    c_rel, s_rel = math.cos(rel), math.sin(rel)
+    slope, bank = tr[0][idx], tr[1][idx]
+    v_along = vx * c_rel - vy * s_rel
+    blocks = (
+        (F_VEL, vx), (F_VEL, vy), (F_VEL, v_along * slope),
+        (F_ANG, v_along * tr[2][idx]), (F_ANG, v_along * tr[3][idx]), (F_ANG, st[2][k]),
+        (F_ACC, st[4][k]), (F_ACC, st[5][k]), (F_ACC, v_along**2 * tr[3][idx]),
+    )
+    for b in range(9):  # three (x, y, z) blocks
+        row[o[blocks[b][0]] + b % 3] = blocks[b][1]
+    for t in range(4):
+        row[o[F_LOAD] + t] = st[6][k, t]
+        row[o[F_SLIP] + t] = st[7][k, t]
+    phase = 2 * np.pi * wd[2][k] / tf[0]
+    row[o[F_PROG]] = math.sin(phase)
+    row[o[F_PROG] + 1] = math.cos(phase)
+    row[o[F_INCL]] = slope * c_rel + bank * s_rel
+    row[o[F_INCL] + 1] = bank * c_rel - slope * s_rel
+    row[o[F_HEAD]] = s_rel
+    row[o[F_HEAD] + 1] = c_rel
+    row[o[F_WALL]] = wd[3][k]
+    row[o[F_OFF]] = wd[4][k]
+    row[o[F_STEER]] = st[8][k]
+    row[o[F_THROTTLE]] = st[9][k]
+    row[o[F_BRAKE]] = st[10][k]
+    row[o[F_SLIPSTREAM]] = wd[5][k]
+
+
+@njit(**JIT)
+def _course(row, o, k, st, wd, tr, lines, frac, tf):
+    """The course points of the three lines ahead of car ``k``, egocentric (x, y, z)."""
+    length, inv_fine_ds, lookahead, min_span = tf[0], tf[1], tf[2], tf[3]
+    n_fine = lines.shape[0]
+    x, y, yaw = st[11][k], st[12][k], st[3][k]
+    z = tr[4][wd[0][k]]
+    c, s = math.cos(yaw), math.sin(yaw)
+    span = max(lookahead * math.hypot(st[0][k], st[1][k]), min_span)
+    s0 = wd[2][k] % length
+    kp = frac.shape[0]
+    for i in range(kp):
+        p = int(np.rint((s0 + span * frac[i]) * inv_fine_ds))
+        while p >= n_fine:
+            p -= n_fine
+        for line in range(3):
+            dx, dy = lines[p, line, 0] - x, lines[p, line, 1] - y
+            at = o[F_LEFT + line] + 3 * i
+            row[at] = dx * c + dy * s
+            row[at + 1] = -dx * s + dy * c
+            row[at + 2] = lines[p, line, 2] - z
+
+
+@njit(**JIT)
+def _nearby(row, o, k, st, wd, contact, n_cars, max_nearby, rear_m, forward_m, length, order, key):
+    """Up to ``max_nearby`` cars from ``rear_m`` behind to ``forward_m`` ahead, nearest first
+    (a stable sort on the distance, as ``np.argsort(kind="stable")``), egocentric."""
+    w, slot = k // n_cars, k % n_cars
+    base = w * n_cars
+    dist, active = wd[6], wd[7]
+    any_contact = False
+    for j in range(n_cars):
+        any_contact |= contact[w, slot, j]
+        gap = (dist[base + j] - dist[k] + length / 2) % length - length / 2
+        inside = gap >= -rear_m and gap <= forward_m and active[base + j] and j != slot
+        key[j] = abs(gap) if inside else np.inf
+        q = j  # insertion: after every equal key, so the order is stable
+        while q > 0 and key[order[q - 1]] > key[j]:
+            order[q] = order[q - 1]
+            q -= 1
+        order[q] = j
+    row[o[F_CONTACT]] = any_contact
+    for f in range(o[F_NPOS], o[F_NPRES] + max_nearby):  # absent slots hold zeros
+        row[f] = 0.0
+    kk = min(max_nearby, n_cars - 1)
+    ci, si = math.cos(st[3][k]), math.sin(st[3][k])
+    for q in range(kk):
+        j = order[q]
+        if key[j] == np.inf:
+            continue
+        g = base + j
+        cj, sj = math.cos(st[3][g]), math.sin(st[3][g])
+        vx_k, vy_k = st[0][k] * ci - st[1][k] * si, st[0][k] * si + st[1][k] * ci
+        ax_k, ay_k = st[4][k] * ci - st[5][k] * si, st[4][k] * si + st[5][k] * ci
+        pairs = ((st[11][g] - st[11][k], st[12][g] - st[12][k]),
+                 (st[0][g] * cj - st[1][g] * sj - vx_k, st[0][g] * sj + st[1][g] * cj - vy_k),
+                 (st[4][g] * cj - st[5][g] * sj - ax_k, st[4][g] * sj + st[5][g] * cj - ay_k))
+        for b in range(3):
+            dx, dy = pairs[b]
+            row[o[F_NPOS + b] + 2 * q] = dx * ci + dy * si
+            row[o[F_NPOS + b] + 2 * q + 1] = -dx * si + dy * ci
+        row[o[F_NPRES] + q] = 1.0
+
+
+@njit(**JIT)
+def features(out, cars, st, wd, tr, tf, lines, frac, contact, starts, mean, inv_std, ti, standardise, order, key):
+    """The observation rows of ``cars`` into ``out`` (float32 ``[len(cars), size]``).
+
+    ``st``: (vx, vy, yaw_rate, yaw, ax, ay, tyre_load, slip_angle, steer, throttle, brake, x, y);
+    ``wd``: (track_index, track_heading, s, wall_contact, off_course, slipstream, distance_m,
+    active); ``tr``: the track's (slope, bank, d bank/ds, d slope/ds, z); ``tf``: (length,
+    1 / fine spacing, lookahead_s, min_span_m, rear_m, forward_m); ``ti``: (n_cars,
+    max_nearby); ``lines``: the three course lines, finely sampled, ``[m, 3, 3]`` float32; ``order`` and ``key``
+    (``[n_cars]``): scratch. With ``standardise`` each value
+    becomes ``clip((x - mean) * inv_std, -CLIP, CLIP)`` in float32, as
+    ``FeatureComputer.__call__``.
+    """
+    n_cars, max_nearby = ti[0], ti[1]
+    for r in range(cars.shape[0]):
+        k = cars[r]
+        row = out[r]
+        _scalars(row, starts, k, st, wd, tr, tf)
+        _course(row, starts, k, st, wd, tr, lines, frac, tf)
+        if n_cars > 1 and max_nearby > 0:
+            _nearby(row, starts, k, st, wd, contact, n_cars, max_nearby, tf[4], tf[5], tf[0], order, key)
+        else:
+            any_contact = False
+            for j in range(contact.shape[2]):
+                any_contact |= contact[k // n_cars, k % n_cars, j]
+            row[starts[F_CONTACT]] = any_contact
+            for f in range(starts[F_NPOS], starts[F_NPRES] + max_nearby):
+                row[f] = 0.0
+        if standardise:
+            _standardise(row, mean, inv_std)
