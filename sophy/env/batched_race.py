@@ -63,7 +63,7 @@ class BatchedRace:
         opponents=None,
         time_limit_s: float = 150.0,
         seed: int = 0,
-        backend: str = "numba",
+        backend: str | None = None,
     ):
         self.world = World(track, car, n_worlds, n_cars, seed=seed, backend=backend)
         self.features = FeatureComputer(self.world, features)

@@ -173,3 +173,63 @@ def features(out, cars, st, wd, tr, tf, lines, frac, contact, starts, mean, inv_
                 row[f] = 0.0
         if standardise:
             _standardise(row, mean, inv_std)
+
+
+@njit(**JIT)
+def _wrap(d, length):
+    return (d + length / 2) % length - length / 2
+
+
+@njit(**JIT)
+def _lateral_speed(st, g):
+    rel = st[2][g] - st[3][g]
+    return st[0][g] * math.sin(rel) + st[1][g] * math.cos(rel)
+
+
+# Over 60 lines on purpose: the four pair components share one pass over each agent's rivals;
+# the rules are ``race_stats.unsporting`` and ``swiping`` written for one pair.
+@njit(**JIT)
+def pair_rewards(out, cars, n_cars, st, dist_before, dist, active, contact, kind, straight, passing_off,
+                 section, lateral, window, length):
+    """``out[:, 0..3]`` = passing, collision, rear-end, unsporting of ``cars`` (signed as the
+    components), as ``RewardComputer.components`` computes them. ``st`` = (vx, vy, yaw,
+    track_heading) of every car; ``window`` = (behind_m, ahead_m); ``straight`` and
+    ``passing_off``: per section."""
+    behind, ahead_m = window
+    for r in range(cars.shape[0]):
+        k = cars[r]
+        w, slot = k // n_cars, k % n_cars
+        base = w * n_cars
+        passing, rear = 0.0, 0.0
+        touched, foul = False, False
+        on_straight = straight[section[k]]
+        ck, sk = math.cos(st[2][k]), math.sin(st[2][k])
+        for j in range(n_cars):
+            g = base + j
+            if j == slot or not active[g]:
+                continue
+            gap_before = _wrap(dist_before[g] - dist_before[k], length)
+            gap_after = _wrap(dist[g] - dist[k], length)
+            if (-behind <= gap_before <= ahead_m) or (-behind <= gap_after <= ahead_m):
+                passing += gap_before - gap_after
+            if not contact[w, slot, j]:
+                continue
+            touched = True
+            is_ahead = gap_after > 0
+            if is_ahead:
+                cg, sg = math.cos(st[2][g]), math.sin(st[2][g])
+                dvx = (st[0][g] * cg - st[1][g] * sg) - (st[0][k] * ck - st[1][k] * sk)
+                dvy = (st[0][g] * sg + st[1][g] * cg) - (st[0][k] * sk + st[1][k] * ck)
+                rear += dvx**2 + dvy**2
+            part = kind[w, slot, j]
+            d = lateral[g] - lateral[k]
+            towards = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+            swipe = towards * _lateral_speed(st, k) >= -towards * _lateral_speed(st, g)
+            if on_straight:
+                foul |= (part == CONTACT_FRONT and is_ahead) or (part == CONTACT_SIDE and swipe)
+            else:
+                foul |= not (part == CONTACT_REAR and not is_ahead)
+        out[r, 0] = 0.0 if passing_off[section[k]] else passing
+        out[r, 1] = -1.0 if touched else 0.0
+        out[r, 2] = -rear
+        out[r, 3] = -1.0 if foul else 0.0

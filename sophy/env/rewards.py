@@ -164,6 +164,31 @@ class RewardComputer:
             for k in ("passing", "collision", "rear_end", "unsporting"):
                 out[k] = np.zeros(n)
             return out
+        if w.backend == "numba":
+            out.update(self._pairs_kernel(before, cars))
+            return out
+        out.update(self.pairs_numpy(before, cars))
+        return out
+
+    def _pairs_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+        from sophy.env import kernels
+
+        w, st, cfg = self.world, self.world.state, self.config
+        res = np.empty((len(cars), 4))
+        kernels.pair_rewards(
+            res, np.ascontiguousarray(cars, np.int64), w.n_cars, (st.vx, st.vy, st.yaw, w.track_heading),
+            before.distance_m, w.distance_m, w.active, w.contact, w.contact_kind, self._straight,
+            self.section_masks["passing_off"], w.section, w.lateral, (float(cfg.behind_m), float(cfg.ahead_m)),
+            float(w.track.length_m))
+        return dict(zip(("passing", "collision", "rear_end", "unsporting"), res.T))
+
+    def pairs_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+        """The four components that look at other cars, by whole-array numpy calls (the reference
+        of ``env/kernels.py:pair_rewards``)."""
+        w, st, cfg = self.world, self.world.state, self.config
+        c = w.n_cars
+        section = w.section[cars]
+        out = {}
         world_of = cars // c
         slot = cars % c
         others = world_of[:, None] * c + np.arange(c)[None, :]  # [n, C]

@@ -33,7 +33,7 @@ from sophy.sim.contacts import (
 )
 from sophy.sim.dynamics import ACCEL_FILTER, BLEND_HI, BLEND_LO, FRAME_DT, FRAMES_PER_STEP, MIN_LOAD_N, STEP_DT
 from sophy.sim.slipstream import SLIP_CONE_DEG, SLIP_FULL_SPEED_MPS, SLIP_MAX_CUT, SLIP_NEAR_M, SLIP_RANGE_M
-from sophy.sim.walls import WALL_FRICTION, WALL_RESTITUTION, WALL_SCRUB_PER_FRAME
+from sophy.sim.walls import WALL_CLEARANCE_M, WALL_FRICTION, WALL_RESTITUTION, WALL_SCRUB_PER_FRAME
 
 JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
 SLIP_CONE_TAN = math.tan(math.radians(SLIP_CONE_DEG))
@@ -388,7 +388,7 @@ def _wall_car(k, st, tr, ck):
         return
     st.wall_contact[k] = True
     side = 1.0 if pen_left > 0 else -1.0
-    push = -side * max(pen_left if side > 0 else pen_right, 0.0)
+    push = -side * (max(pen_left if side > 0 else pen_right, 0.0) + WALL_CLEARANCE_M)
     nx, ny = -math.sin(st.track_heading[k]), math.cos(st.track_heading[k])
     st.x[k] += push * nx
     st.y[k] += push * ny

@@ -1,5 +1,6 @@
-"""Walls: a car whose body crosses a wall is pushed back, loses the speed into it (a small
-restitution) and has its speed along it scrubbed; its wall-contact time accumulates."""
+"""Walls: a car whose body crosses a wall is pushed back (1 mm clear of it), loses the speed
+into it (a small restitution) and has its speed along it scrubbed; its wall-contact time
+accumulates."""
 
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ from sophy.sim.dynamics import rotate
 WALL_RESTITUTION = 0.1
 WALL_FRICTION = 0.4
 WALL_SCRUB_PER_FRAME = 0.02
+#: A car pushed out of a wall is left this far clear of it. Left exactly on the wall, a car
+#: resting against it would touch it or not in the next frame on the last bit of its position.
+WALL_CLEARANCE_M = 1e-3
 
 
 class WallsMixin:
@@ -28,7 +32,7 @@ class WallsMixin:
         self.wall_contact |= hit
         k = np.flatnonzero(hit)
         side = np.where(pen_left[k] > 0, 1.0, -1.0)  # +1: left wall
-        push = -side * np.maximum(np.where(side > 0, pen_left[k], pen_right[k]), 0.0)
+        push = -side * (np.maximum(np.where(side > 0, pen_left[k], pen_right[k]), 0.0) + WALL_CLEARANCE_M)
         nx = -np.sin(self.track_heading[k])  # left normal of the centre line
         ny = np.cos(self.track_heading[k])
         st.x[k] += push * nx

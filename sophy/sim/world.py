@@ -16,8 +16,11 @@ Per-car state is stored flat (``worlds * cars``) and exposed as ``[worlds, cars]
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
+from sophy.core.errors import SophyInputError
 from sophy.sim.car import CarParams
 from sophy.sim.contacts import (  # noqa: F401  (the contact parts are part of the world's API)
     CONTACT_FRICTION, CONTACT_FRONT, CONTACT_MAX_ALONG_M, CONTACT_NONE, CONTACT_REAR, CONTACT_RESTITUTION,
@@ -30,6 +33,16 @@ from sophy.sim.walls import WallsMixin
 
 #: ``numba``: the compiled frame loop of ``kernel.py`` (the default); ``numpy``: the reference path.
 BACKENDS = ("numba", "numpy")
+#: Environment variable that picks the backend of worlds built without one (``numba`` if unset).
+BACKEND_ENV = "SOPHY_SIM_BACKEND"
+
+
+def default_backend() -> str:
+    """The backend named by ``$SOPHY_SIM_BACKEND``, else ``numba``."""
+    name = os.environ.get(BACKEND_ENV, "") or "numba"
+    if name not in BACKENDS:
+        raise SophyInputError(f"{BACKEND_ENV}={name!r}: expected one of {', '.join(BACKENDS)}")
+    return name
 
 
 
@@ -38,7 +51,8 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
     """Batched race worlds. All arrays are allocated once and written in place."""
 
     def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1, seed: int = 0,
-                 backend: str = "numba"):
+                 backend: str | None = None):
+        backend = default_backend() if backend is None else backend
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if not 1 <= n_cars <= 20:

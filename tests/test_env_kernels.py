@@ -1,0 +1,61 @@
+"""The compiled features and pair rewards (``env/kernels.py``) against their numpy paths.
+
+Tolerances: standardised features within 2e-5 (the numpy path builds course points from float32
+matrices, whose world-to-car offsets round to ~1e-4 m; here they are float64); raw features
+within 2e-4 m; the pair rewards within 1e-9 (sums in another order)."""
+
+import numpy as np
+import pytest
+
+from sophy.env.batched_race import BatchedRace
+from sophy.env.features import FeatureConfig
+from sophy.env.rewards import RaceSnapshot, load_reward
+from sophy.sim.car import get_car
+from sophy.sim.drivers import BuiltinAI
+
+
+class _Idle:
+    def __init__(self, shape):
+        self.zeros = np.zeros(shape)
+
+    def actions(self):
+        return self.zeros
+
+
+def _race(track, features=None):
+    race = BatchedRace(track, get_car(track.default_car), 3, 20, np.ones((3, 20), bool),
+                       load_reward(track.default_reward), features=features, opponents=_Idle((3, 20, 2)),
+                       seed=0, backend="numba")
+    i = np.arange(20)
+    race.reset(np.ones((3, 20), bool), np.tile(-7.0 * i, (3, 1)), np.tile(np.where(i % 2, 1.7, -1.7), (3, 1)),
+               np.tile(np.linspace(40, 25, 20), (3, 1)))
+    return race
+
+
+@pytest.mark.parametrize("name", ["maggiore", "seaside", "sarthe"])
+@pytest.mark.parametrize("features", [None, FeatureConfig(n_course_points=20, max_nearby=2)])
+def test_features_and_pair_rewards_match_numpy(tracks, name, features):
+    race = _race(tracks[name], features)
+    f, rc, cars = race.features, race.rewards, race.agent_cars
+    ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)
+    nonzero = dict.fromkeys(("passing", "collision", "rear_end", "unsporting"), 0)
+    for _ in range(40):
+        before = RaceSnapshot.take(race.world)
+        race.world.step(np.clip(ai.actions() + rng.normal(0, 0.3, (3, 20, 2)), -1, 1))
+        ref = f.raw_numpy(cars)
+        np.testing.assert_allclose(f.raw(cars), ref, rtol=0, atol=2e-4)
+        z_ref = np.clip((ref - f._mean) * f._inv_std, -5, 5)
+        np.testing.assert_allclose(f(cars), z_ref, rtol=0, atol=2e-5)
+        fast, slow = rc._pairs_kernel(before, cars), rc.pairs_numpy(before, cars)
+        for k in nonzero:
+            np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
+            nonzero[k] += int(np.count_nonzero(slow[k]))
+    assert all(nonzero.values()), nonzero  # every component fired, so each was compared
+
+
+def test_features_into_a_given_buffer(tracks):
+    race = _race(tracks["oval"])
+    f, cars = race.features, race.agent_cars
+    out = np.full((len(cars), f.size), np.nan, np.float32)
+    assert f(cars, out=out) is out
+    np.testing.assert_array_equal(out, f(cars))
