@@ -85,25 +85,22 @@ class CarConsts(NamedTuple):
 
 
 class TrackArrays(NamedTuple):
-    x: np.ndarray
-    y: np.ndarray
-    tan_x: np.ndarray
-    tan_y: np.ndarray
-    s: np.ndarray
-    heading: np.ndarray
-    curvature: np.ndarray
-    width_left: np.ndarray
-    width_right: np.ndarray
-    wall_left: np.ndarray
-    wall_right: np.ndarray
-    slope: np.ndarray
-    bank: np.ndarray
-    section_id: np.ndarray
+    """The track, interleaved for the kernels' random access: ``xy[i]`` for the nearest-point
+    search and one row ``props[i]`` of every other field (columns ``T_*``)."""
+
+    xy: np.ndarray  # [n_points, 2]
+    props: np.ndarray  # [n_points, T_COLUMNS]
     length_m: float
     kerb_m: float
     grass_grip: float
     window: int
     banked: bool
+
+
+TRACK_COLUMNS = ("tan_x", "tan_y", "s", "heading", "curvature", "width_left", "width_right", "wall_left",
+                 "wall_right", "slope", "bank", "section_id")
+(T_TAN_X, T_TAN_Y, T_S, T_HEADING, T_CURV, T_WIDTH_L, T_WIDTH_R, T_WALL_L, T_WALL_R, T_SLOPE, T_BANK,
+ T_SECTION) = range(len(TRACK_COLUMNS))
 
 
 class CarArrays(NamedTuple):
@@ -175,11 +172,11 @@ def car_consts(dyn, length_m: float, width_m: float) -> CarConsts:
 
 
 def track_arrays(track, banked: bool) -> TrackArrays:
+    fields = {"tan_x": track.tangent[:, 0], "tan_y": track.tangent[:, 1], "section_id": track.section_id}
+    props = np.column_stack([fields.get(name, getattr(track, name, None)) for name in TRACK_COLUMNS]).astype(np.float64)
     return TrackArrays(
-        track.x, track.y, np.ascontiguousarray(track.tangent[:, 0]), np.ascontiguousarray(track.tangent[:, 1]),
-        track.s, track.heading, track.curvature, track.width_left, track.width_right, track.wall_left,
-        track.wall_right, track.slope, track.bank, track.section_id, float(track.length_m), float(track.kerb_m),
-        float(track.grass_grip), int(track._window), bool(banked),
+        np.ascontiguousarray(np.column_stack([track.x, track.y])), np.ascontiguousarray(props),
+        float(track.length_m), float(track.kerb_m), float(track.grass_grip), int(track._window), bool(banked),
     )
 
 
@@ -329,7 +326,7 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
 def _nearest_point(tr, px, py, hint):
     """The nearest centre-line point: a window around ``hint``, else the whole line
     (``Track.project``'s search, first minimum on ties as ``argmin``)."""
-    n = tr.x.shape[0]
+    n = tr.xy.shape[0]
     best, arg, at = np.inf, 0, 0
     first = hint - tr.window
     for o in range(2 * tr.window + 1):
@@ -338,10 +335,10 @@ def _nearest_point(tr, px, py, hint):
             c += n
         elif c >= n:
             c -= n
-        d2 = (tr.x[c] - px) ** 2 + (tr.y[c] - py) ** 2
+        d2 = (tr.xy[c, 0] - px) ** 2 + (tr.xy[c, 1] - py) ** 2
         if d2 < best:
             best, arg, at = d2, c, o
-    if at == 0 or at == 2 * tr.window or best > (tr.wall_left[arg] + tr.wall_right[arg] + 20.0) ** 2:
+    if at == 0 or at == 2 * tr.window or best > (tr.props[arg, T_WALL_L] + tr.props[arg, T_WALL_R] + 20.0) ** 2:
         return _global_nearest(tr, px, py)
     return arg
 
@@ -349,8 +346,8 @@ def _nearest_point(tr, px, py, hint):
 @njit(**JIT)
 def _global_nearest(tr, px, py):
     best, arg = np.inf, 0
-    for c in range(tr.x.shape[0]):
-        d2 = (px - tr.x[c]) ** 2 + (py - tr.y[c]) ** 2
+    for c in range(tr.xy.shape[0]):
+        d2 = (px - tr.xy[c, 0]) ** 2 + (py - tr.xy[c, 1]) ** 2
         if d2 < best:
             best, arg = d2, c
     return arg
@@ -360,16 +357,17 @@ def _global_nearest(tr, px, py):
 def _project_car(k, st, tr):
     """Arc length, lateral offset, heading and index of car ``k``, and its relative heading."""
     idx = _nearest_point(tr, st.x[k], st.y[k], st.track_index[k])
-    dx, dy = st.x[k] - tr.x[idx], st.y[k] - tr.y[idx]
-    tx, ty = tr.tan_x[idx], tr.tan_y[idx]
+    row = tr.props[idx]
+    dx, dy = st.x[k] - tr.xy[idx, 0], st.y[k] - tr.xy[idx, 1]
+    tx, ty = row[T_TAN_X], row[T_TAN_Y]
     along = dx * tx + dy * ty
     lat = -dx * ty + dy * tx
-    denom = max(1.0 - tr.curvature[idx] * lat, 0.2)
-    st.s[k] = _mod(tr.s[idx] + along / denom, tr.length_m)
+    denom = max(1.0 - row[T_CURV] * lat, 0.2)
+    st.s[k] = _mod(row[T_S] + along / denom, tr.length_m)
     st.lateral[k] = lat
-    st.track_heading[k] = tr.heading[idx] + tr.curvature[idx] * along / denom
+    st.track_heading[k] = row[T_HEADING] + row[T_CURV] * along / denom
     st.track_index[k] = idx
-    st.section[k] = tr.section_id[idx]
+    st.section[k] = int(row[T_SECTION])
     rel = st.yaw[k] - st.track_heading[k]
     st.rel_cos[k] = math.cos(rel)
     st.rel_sin[k] = math.sin(rel)
@@ -380,8 +378,8 @@ def _wall_car(k, st, tr, ck):
     """Push car ``k`` out of a wall and take its speed into it (``WallsMixin._walls``)."""
     extent = ck.half_wid * abs(st.rel_cos[k]) + ck.half_len * abs(st.rel_sin[k])
     idx = st.track_index[k]
-    pen_left = st.lateral[k] + extent - tr.wall_left[idx]
-    pen_right = -st.lateral[k] + extent - tr.wall_right[idx]
+    pen_left = st.lateral[k] + extent - tr.props[idx, T_WALL_L]
+    pen_right = -st.lateral[k] + extent - tr.props[idx, T_WALL_R]
     hit = (pen_left > 0 or pen_right > 0) and st.active[k]
     st.wall_contact_frame[k] = hit
     if not hit:
@@ -413,7 +411,7 @@ def _wall_car(k, st, tr, ck):
 def _surface_car(k, st, tr, ck):
     """Tyres off the tarmac and kerb, the off-course flag and the surface grip of car ``k``."""
     idx = st.track_index[k]
-    left, right = tr.width_left[idx] + tr.kerb_m, -(tr.width_right[idx] + tr.kerb_m)
+    left, right = tr.props[idx, T_WIDTH_L] + tr.kerb_m, -(tr.props[idx, T_WIDTH_R] + tr.kerb_m)
     out = 0
     for t in range(4):
         tl = st.lateral[k] + (ck.wheel_x[t] * st.rel_sin[k] + ck.wheel_y[t] * st.rel_cos[k])
@@ -629,9 +627,13 @@ def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
 # walls, contacts, surface) is the physics; each stage is its own kernel above.
 @njit(**JIT)
 def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
-    """Six frames of every world: the numpy path's ``World.step`` between its slipstream and its
-    lap timing. ``actions``/``held`` are ``[n, 2]``; car k drives ``held`` for its first
-    ``hold[k]`` frames. Returns the number of contact resolutions that raised the energy."""
+    """One agent step of every world: the numpy path's ``World.step`` from its slipstream and
+    broad phase to its lap timing (one call, so one dispatch). ``actions``/``held`` are
+    ``[n, 2]``; car k drives ``held`` for its first ``hold[k]`` frames. Returns the number of
+    contact resolutions that raised the energy."""
+    slipstream(st, pr, ck, n_cars, tr.length_m)
+    if n_cars > 1:
+        broad_phase(st, pr, ck, n_cars, tr.length_m)
     n_worlds = pr.ghost.shape[0]
     scratch = pr.tyres
     gained = 0
@@ -643,8 +645,8 @@ def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
                 k = base + c
                 a = held if frame < hold[k] else actions
                 drag_scale = 1.0 - st.slipstream[k]
-                slope = tr.slope[st.track_index[k]] * st.rel_cos[k]
-                bank = tr.bank[st.track_index[k]] * st.rel_cos[k]
+                slope = tr.props[st.track_index[k], T_SLOPE] * st.rel_cos[k]
+                bank = tr.props[st.track_index[k], T_BANK] * st.rel_cos[k]
                 _integrate_car(k, st, ck, a[k, 0], a[k, 1], drag_scale, slope, bank, tr.banked, report, scratch)
                 if not st.active[k]:
                     st.vx[k] = 0.0

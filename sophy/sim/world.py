@@ -236,9 +236,6 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         from sophy.sim import kernel
 
         cars, pairs, car = self._k_cars, self._k_pairs, self._k_car
-        kernel.slipstream(cars, pairs, car, self.n_cars, self.track.length_m)
-        if self.n_cars > 1:
-            kernel.broad_phase(cars, pairs, car, self.n_cars, self.track.length_m)
         hold = self._no_hold if hold is None else np.ascontiguousarray(hold, np.int64)
         self.energy_gaining_contacts += kernel.step_frames(
             cars, self._k_track, car, pairs, self.n_cars, np.ascontiguousarray(a), np.ascontiguousarray(held), hold)
