@@ -233,3 +233,24 @@ def pair_rewards(out, cars, n_cars, st, dist_before, dist, active, contact, kind
         out[r, 1] = -1.0 if touched else 0.0
         out[r, 2] = -rear
         out[r, 3] = -1.0 if foul else 0.0
+
+
+def warm_up() -> float:
+    """Compile (or load from the on-disk cache) the simulator's and the env's kernels with one
+    step of a two-car race on a small ring; the seconds it took. ``make install`` runs it, so the
+    compile is paid once, at install."""
+    import time
+
+    from sophy.env.batched_race import BatchedRace
+    from sophy.env.rewards import load_reward
+    from sophy.sim.car import get_car
+    from sophy.sim.track import Track
+
+    t0 = time.perf_counter()
+    angle = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
+    race = BatchedRace(ring, get_car("gt3"), 1, 2, np.ones((1, 2), bool), load_reward("maggiore"), seed=0,
+                       backend="numba")
+    race.reset(np.ones((1, 2), bool), np.array([[0.0, 8.0]]), speed=10.0)
+    race.step(np.zeros((2, 2)))
+    return time.perf_counter() - t0

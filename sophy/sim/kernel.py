@@ -21,7 +21,6 @@ are written in place.
 from __future__ import annotations
 
 import math
-import time
 from typing import NamedTuple
 
 import numpy as np
@@ -659,18 +658,3 @@ def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
             for c in range(n_cars):
                 _surface_car(base + c, st, tr, ck)
     return gained
-
-
-def warm_up() -> float:
-    """Compile (or load from the on-disk cache) every kernel on a one-car world; seconds taken."""
-    from sophy.sim.car import get_car
-    from sophy.sim.track import Track
-    from sophy.sim.world import World
-
-    t0 = time.perf_counter()
-    angle = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
-    ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
-    world = World(ring, get_car("gt3"), 1, 2, backend="numba")
-    world.reset(np.ones((1, 2), bool), np.array([[0.0, 5.0]]), speed=10.0)
-    world.step(np.zeros((1, 2, 2)))
-    return time.perf_counter() - t0
