@@ -121,7 +121,8 @@ def run_job(cfg) -> float:
     experiment_id = run_store.ensure_experiment(cl, ml.experiment or spec.track.name)
     tags = {"sophy.run_dir": str(run_dir), "sophy.track": spec.track.name, "sophy.car": spec.car.name}
     name = container.get("run_name") or f"{spec.track.name}-{spec.mix.name}-{run_dir.name}"
-    with run_store.tracked_run(cl, experiment_id, name, tags, _sweep_parent(cl, experiment_id, hc),
+    parent = run_store.sweep_parent_from_env(uri, experiment_id) or _sweep_parent(cl, experiment_id, hc)
+    with run_store.tracked_run(cl, experiment_id, name, tags, parent,
                                reopen=resume_run) as tracked:
         run_id, sink = tracked.run_id, tracked.sink
         _record_run(run_dir, hc, cfg, container, sink, run_id, experiment_id, uri, ckpt, resume_dir, tracked.status_before)

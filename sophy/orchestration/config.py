@@ -21,6 +21,8 @@ class ClusterConfig:
     cpus_learner: float = 1.0
     max_restarts: int = 3
     learner_threads: int = 1
+    #: CPUs of one sweep job under ``hydra/launcher=sophy_ray`` (the job runs in-process in them).
+    job_cpus: float = 1.0
 
     def __post_init__(self) -> None:
         if self.runner not in RUNNERS:
@@ -29,7 +31,7 @@ class ClusterConfig:
             raise SophyInputError("cluster.rollout_workers and cluster.worlds_per_worker must be >= 1")
         if not 1 <= self.cars_per_world <= 20:
             raise SophyInputError("cluster.cars_per_world must be in 1..20 (the game's limit)")
-        if self.cpus_per_worker < 0 or self.cpus_learner < 0:
+        if self.cpus_per_worker < 0 or self.cpus_learner < 0 or self.job_cpus <= 0:
             raise SophyInputError("cluster CPUs must be >= 0")
         if self.num_cpus is not None and self.num_cpus <= 0:
             raise SophyInputError(f"cluster.num_cpus must be > 0 (or null on a joined cluster), got {self.num_cpus}")

@@ -42,6 +42,41 @@ def ensure_experiment(mlflow_client, name: str) -> str:
     return mlflow_client.create_experiment(name, artifact_location=location)
 
 
+#: Set by a sweep launcher that runs its jobs in other processes: JSON of
+#: ``{experiment id: parent run id}``, the sweep's parent runs it made once, before the jobs.
+SWEEP_PARENTS_ENV = "SOPHY_SWEEP_PARENTS"
+
+
+def sweep_parents(stores: list[tuple[str | None, str]], sweep_dir: str) -> dict[str, dict[str, str]]:
+    """For the jobs' ``(tracking uri or None, experiment name)``: create each store and
+    experiment once, and one running parent run per experiment. ``{uri: {experiment id: run id}}``."""
+    out: dict[str, dict[str, str]] = {}
+    for configured, name in stores:
+        uri = tracking_uri(configured)
+        cl = client(uri)
+        exp = ensure_experiment(cl, name)
+        runs = out.setdefault(uri, {})
+        if exp not in runs:
+            runs[exp] = cl.create_run(exp, run_name=f"sweep-{Path(sweep_dir).name}", tags={"sophy.sweep": sweep_dir}).info.run_id
+    return out
+
+
+def finish_sweep_parents(parents: dict[str, dict[str, str]], ok: bool) -> None:
+    for uri, runs in parents.items():
+        cl = client(uri)
+        for run_id in runs.values():
+            cl.set_terminated(run_id, "FINISHED" if ok else "FAILED")
+
+
+def sweep_parent_from_env(uri: str, experiment_id: str) -> str | None:
+    """The parent run a launcher made for this store and experiment (``$SOPHY_SWEEP_PARENTS``)."""
+    import json
+    import os
+
+    raw = os.environ.get(SWEEP_PARENTS_ENV)
+    return json.loads(raw).get(uri, {}).get(experiment_id) if raw else None
+
+
 def _no_lap_yet(key: str, value: float) -> bool:
     """NaN lap times mean "no lap yet", not a broken number."""
     return value != value and key.endswith(("lap_s", "lap_time_s"))
