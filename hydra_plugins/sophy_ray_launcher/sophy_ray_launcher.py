@@ -11,9 +11,11 @@ basic launcher returns them, in job order; each job's start and end are logged.
 
 import json
 import logging
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, List, Optional, Sequence, Tuple
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from hydra.core.singleton import Singleton
@@ -34,7 +36,7 @@ class SophyRayLauncherConf:
 ConfigStore.instance().store(group="hydra/launcher", name="sophy_ray", node=SophyRayLauncherConf, provider="sophy")
 
 
-def _run_one(payload: Tuple) -> JobReturn:
+def _run_one(payload: tuple) -> JobReturn:
     """One job in a Ray worker: Hydra's globals as the parent had them, then Hydra's own
     ``run_job`` (the job's folder, its .hydra/ files, the callbacks)."""
     state, hydra_context, task_function, sweep_config = payload
@@ -60,14 +62,14 @@ def _failed(sweep_config: DictConfig, error: BaseException) -> JobReturn:
 class SophyRayLauncher(Launcher):
     def __init__(self) -> None:
         super().__init__()
-        self.config: Optional[DictConfig] = None
-        self.task_function: Optional[TaskFunction] = None
-        self.hydra_context: Optional[HydraContext] = None
+        self.config: DictConfig | None = None
+        self.task_function: TaskFunction | None = None
+        self.hydra_context: HydraContext | None = None
 
     def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
         self.config, self.hydra_context, self.task_function = config, hydra_context, task_function
 
-    def _sweep_configs(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> List[DictConfig]:
+    def _sweep_configs(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> list[DictConfig]:
         configs = []
         for idx, overrides in enumerate(job_overrides, start=initial_job_idx):
             overrides = list(overrides)
@@ -112,7 +114,7 @@ class SophyRayLauncher(Launcher):
         return returns
 
 
-def _tracking(sc: DictConfig) -> Tuple[Any, str]:
+def _tracking(sc: DictConfig) -> tuple[Any, str]:
     """The job's MLflow store and experiment name, as ``sophy train`` picks them."""
     return OmegaConf.select(sc, "mlflow.tracking_uri"), OmegaConf.select(sc, "mlflow.experiment") or str(sc.track.name)
 
@@ -120,6 +122,6 @@ def _tracking(sc: DictConfig) -> Tuple[Any, str]:
 def _clock(t: float) -> str:
     import time
 
-    if t != t:
+    if math.isnan(t):
         return "?"
     return time.strftime("%H:%M:%S", time.localtime(t)) + f".{int(t % 1 * 10)}"

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sophy.env.kernels import CLIP
 from sophy.sim.car import GRAVITY, CarParams
 from sophy.sim.dynamics import rotate
 from sophy.sim.track import Track
-from sophy.env.kernels import CLIP
 from sophy.sim.world import SLIP_MAX_CUT, World
 
 

@@ -144,7 +144,7 @@ class RewardComputer:
 
     def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
-        w, st, cfg = self.world, self.world.state, self.config
+        w, st = self.world, self.world.state
         kph = 3.6 * np.hypot(st.vx[cars], st.vy[cars])
         section = w.section[cars]
         off = w.off_course[cars]
