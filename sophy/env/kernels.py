@@ -186,8 +186,6 @@ def _lateral_speed(st, g):
     return st[0][g] * math.sin(rel) + st[1][g] * math.cos(rel)
 
 
-# Over 60 lines on purpose: the four pair components share one pass over each agent's rivals;
-# the rules are ``race_stats.unsporting`` and ``swiping`` written for one pair.
 @njit(**JIT)
 def pair_rewards(out, cars, n_cars, st, dist_before, dist, active, contact, kind, straight, passing_off,
                  section, lateral, window, length):

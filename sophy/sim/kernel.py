@@ -622,8 +622,6 @@ def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
     return SLIP_MAX_CUT * depth * width * fast
 
 
-# Over 60 lines on purpose: the frame loop itself, whose order (dynamics, parking, projection,
-# walls, contacts, surface) is the physics; each stage is its own kernel above.
 @njit(**JIT)
 def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
     """One agent step of every world: the numpy path's ``World.step`` from its slipstream and
