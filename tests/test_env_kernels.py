@@ -1,15 +1,15 @@
-"""The compiled features and pair rewards (``env/kernels.py``) against their numpy paths.
+"""The compiled features and reward components (``env/kernels.py``) against their numpy paths.
 
 Tolerances: standardised features within 2e-5 (the numpy path builds course points from float32
 matrices, whose world-to-car offsets round to ~1e-4 m; here they are float64); raw features
-within 2e-4 m; the pair rewards within 1e-9 (sums in another order)."""
+within 2e-4 m; the reward components within 1e-9 (sums in another order)."""
 
 import numpy as np
 import pytest
 
 from sophy.env.batched_race import BatchedRace
 from sophy.env.features import FeatureConfig
-from sophy.env.rewards import RaceSnapshot, load_reward
+from sophy.env.rewards import COMPONENTS, RaceSnapshot, load_reward
 from sophy.sim.car import get_car
 from sophy.sim.drivers import BuiltinAI
 
@@ -34,11 +34,11 @@ def _race(track, features=None):
 
 @pytest.mark.parametrize("name", ["maggiore", "seaside", "sarthe"])
 @pytest.mark.parametrize("features", [None, FeatureConfig(n_course_points=20, max_nearby=2)])
-def test_features_and_pair_rewards_match_numpy(tracks, name, features):
+def test_features_and_rewards_match_numpy(tracks, name, features):
     race = _race(tracks[name], features)
     f, rc, cars = race.features, race.rewards, race.agent_cars
     ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)
-    nonzero = dict.fromkeys(("passing", "collision", "rear_end", "unsporting"), 0)
+    nonzero = dict.fromkeys(COMPONENTS, 0)
     for _ in range(40):
         before = RaceSnapshot.take(race.world)
         race.world.step(np.clip(ai.actions() + rng.normal(0, 0.3, (3, 20, 2)), -1, 1))
@@ -46,7 +46,7 @@ def test_features_and_pair_rewards_match_numpy(tracks, name, features):
         np.testing.assert_allclose(f.raw(cars), ref, rtol=0, atol=2e-4)
         z_ref = np.clip((ref - f._mean) * f._inv_std, -5, 5)
         np.testing.assert_allclose(f(cars), z_ref, rtol=0, atol=2e-5)
-        fast, slow = rc._pairs_kernel(before, cars), rc.pairs_numpy(before, cars)
+        fast, slow = rc._components_kernel(before, cars), rc.components_numpy(before, cars)
         for k in nonzero:
             np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
             nonzero[k] += int(np.count_nonzero(slow[k]))
@@ -59,3 +59,16 @@ def test_features_into_a_given_buffer(tracks):
     out = np.full((len(cars), f.size), np.nan, np.float32)
     assert f(cars, out=out) is out
     np.testing.assert_array_equal(out, f(cars))
+
+
+def test_one_car_worlds_have_no_pair_components(tracks):
+    track = tracks["oval"]
+    race = BatchedRace(track, get_car("gt3"), 2, 1, np.ones((2, 1), bool), load_reward("maggiore"),
+                       opponents=_Idle((2, 1, 2)), seed=0, backend="numba")
+    race.reset(np.ones((2, 1), bool), np.array([[0.0], [50.0]]), speed=30.0)
+    before = RaceSnapshot.take(race.world)
+    race.world.step(np.tile([0.0, 1.0], (2, 1, 1)))
+    fast, slow = race.rewards._components_kernel(before, race.agent_cars), race.rewards.components_numpy(before, race.agent_cars)
+    for k in COMPONENTS:
+        np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
+    assert fast["progress"].min() > 2.0 and not fast["collision"].any()

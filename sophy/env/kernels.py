@@ -2,9 +2,8 @@
 compiled simulator path (``World(backend="numba")``).
 
 :func:`features` writes the whole observation of each agent car in one pass, the same features
-as ``FeatureComputer.raw`` (``features.py``, the readable reference). :func:`pair_rewards`
-computes the four components that look at other cars (passing, collision, rear-end,
-unsporting) as ``RewardComputer.components`` does. ``tests/test_env_kernels.py`` holds both
+as ``FeatureComputer.raw`` (``features.py``, the readable reference). :func:`rewards`
+computes the nine reward components as ``RewardComputer.components_numpy`` does. ``tests/test_env_kernels.py`` holds both
 against their numpy paths. Like the simulator's kernels they never allocate (``_nrt=False``).
 
 Two documented differences, both at rounding level: the course points here are computed in
@@ -88,7 +87,7 @@ def _course(row, o, k, st, wd, tr, lines, frac, tf):
     z = tr[4][wd[0][k]]
     c, s = math.cos(yaw), math.sin(yaw)
     span = max(lookahead * math.hypot(st[0][k], st[1][k]), min_span)
-    s0 = wd[2][k] % length
+    s0 = wd[2][k]  # in [0, length) already
     kp = frac.shape[0]
     for i in range(kp):
         p = int(np.rint((s0 + span * frac[i]) * inv_fine_ds))
@@ -112,7 +111,7 @@ def _nearby(row, o, k, st, wd, contact, n_cars, max_nearby, rear_m, forward_m, l
     any_contact = False
     for j in range(n_cars):
         any_contact |= contact[w, slot, j]
-        gap = (dist[base + j] - dist[k] + length / 2) % length - length / 2
+        gap = _wrap(dist[base + j] - dist[k], length)
         inside = gap >= -rear_m and gap <= forward_m and active[base + j] and j != slot
         key[j] = abs(gap) if inside else np.inf
         q = j  # insertion: after every equal key, so the order is stable
@@ -177,7 +176,12 @@ def features(out, cars, st, wd, tr, tf, lines, frac, contact, starts, mean, inv_
 
 @njit(**JIT)
 def _wrap(d, length):
-    return (d + length / 2) % length - length / 2
+    """``(d + length / 2) % length - length / 2``, the library's modulo only where it is needed
+    (cars more than half a lap apart): inside [0, length) the modulo is the identity."""
+    x = d + length / 2
+    if not 0.0 <= x < length:
+        x = x % length
+    return x - length / 2
 
 
 @njit(**JIT)
@@ -187,15 +191,37 @@ def _lateral_speed(st, g):
 
 
 @njit(**JIT)
-def pair_rewards(out, cars, n_cars, st, dist_before, dist, active, contact, kind, straight, passing_off,
-                 section, lateral, window, length):
-    """``out[:, 0..3]`` = passing, collision, rear-end, unsporting of ``cars`` (signed as the
-    components), as ``RewardComputer.components`` computes them. ``st`` = (vx, vy, yaw,
-    track_heading) of every car; ``window`` = (behind_m, ahead_m); ``straight`` and
-    ``passing_off``: per section."""
+def _own_rewards(out, r, k, st, own, before, off_double, section):
+    """The car's own components (progress, the two off-course forms, wall, tyre slip) into
+    ``out[r, 0..4]``. ``own`` = (off_course, off_course_time, wall_time, distance_m,
+    slip_ratio, slip_angle); ``before`` = the snapshot's (distance_m, off_course_time,
+    wall_time)."""
+    kph = 3.6 * math.hypot(st[0][k], st[1][k])
+    d_off = own[1][k] - before[1][k]
+    d_wall = own[2][k] - before[2][k]
+    out[r, 0] = 0.0 if own[0][k] else own[3][k] - before[0][k]
+    out[r, 1] = -d_off * kph**2
+    out[r, 2] = -d_off * kph * (2.0 if off_double[section[k]] else 1.0)
+    out[r, 3] = -d_wall * kph**2
+    slip = 0.0
+    for t in range(4):
+        slip += min(abs(own[4][k, t]), 1.0) * abs(own[5][k, t])
+    out[r, 4] = -slip
+
+
+@njit(**JIT)
+def rewards(out, cars, n_cars, st, own, before, active, contact, kind, straight, masks, section, lateral, window,
+            length):
+    """The nine components of ``cars`` into ``out[:, 0..8]`` in ``rewards.COMPONENTS`` order
+    (signed as the components), as ``RewardComputer.components_numpy`` computes them. ``st`` =
+    (vx, vy, yaw, track_heading) of every car; ``own``/``before``: see :func:`_own_rewards`;
+    ``window`` = (behind_m, ahead_m); ``straight`` and ``masks`` (off_course_double,
+    passing_off): per section."""
     behind, ahead_m = window
+    dist_before, dist = before[0], own[3]
     for r in range(cars.shape[0]):
         k = cars[r]
+        _own_rewards(out, r, k, st, own, before, masks[0], section)
         w, slot = k // n_cars, k % n_cars
         base = w * n_cars
         passing, rear = 0.0, 0.0
@@ -227,10 +253,10 @@ def pair_rewards(out, cars, n_cars, st, dist_before, dist, active, contact, kind
                 foul |= (part == CONTACT_FRONT and is_ahead) or (part == CONTACT_SIDE and swipe)
             else:
                 foul |= not (part == CONTACT_REAR and not is_ahead)
-        out[r, 0] = 0.0 if passing_off[section[k]] else passing
-        out[r, 1] = -1.0 if touched else 0.0
-        out[r, 2] = -rear
-        out[r, 3] = -1.0 if foul else 0.0
+        out[r, 5] = 0.0 if masks[1][section[k]] else passing
+        out[r, 6] = -1.0 if touched else 0.0
+        out[r, 7] = -rear
+        out[r, 8] = -1.0 if foul else 0.0
 
 
 def warm_up() -> float:

@@ -144,6 +144,12 @@ class RewardComputer:
 
     def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
+        if self.world.backend == "numba":
+            return self._components_kernel(before, cars)
+        return self.components_numpy(before, cars)
+
+    def components_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`components` by whole-array numpy calls: the reference of ``env/kernels.py``."""
         w, st = self.world, self.world.state
         kph = 3.6 * np.hypot(st.vx[cars], st.vy[cars])
         section = w.section[cars]
@@ -158,33 +164,29 @@ class RewardComputer:
             "wall": -d_wall * kph**2,
             "tyre_slip": -(np.minimum(np.abs(st.slip_ratio[cars]), 1.0) * np.abs(st.slip_angle[cars])).sum(axis=1),
         }
-        c = w.n_cars
-        n = len(cars)
-        if c < 2:
+        if w.n_cars < 2:
             for k in ("passing", "collision", "rear_end", "unsporting"):
-                out[k] = np.zeros(n)
-            return out
-        if w.backend == "numba":
-            out.update(self._pairs_kernel(before, cars))
+                out[k] = np.zeros(len(cars))
             return out
         out.update(self.pairs_numpy(before, cars))
         return out
 
-    def _pairs_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+    def _components_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         from sophy.env import kernels
 
         w, st, cfg = self.world, self.world.state, self.config
-        res = np.empty((len(cars), 4))
-        kernels.pair_rewards(
+        res = np.empty((len(cars), len(COMPONENTS)))
+        kernels.rewards(
             res, np.ascontiguousarray(cars, np.int64), w.n_cars, (st.vx, st.vy, st.yaw, w.track_heading),
-            before.distance_m, w.distance_m, w.active, w.contact, w.contact_kind, self._straight,
-            self.section_masks["passing_off"], w.section, w.lateral, (float(cfg.behind_m), float(cfg.ahead_m)),
-            float(w.track.length_m))
-        return dict(zip(("passing", "collision", "rear_end", "unsporting"), res.T))
+            (w.off_course, w.off_course_time, w.wall_time, w.distance_m, st.slip_ratio, st.slip_angle),
+            (before.distance_m, before.off_course_time, before.wall_time), w.active, w.contact, w.contact_kind,
+            self._straight, (self.section_masks["off_course_double"], self.section_masks["passing_off"]), w.section,
+            w.lateral, (float(cfg.behind_m), float(cfg.ahead_m)), float(w.track.length_m))
+        return dict(zip(COMPONENTS, res.T))
 
     def pairs_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         """The four components that look at other cars, by whole-array numpy calls (the reference
-        of ``env/kernels.py:pair_rewards``)."""
+        of ``env/kernels.py:rewards``)."""
         w, st, cfg = self.world, self.world.state, self.config
         c = w.n_cars
         section = w.section[cars]
