@@ -94,6 +94,8 @@ def mlflow_runs(runs, experiment="oval"):
     (["resume=/no/such/run"], "resume"),
     (["algo.critic_lr=1e6"], "learning rates must be in (0, 1]"),
     (["cluster.num_cpus=0"], "cluster.num_cpus must be > 0"),
+    (["-m", "hydra/launcher=sophy_ray", "cluster.job_cpus=0,1"], "cluster.job_cpus must be > 0"),
+    (["-m", "hydra/launcher=sophy_rayy", "seed=0,1"], "sophy_rayy"),
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
     (["trainer.init_from=/no/such/checkpoint"], "no such checkpoint"),
 ])

@@ -31,8 +31,10 @@ class ClusterConfig:
             raise SophyInputError("cluster.rollout_workers and cluster.worlds_per_worker must be >= 1")
         if not 1 <= self.cars_per_world <= 20:
             raise SophyInputError("cluster.cars_per_world must be in 1..20 (the game's limit)")
-        if self.cpus_per_worker < 0 or self.cpus_learner < 0 or self.job_cpus <= 0:
+        if self.cpus_per_worker < 0 or self.cpus_learner < 0:
             raise SophyInputError("cluster CPUs must be >= 0")
+        if self.job_cpus <= 0:
+            raise SophyInputError(f"cluster.job_cpus must be > 0, got {self.job_cpus:g}")
         if self.num_cpus is not None and self.num_cpus <= 0:
             raise SophyInputError(f"cluster.num_cpus must be > 0 (or null on a joined cluster), got {self.num_cpus}")
         need = self.cpus_learner + self.rollout_workers * self.cpus_per_worker

@@ -15,7 +15,9 @@ after another is the numpy path's order.
 
 The kernels take their arrays as named tuples (:class:`CarConsts`, :class:`TrackArrays`,
 :class:`CarArrays`, :class:`PairArrays`) built once by the world over its own arrays, which
-are written in place.
+are written in place. They never allocate, so they run without numba's reference counting
+(``_nrt=False``): with it, every array read through the tuples in the frame loop paid an atomic
+increment and decrement, and the loop ran about 3x slower.
 """
 
 from __future__ import annotations
