@@ -25,7 +25,6 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 log = logging.getLogger(__name__)
-PARENTS_ENV = "SOPHY_SWEEP_PARENTS"
 
 
 @dataclass
@@ -85,7 +84,7 @@ class SophyRayLauncher(Launcher):
 
     def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
         from sophy.orchestration.sweep import run_jobs
-        from sophy.reports.run_store import finish_sweep_parents, sweep_parents
+        from sophy.reports.run_store import SWEEP_PARENTS_ENV, finish_sweep_parents, sweep_parents
 
         setup_globals()
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
@@ -94,11 +93,9 @@ class SophyRayLauncher(Launcher):
         log.info(f"Launching {len(job_overrides)} jobs as Ray tasks")
         configs = self._sweep_configs(job_overrides, initial_job_idx)
         parents = sweep_parents([_tracking(sc) for sc in configs], str(sweep_dir))
-        cluster = self.config.cluster
         payloads = [(Singleton.get_state(), self.hydra_context, self.task_function, sc) for sc in configs]
         cpus = [float(OmegaConf.select(sc, "cluster.job_cpus", default=1.0)) for sc in configs]
-        done = run_jobs(_run_one, payloads, cpus, {PARENTS_ENV: json.dumps(parents)},
-                        address=cluster.get("address"), num_cpus=cluster.get("num_cpus"))
+        done = run_jobs(_run_one, payloads, cpus, {SWEEP_PARENTS_ENV: json.dumps(parents)}, self.config.cluster)
         returns = []
         with open(sweep_dir / "launcher.jsonl", "a") as f:
             for sc, (ret, start, end) in zip(configs, done):

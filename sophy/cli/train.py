@@ -150,9 +150,10 @@ def _sweep_parent(cl, experiment_id: str, hc) -> str | None:
     if hc.mode != RunMode.MULTIRUN:
         return None
     if experiment_id not in _PARENT_RUNS:
-        parent = cl.create_run(experiment_id, run_name=f"sweep-{Path(hc.sweep.dir).name}", tags={"sophy.sweep": hc.sweep.dir})
-        _PARENT_RUNS[experiment_id] = parent.info.run_id
-        atexit.register(cl.set_terminated, parent.info.run_id, "FINISHED")
+        from sophy.reports import run_store
+
+        _PARENT_RUNS[experiment_id] = run_store.create_sweep_parent(cl, experiment_id, hc.sweep.dir)
+        atexit.register(cl.set_terminated, _PARENT_RUNS[experiment_id], "FINISHED")
     return _PARENT_RUNS[experiment_id]
 
 

@@ -182,7 +182,8 @@ class FeatureComputer:
         self._packs = self._kernel_packs() if world.backend == "numba" else None
 
     def _kernel_packs(self) -> tuple:
-        """The compiled path's arguments (``env/kernels.py``): views of the world's arrays."""
+        """The compiled path's arguments (``env/kernels.py``: views of the world's arrays), its
+        scratch, and the kernel itself, all made once."""
         from sophy.env import kernels
 
         w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
@@ -197,19 +198,14 @@ class FeatureComputer:
              float(cfg.rear_m), float(cfg.forward_m)),
             np.ascontiguousarray(np.stack(self._lines, axis=1)[:, :, :3]), self._frac.astype(np.float64), w.contact, starts,
             self._mean, self._inv_std, (int(w.n_cars), int(cfg.max_nearby)),
-        )
+        ), (np.empty(w.n_cars, np.int64), np.empty(w.n_cars)), kernels.features
 
     def _run_kernel(self, cars: np.ndarray, standardise: bool, out: np.ndarray | None) -> np.ndarray:
-        from sophy.env import kernels
-
-        cars = np.ascontiguousarray(cars, np.int64)
-        if out is None or out.dtype != np.float32 or not out.flags.c_contiguous:
-            dest = np.empty((len(cars), self.size), np.float32)
-        else:
-            dest = out
-        n = self.world.n_cars
-        kernels.features(dest, cars, *self._packs, standardise, np.empty(n, np.int64), np.empty(n))
-        if out is not None and dest is not out:
+        args, scratch, kernel = self._packs
+        direct = out is not None and out.dtype == np.float32 and out.flags.c_contiguous
+        dest = out if direct else np.empty((len(cars), self.size), np.float32)
+        kernel(dest, np.ascontiguousarray(cars, np.int64), *args, standardise, *scratch)
+        if out is not None and not direct:
             out[:] = dest
             return out
         return dest

@@ -141,10 +141,25 @@ class RewardComputer:
             self.section_masks[kind] = m
         self._straight = np.array([sec.kind == "straight" for sec in track.sections])
         self.weights = config.weights.as_array()
+        self._packs = self._kernel_packs() if world.backend == "numba" else None
+
+    def _kernel_packs(self) -> tuple:
+        """The compiled path's kernel and its fixed arguments (views of the world's arrays), made once."""
+        from sophy.env import kernels
+
+        w, st, cfg = self.world, self.world.state, self.config
+        return kernels.rewards, (
+            (st.vx, st.vy, st.yaw, w.track_heading),
+            (w.off_course, w.off_course_time, w.wall_time, w.distance_m, st.slip_ratio, st.slip_angle),
+        ), (
+            w.active, w.contact, w.contact_kind, self._straight,
+            (self.section_masks["off_course_double"], self.section_masks["passing_off"]), w.section, w.lateral,
+            (float(cfg.behind_m), float(cfg.ahead_m)), float(w.track.length_m),
+        )
 
     def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
-        if self.world.backend == "numba":
+        if self._packs is not None:
             return self._components_kernel(before, cars)
         return self.components_numpy(before, cars)
 
@@ -172,16 +187,10 @@ class RewardComputer:
         return out
 
     def _components_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
-        from sophy.env import kernels
-
-        w, st, cfg = self.world, self.world.state, self.config
+        kernel, (st, own), rest = self._packs
         res = np.empty((len(cars), len(COMPONENTS)))
-        kernels.rewards(
-            res, np.ascontiguousarray(cars, np.int64), w.n_cars, (st.vx, st.vy, st.yaw, w.track_heading),
-            (w.off_course, w.off_course_time, w.wall_time, w.distance_m, st.slip_ratio, st.slip_angle),
-            (before.distance_m, before.off_course_time, before.wall_time), w.active, w.contact, w.contact_kind,
-            self._straight, (self.section_masks["off_course_double"], self.section_masks["passing_off"]), w.section,
-            w.lateral, (float(cfg.behind_m), float(cfg.ahead_m)), float(w.track.length_m))
+        kernel(res, np.ascontiguousarray(cars, np.int64), self.world.n_cars, st, own,
+               (before.distance_m, before.off_course_time, before.wall_time), *rest)
         return dict(zip(COMPONENTS, res.T))
 
     def pairs_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:

@@ -233,9 +233,9 @@ def _check_live(address: str) -> None:
             raise SophyInputError(f"cluster.address={address}: no live Ray cluster at {resolved}; {hint}") from None
 
 
-def start_ray(cluster) -> None:
+def start_ray(cluster, log_to_driver: bool = False) -> None:
     """Join ``cluster.address`` (or ``$RAY_ADDRESS``), or start a local cluster with explicit CPUs.
-    Once per process: a multirun reuses it."""
+    Once per process: a multirun reuses it. ``log_to_driver``: the workers' output printed here."""
     import os
 
     if ray.is_initialized():
@@ -243,10 +243,10 @@ def start_ray(cluster) -> None:
     address = cluster.address or os.environ.get("RAY_ADDRESS")
     if address:
         _check_live(address)
-        ray.init(address=address, log_to_driver=False)
+        ray.init(address=address, log_to_driver=log_to_driver)
     else:
         # "local": always a cluster of our own, whatever a stale ray_current_cluster file says
-        ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=log_to_driver)
 
 
 def run_ray(session: RunSession, sink_factory: Callable[[], Any] | None = None) -> RunResult:

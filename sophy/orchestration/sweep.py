@@ -9,28 +9,18 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 
-def connect(address: str | None, num_cpus: float | None) -> None:
-    """Join the cluster at ``address`` (``auto``: the ``ray start --head`` one), or start a local
-    one with ``num_cpus``; nothing if this process is connected already."""
-    import ray
-
-    if ray.is_initialized():
-        return
-    if address:
-        ray.init(address=address, log_to_driver=True)
-    else:
-        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=True)
-
-
 def run_jobs(job: Callable[[Any], Any], payloads: Sequence[Any], cpus: Sequence[float], env: dict[str, str],
-             address: str | None = None, num_cpus: float | None = None) -> list[tuple[Any, float, float]]:
+             cluster: Any) -> list[tuple[Any, float, float]]:
     """``job(payload)`` for each payload as a Ray task of ``cpus[i]`` CPUs, all submitted at once,
+    on the cluster that ``cluster`` (``address``, ``num_cpus``) names,
     with ``env`` set in the task's process and this process's working directory. Returns
     ``(result, start, end)`` per payload, in order (wall-clock seconds since the epoch); a task
     whose worker died gives ``(the Ray error, nan, nan)``."""
     import ray
 
-    connect(address, num_cpus)
+    from sophy.orchestration.ray_runner import start_ray
+
+    start_ray(cluster, log_to_driver=True)
     cwd = os.getcwd()
 
     def sweep_job(payload: Any) -> tuple[Any, float, float]:

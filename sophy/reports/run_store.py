@@ -43,8 +43,14 @@ def ensure_experiment(mlflow_client, name: str) -> str:
 
 
 #: Set by a sweep launcher that runs its jobs in other processes: JSON of
-#: ``{experiment id: parent run id}``, the sweep's parent runs it made once, before the jobs.
+#: ``{tracking uri: {experiment id: parent run id}}``, the parent runs it made once, before the jobs.
 SWEEP_PARENTS_ENV = "SOPHY_SWEEP_PARENTS"
+
+
+def create_sweep_parent(mlflow_client, experiment_id: str, sweep_dir: str) -> str:
+    """A running parent run for the jobs of the sweep in ``sweep_dir``; its id."""
+    run = mlflow_client.create_run(experiment_id, run_name=f"sweep-{Path(sweep_dir).name}", tags={"sophy.sweep": sweep_dir})
+    return run.info.run_id
 
 
 def sweep_parents(stores: list[tuple[str | None, str]], sweep_dir: str) -> dict[str, dict[str, str]]:
@@ -57,7 +63,7 @@ def sweep_parents(stores: list[tuple[str | None, str]], sweep_dir: str) -> dict[
         exp = ensure_experiment(cl, name)
         runs = out.setdefault(uri, {})
         if exp not in runs:
-            runs[exp] = cl.create_run(exp, run_name=f"sweep-{Path(sweep_dir).name}", tags={"sophy.sweep": sweep_dir}).info.run_id
+            runs[exp] = create_sweep_parent(cl, exp, sweep_dir)
     return out
 
 

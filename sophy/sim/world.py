@@ -131,6 +131,7 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         self._k_car = kernel.car_consts(self.dyn, self.car.length_m, self.car.width_m)
         self._k_pairs = kernel.pair_arrays(self.n_worlds, self.n_cars, self.contact, self.contact_kind, self.ghost)
         self._no_hold = np.zeros(self.n, np.int64)
+        self._step_frames = kernel.step_frames
 
     # ------------------------------------------------------------------ views
     def grid(self, flat: np.ndarray) -> np.ndarray:
@@ -233,12 +234,10 @@ class World(WallsMixin, ContactsMixin, SlipstreamMixin):
         self.steps += 1
 
     def _step_kernel(self, a: np.ndarray, held: np.ndarray, hold: np.ndarray | None) -> None:
-        from sophy.sim import kernel
-
-        cars, pairs, car = self._k_cars, self._k_pairs, self._k_car
         hold = self._no_hold if hold is None else np.ascontiguousarray(hold, np.int64)
-        self.energy_gaining_contacts += kernel.step_frames(
-            cars, self._k_track, car, pairs, self.n_cars, np.ascontiguousarray(a), np.ascontiguousarray(held), hold)
+        self.energy_gaining_contacts += self._step_frames(
+            self._k_cars, self._k_track, self._k_car, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
+            np.ascontiguousarray(held), hold)
 
     def _step_numpy(self, a: np.ndarray, held: np.ndarray, hold: np.ndarray | None) -> None:
         """The reference path: the same frames as whole-array numpy calls."""
