@@ -124,14 +124,14 @@ def _nearby(row, o, k, st, wd, contact, n_cars, max_nearby, rear_m, forward_m, l
         row[f] = 0.0
     kk = min(max_nearby, n_cars - 1)
     ci, si = math.cos(st[3][k]), math.sin(st[3][k])
+    vx_k, vy_k = st[0][k] * ci - st[1][k] * si, st[0][k] * si + st[1][k] * ci
+    ax_k, ay_k = st[4][k] * ci - st[5][k] * si, st[4][k] * si + st[5][k] * ci
     for q in range(kk):
         j = order[q]
         if key[j] == np.inf:
             continue
         g = base + j
         cj, sj = math.cos(st[3][g]), math.sin(st[3][g])
-        vx_k, vy_k = st[0][k] * ci - st[1][k] * si, st[0][k] * si + st[1][k] * ci
-        ax_k, ay_k = st[4][k] * ci - st[5][k] * si, st[4][k] * si + st[5][k] * ci
         pairs = ((st[11][g] - st[11][k], st[12][g] - st[12][k]),
                  (st[0][g] * cj - st[1][g] * sj - vx_k, st[0][g] * sj + st[1][g] * cj - vy_k),
                  (st[4][g] * cj - st[5][g] * sj - ax_k, st[4][g] * sj + st[5][g] * cj - ay_k))
@@ -161,15 +161,8 @@ def features(out, cars, st, wd, tr, tf, lines, frac, contact, starts, mean, inv_
         row = out[r]
         _scalars(row, starts, k, st, wd, tr, tf)
         _course(row, starts, k, st, wd, tr, lines, frac, tf)
-        if n_cars > 1 and max_nearby > 0:
-            _nearby(row, starts, k, st, wd, contact, n_cars, max_nearby, tf[4], tf[5], tf[0], order, key)
-        else:
-            any_contact = False
-            for j in range(contact.shape[2]):
-                any_contact |= contact[k // n_cars, k % n_cars, j]
-            row[starts[F_CONTACT]] = any_contact
-            for f in range(starts[F_NPOS], starts[F_NPRES] + max_nearby):
-                row[f] = 0.0
+        # also the contact flag, and with one car or no slots only that and the zeros
+        _nearby(row, starts, k, st, wd, contact, n_cars, max_nearby, tf[4], tf[5], tf[0], order, key)
         if standardise:
             _standardise(row, mean, inv_std)
 
