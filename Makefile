@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-all bench demo clean
+.PHONY: install test test-slow test-all bench demo clean
 
 install: $(STAMP)
 
@@ -20,12 +20,19 @@ $(STAMP): pyproject.toml
 
 # The layer contract of DESIGN.md first (pyproject.toml [tool.importlinter]): an upward import,
 # Ray outside orchestration or MLflow outside reports fails the build.
+# Two xdist workers (--dist loadgroup keeps the tests that start a Ray cluster on one of them).
+# No test waits on the clock: each polls for the state it checks.
 test: install
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q -x
+	$(BIN)/python -m pytest -q -x -n 2 --dist loadgroup
+
+# The slow tests (a million fuzzed car-steps, Pendulum learning, a rollout actor killed mid-run);
+# CI runs them after `make test` (.ci/run).
+test-slow: install
+	$(BIN)/python -m pytest -q -x -m slow
 
 test-all: install
-	$(BIN)/python -m pytest -q -m '' 
+	$(BIN)/python -m pytest -q -m '' -n 2 --dist loadgroup
 
 bench: install
 	$(BIN)/python -m pip install -q -e '.[test,bench]'

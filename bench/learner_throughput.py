@@ -1,13 +1,27 @@
-"""Learner updates/s: our QR-SAC against sb3-contrib TQC at the same sizes and thread count.
+"""Learner updates/s: our QR-SAC against sb3-contrib TQC at the same sizes and thread count,
+and the same learner inside a real ``sophy train``.
 
 TQC is set to match: same hidden layers, batch, 32 quantiles, 2 critics, no truncation
 (``top_quantiles_to_drop_per_net=0``). The observation size is the race env's feature count.
-Usage: ``python bench/learner_throughput.py [threads]``. Prints one JSON line last.
+
+In training: ``sophy train trainer.max_minutes=M`` for ``experiment=time_trial`` and for the
+default racing mix, one after the other, each in a fresh runs folder under ``runs/bench/``. From
+the run's MLflow history (``train.updates_per_s`` is logged every 100 updates with a timestamp)
+the bench takes the updates per second over the last two thirds of the run (past the replay's
+warm-up), the share of that wall time the learner spent in its update and in sampling, and the
+ratio to the standalone ``qr_sac`` figure, which it measures before and after the trainings
+(their mean), so both sides see the same hour of the host.
+
+Usage: ``python bench/learner_throughput.py [threads] [--in-training MINUTES (3; 0 skips)]
+[overrides for both trainings...]``. Prints one JSON line last.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -16,7 +30,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from sophy.agent.config import QRSACConfig  # noqa: E402
 from sophy.agent.qr_sac import QRSACLearner  # noqa: E402
@@ -84,8 +99,52 @@ def tqc(cfg: QRSACConfig, dim: int, steps: int) -> float | None:
     return steps / (time.perf_counter() - t0)
 
 
+TRAININGS = (("time_trial", ["experiment=time_trial"]), ("racing_mix", []))
+
+
+def training_figures(runs: Path) -> dict:
+    """Updates/s over the last two thirds of the run's ``train.updates_per_s`` history, and the
+    learner's busy shares over the same window (from the cumulative named timers)."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(f"sqlite:///{runs / 'mlflow.db'}")
+    (run,) = [r for e in client.search_experiments() for r in client.search_runs([e.experiment_id])]
+    rid = run.info.run_id
+    hist = {key: sorted((m.timestamp, m.step, m.value) for m in client.get_metric_history(rid, key))
+            for key in ("train.updates_per_s", "timers.learner_update_s", "timers.replay_sample_s")}
+    points = hist["train.updates_per_s"]
+    a, b = points[len(points) // 3], points[-1]
+    wall = (b[0] - a[0]) / 1000.0
+    out = {"updates": int(b[1]), "window_s": round(wall, 1),
+           "updates_per_s": round((b[1] - a[1]) / wall, 2)}
+    for key, name in (("timers.learner_update_s", "update_share"), ("timers.replay_sample_s", "sample_share")):
+        by_step = {step: value for _, step, value in hist[key]}
+        if a[1] in by_step and b[1] in by_step:
+            out[name] = round((by_step[b[1]] - by_step[a[1]]) / wall, 3)
+    out["update_ms_in_training"] = round(1000 * out.get("update_share", 0.0) * wall / max(b[1] - a[1], 1), 2)
+    return out
+
+
+def in_training(minutes: float, overrides: list[str]) -> dict:
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    out = {}
+    for name, preset_overrides in TRAININGS:
+        runs = ROOT / "runs" / "bench" / f"learner_{stamp}" / name
+        cmd = [sys.executable, "-m", "sophy.cli.main", "train", *preset_overrides, f"trainer.max_minutes={minutes}", *overrides]
+        proc = subprocess.run(cmd, env={**os.environ, "SOPHY_RUNS_DIR": str(runs)}, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"bench: {' '.join(cmd[3:])} failed: {proc.stderr.strip().splitlines()[-1:]}")
+        out[name] = training_figures(runs)
+        print(name, out[name], flush=True)
+    return out
+
+
 def main() -> None:
-    threads = int(sys.argv[1]) if len(sys.argv) > 1 else 2
+    parser = argparse.ArgumentParser()
+    parser.add_argument("threads", nargs="?", type=int, default=2)
+    parser.add_argument("--in-training", type=float, default=3.0, metavar="MINUTES")
+    args, overrides = parser.parse_known_args()
+    threads = args.threads
     torch.set_num_threads(threads)
     dim = obs_dim()
     out: dict = {"threads": threads, "obs_dim": dim, "act_dim": ACT_DIM}
@@ -97,8 +156,18 @@ def main() -> None:
         out[f"{name}_tqc_updates_per_s"] = None if b is None else round(b, 2)
         out[f"{name}_ratio_vs_tqc"] = None if b is None else round(a / b, 2)
         print(name, out, flush=True)
-    out["goal_ratio"] = 1.3
-    out["goal_met"] = out["qr_sac_ratio_vs_tqc"] is not None and out["qr_sac_ratio_vs_tqc"] >= 1.3
+    out["goal_ratio"] = 1.5
+    out["goal_met"] = out["qr_sac_ratio_vs_tqc"] is not None and out["qr_sac_ratio_vs_tqc"] >= 1.5
+    if args.in_training > 0:
+        before = out["qr_sac_updates_per_s"]
+        trainings = in_training(args.in_training, overrides)
+        after = ours(preset("qr_sac"), dim, 200)
+        standalone = (before + after) / 2
+        out["in_training"] = {"minutes": args.in_training, "overrides": overrides,
+                              "standalone_updates_per_s": [round(before, 2), round(after, 2)], **trainings}
+        for name, fig in trainings.items():
+            out[f"in_training_ratio_{name}"] = round(fig["updates_per_s"] / standalone, 3)
+        out["in_training_goal"] = 0.9
     print(json.dumps(out))
 
 

@@ -2,8 +2,18 @@ import os
 
 import pytest
 
-# Keep test caches and outputs out of the working tree's runs/.
-os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), "..", "runs", "test"))
+# Keep test caches and outputs out of the working tree's runs/; one folder per xdist worker, so
+# that two workers never create the same MLflow store at once.
+os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), "..", "runs", "test",
+                                                     os.environ.get("PYTEST_XDIST_WORKER", "main")))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that start a Ray cluster share one xdist group: under ``--dist loadgroup`` they run
+    one at a time on one worker, so two local clusters never compete for the same 2 CPUs."""
+    for item in items:
+        if item.get_closest_marker("ray"):
+            item.add_marker(pytest.mark.xdist_group("ray"))
 
 
 @pytest.fixture(scope="session")

@@ -51,7 +51,7 @@ QUICK = ["select.filter.seeds=[0]", "select.nathlon_seeds=[0]", "select.races_pe
          "select.nathlon=[{name: tt, kind: time_trial}, {name: grid, kind: grid_start}]"]
 
 
-@pytest.mark.parametrize("flag", ["--round-robin", "select.round_robin=true select.parallel=true"])
+@pytest.mark.parametrize("flag", ["--round-robin", pytest.param("select.round_robin=true select.parallel=true", marks=pytest.mark.ray)])
 def test_select_end_to_end_on_three_tiny_checkpoints(tmp_path, flag, tiny_run):
     run = tiny_run(tmp_path / "run", 3)
     (tmp_path / "run" / "checkpoints" / "epoch_0004").mkdir()

@@ -99,10 +99,17 @@ def mlflow_runs(runs, experiment="oval"):
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
     (["trainer.init_from=/no/such/checkpoint"], "no such checkpoint"),
 ])
-def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, args, message):
-    proc = sophy(["train", *args], tmp_path)
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.strip().count("\n") == 0 and message in proc.stderr
+def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
+    """In this process, through the same ``main`` the ``sophy`` script calls (tests/test_cli.py
+    runs such cases as subprocesses): each fails in validation, before any run starts."""
+    from sophy.cli.main import main
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    code = main(["train", *args])
+    err = capfd.readouterr().err
+    assert code == 2, err
+    assert err.strip().count("\n") == 0 and message in err
     assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "train").exists()
 
 
@@ -116,6 +123,11 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     proc = sophy(["train", *SMOKE, "trainer.max_epochs=3"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "MLflow run:" in proc.stdout
+    # not a terminal: one plain progress line an epoch, with the updates and their rate
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("sophy train: epoch ")]
+    assert [line.split(" | ")[0] for line in lines] == [f"sophy train: epoch {k}" for k in (1, 2, 3)], proc.stderr[-2000:]
+    assert all("updates/s" in line and "best clean lap" in line for line in lines)
+    assert "updates 450 |" in lines[-1]
     run_dir = only_run_dir(tmp_path)
     ckpt = run_dir / "checkpoints" / "latest" / "checkpoint.pt"
     assert ckpt.is_file() and (run_dir / "checkpoints" / "epoch_0003" / "checkpoint.pt").is_file()
@@ -141,20 +153,50 @@ def test_smoke_training_in_process_then_resume(tmp_path):
     assert json.loads((run_dir / "run.json").read_text())["mlflow_run_id"] == runs[0].info.run_id
 
 
+def latest_epoch(runs: Path) -> int:
+    """The epoch that ``checkpoints/latest`` holds now (0 while there is none): the state a
+    resume would start from. ``latest`` is replaced by an atomic rename, so any read is whole."""
+    found = list(runs.glob("train/*/checkpoints/latest/checkpoint.pt"))
+    if not found:
+        return 0
+    try:
+        return int(torch.load(found[0], weights_only=False)["extra"]["epoch"])
+    except FileNotFoundError:  # replaced between the glob and the read
+        return 0
+
+
+def wait_for_latest_epoch(proc: subprocess.Popen, runs: Path, epoch: int, limit_s: float = 540.0) -> int:
+    """Poll until ``latest`` holds ``epoch`` or more, or the run ends; the limit is only a guard
+    against a hung run (a slow host takes longer, the test does not then fail)."""
+    import time
+
+    deadline = time.monotonic() + limit_s
+    seen_mtime = None
+    while time.monotonic() < deadline and proc.poll() is None:
+        found = list(runs.glob("train/*/checkpoints/latest/checkpoint.pt"))
+        mtime = found[0].stat().st_mtime_ns if found else None
+        if mtime is not None and mtime != seen_mtime:
+            seen_mtime = mtime
+            if latest_epoch(runs) >= epoch:
+                return latest_epoch(runs)
+        time.sleep(0.1)
+    return latest_epoch(runs)
+
+
 def test_a_run_killed_with_sigkill_resumes_from_its_folder_alone(tmp_path):
     import signal
-    import time
 
     env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}
     proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=8",
-                             "trainer.max_minutes=5"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             "trainer.max_minutes=30"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.time() + 240
-        while time.time() < deadline and not list((tmp_path / "train").glob("*/checkpoints/epoch_0003")):
-            time.sleep(0.2)
+        reached = wait_for_latest_epoch(proc, tmp_path, 3)
+        assert proc.poll() is None, f"the run ended (rc {proc.returncode}) before it could be killed"
+        assert reached >= 3
         proc.send_signal(signal.SIGKILL)
     finally:
-        proc.wait(30)
+        proc.kill()
+        proc.wait(60)
     run_dir = only_run_dir(tmp_path)
     config, meta = (run_dir / "config.yaml").read_bytes(), (run_dir / "run.json").read_bytes()
     killed_at = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
@@ -239,7 +281,7 @@ def test_the_sink_counts_what_it_cannot_store():
     assert sink.dropped == {"train.loss_critic": 1}
 
 
-def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_path):
+def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_path, monkeypatch, capfd):
     proc = sophy(["train", "-m", *SMOKE, "trainer.max_epochs=3", "reward.weights.collision=2,4"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     client, runs = mlflow_runs(tmp_path)
@@ -264,77 +306,78 @@ def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_
     assert (frame["updates_per_s"] > 0).all()
     logged = {a.path for a in client.list_artifacts(parent, "compare")}
     assert {"compare/compare.csv", "compare/compare.png", "compare/compare.md"} <= logged
-    # the same two runs given by id; a bad id is a one-line error with exit code 2
+    # the same two runs given by id; a bad id is a one-line error with exit code 2 (in this
+    # process, through the script's own main)
+    from sophy.cli.main import main
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
     ids = [c.info.run_id for c in children]
-    assert sophy(["compare", *ids], tmp_path).returncode == 0
+    assert main(["compare", *ids]) == 0
+    capfd.readouterr()
     for bad in (["0" * 32], [ids[0]], [ids[0], "nosuchrun"], [parent, "--at", "x"]):
-        proc = sophy(["compare", *bad], tmp_path)
-        assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "error:" in proc.stderr, (bad, proc.stderr)
+        code, err = main(["compare", *bad]), capfd.readouterr().err
+        assert code == 2 and err.strip().count("\n") == 0 and "error:" in err, (bad, err)
 
 
-def test_ray_smoke_local_cluster_one_worker(tmp_path):
-    proc = sophy(["train", "experiment=smoke", "cluster.runner=ray", "trainer.max_epochs=2"], tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    run_dir = only_run_dir(tmp_path)
-    assert (run_dir / "checkpoints" / "latest" / "checkpoint.pt").is_file()
-    _, runs = mlflow_runs(tmp_path)
-    assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
-
-
-@pytest.mark.slow
-def test_run_survives_a_rollout_worker_killed_mid_run(tmp_path, monkeypatch):
-    import threading
-    import time
-
+@pytest.mark.ray
+def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_path, monkeypatch, capfd):
+    """The driver's own progress callback kills worker 1 after the first epoch and, two epochs
+    later, asks the restarted actor for its process id: states, not sleeps."""
     import ray
 
-    from sophy.orchestration.ray_runner import RayRun
+    from sophy.orchestration.ray_runner import RayRun, start_ray
     from sophy.orchestration.run_session import RunSession
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
-    cfg = composed(["experiment=smoke", "trainer.max_epochs=4", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5"])
+    cfg = composed(["experiment=smoke", "trainer.max_epochs=5", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5"])
     spec, _ = build_run_spec(cfg, tmp_path / "run")
-    ray.init(num_cpus=2, include_dashboard=False, ignore_reinit_error=True)
+    start_ray(spec.cluster)
     try:
-        run = RayRun(RunSession(spec, build_trainer=False))
-        victim = run.workers[1]
+        pids = {}
 
-        def kill_later():
-            time.sleep(8.0)
-            ray.kill(victim, no_restart=False)
+        def progress(state):
+            if "killed" not in pids and state["epoch"] >= 1:
+                pids["killed"] = ray.get(run.workers[1].pid.remote())
+                ray.kill(run.workers[1], no_restart=False)
+            elif "killed" in pids and "restarted" not in pids and state["epoch"] >= 3:
+                pids["restarted"] = ray.get(run.workers[1].pid.remote(), timeout=300)
 
-        threading.Thread(target=kill_later, daemon=True).start()
+        run = RayRun(RunSession(spec, progress=progress, build_trainer=False))
         result = run.run()
-        assert result.epochs >= 4 and result.stopped_by == "max_epochs"
-        assert run.restarts >= 1
     finally:
         ray.shutdown()
+    assert result.epochs == 5 and result.stopped_by == "max_epochs"
+    assert run.restarts >= 1 and pids["restarted"] != pids["killed"], pids
+    err = capfd.readouterr().err
+    assert "constructor arguments in the object store" not in err, err[-3000:]
 
 
 def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     import signal
-    import time
 
     env = {**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}
-    proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=100000",
-                             "trainer.max_minutes=5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list(tmp_path.glob("train/*/checkpoints/epoch_0002")):
-        time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    # output to files, not pipes: a pipe nobody reads until the end could fill and stall the run
+    with open(tmp_path / "stdout.txt", "w") as stdout, open(tmp_path / "stderr.txt", "w") as stderr:
+        proc = subprocess.Popen([sys.executable, "-m", "sophy.cli.main", "train", *SMOKE, "trainer.max_epochs=100000",
+                                 "trainer.max_minutes=30"], stdout=stdout, stderr=stderr, env=env)
+        try:
+            assert wait_for_latest_epoch(proc, tmp_path, 2) >= 2 and proc.poll() is None, proc.returncode
+            proc.send_signal(signal.SIGINT)
+            proc.wait(300)
+        finally:
+            proc.kill()
+    out, err = (tmp_path / "stdout.txt").read_text(), (tmp_path / "stderr.txt").read_text()
     assert proc.returncode == 0, err[-2000:]
     assert "stopped by interrupted" in out
     _, runs = mlflow_runs(tmp_path)
     assert runs[0].info.status == "KILLED"
-    import torch
-
     run_dir = only_run_dir(tmp_path)
     latest = torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)
     assert latest["extra"]["epoch"] >= 2
 
 
-def test_the_local_default_ignores_a_stale_cluster_file_and_a_named_dead_cluster_exits_2(tmp_path):
+@pytest.mark.ray
+def test_ray_smoke_ignores_a_stale_cluster_file_and_a_named_dead_cluster_exits_2(tmp_path):
     import shutil
     import tempfile
 
@@ -346,8 +389,13 @@ def test_the_local_default_ignores_a_stale_cluster_file_and_a_named_dead_cluster
         env.pop("RAY_ADDRESS", None)
         run = lambda *args: subprocess.run([sys.executable, "-m", "sophy.cli.main", "train", *args],  # noqa: E731
                                            capture_output=True, text=True, env=env, timeout=300)
-        proc = run("experiment=smoke", "trainer.max_epochs=1")
+        # the Ray smoke run: a local cluster with one rollout worker, despite the stale file
+        proc = run("experiment=smoke", "trainer.max_epochs=2")
         assert proc.returncode == 0, proc.stderr[-2000:]
+        run_dir = only_run_dir(tmp_path)
+        assert torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)["extra"]["epoch"] == 2
+        _, runs = mlflow_runs(tmp_path)
+        assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
         dead = run("experiment=smoke", "cluster.address=127.0.0.1:6999")
         lines = dead.stderr.strip().splitlines()
         assert dead.returncode == 2 and len(lines) == 1 and "no live Ray cluster" in lines[0], dead.stderr[-2000:]

@@ -8,6 +8,7 @@ typo or a bad value exits with code 2 and one line, and no run folder or MLflow 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import itertools
 import json
 import sys
@@ -189,6 +190,34 @@ def _interrupt_on_signals() -> None:
     signal.signal(signal.SIGTERM, stop)
 
 
+def _lap(state: dict) -> str:
+    best = state["best_lap_s"]
+    return f"{best:.2f} s ({best / state['reference_lap_s']:.3f}x ref)" if best < float("inf") else "-"
+
+
+class EpochLines:
+    """Progress for output that is not a terminal: one line on stderr each time an epoch ends,
+    with the updates, the updates per second since the previous line, and the best clean lap."""
+
+    def __init__(self, stream=None):
+        self.stream = stream
+        self.epoch: int | None = None
+        self.updates = 0
+        self.t = time.perf_counter()
+
+    def __call__(self, state: dict) -> None:
+        now = time.perf_counter()
+        if self.epoch is None:  # the first report: the run's start (or the resumed epoch)
+            self.epoch, self.updates, self.t = state["epoch"], state["updates"], now
+            return
+        if state["epoch"] == self.epoch:
+            return
+        rate = (state["updates"] - self.updates) / max(now - self.t, 1e-9)
+        print(f"sophy train: epoch {state['epoch']} | updates {state['updates']:,} | {rate:.1f} updates/s | "
+              f"best clean lap {_lap(state)} | {state['minutes']:.1f} min", file=self.stream or sys.stderr, flush=True)
+        self.epoch, self.updates, self.t = state["epoch"], state["updates"], now
+
+
 def _train(spec, sink, uri: str):
     from rich.console import Console
     from rich.live import Live
@@ -196,14 +225,16 @@ def _train(spec, sink, uri: str):
     from sophy.orchestration.run_session import RunSession
 
     console = Console(stderr=True)
-    live = Live(console=console, refresh_per_second=2, transient=False)
+    if console.is_terminal:
+        live = Live(console=console, refresh_per_second=2, transient=False)
 
-    def progress(state: dict) -> None:
-        best = state["best_lap_s"]
-        lap = f"{best:.2f} s ({best / state['reference_lap_s']:.3f}x ref)" if best < float("inf") else "-"
-        phase = "training" if state["ready"] else f"warm-up (replay {state['replay']:,})"
-        live.update(f"[bold]sophy train[/] {phase} | epoch {state['epoch']} | updates {state['updates']:,} | "
-                    f"car-steps {state['car_steps']:,} | best lap {lap} | {state['minutes']:.1f} min")
+        def progress(state: dict) -> None:
+            phase = "training" if state["ready"] else f"warm-up (replay {state['replay']:,})"
+            live.update(f"[bold]sophy train[/] {phase} | epoch {state['epoch']} | updates {state['updates']:,} | "
+                        f"car-steps {state['car_steps']:,} | best lap {_lap(state)} | {state['minutes']:.1f} min")
+    else:  # a log file or CI: a live bar would show only at the end, so one plain line an epoch
+        live = contextlib.nullcontext()
+        progress = EpochLines()
 
     ray_mode = spec.cluster.runner == "ray"
     session = RunSession(spec, sink, progress, build_trainer=not ray_mode)

@@ -11,6 +11,7 @@ under ``<run_dir>/checkpoints/epoch_NNNN/`` and ``latest/``.
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -184,7 +185,9 @@ class Trainer:
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self, extra: dict[str, Any]) -> Path:
-        """Write ``epoch_NNNN/checkpoint.pt`` and refresh ``latest/`` (both atomic renames)."""
+        """Write ``epoch_NNNN/checkpoint.pt``, then ``latest/checkpoint.pt``, each by an atomic
+        rename over the file: a reader (a resume, a run killed at any moment) finds either the
+        previous whole checkpoint or the new one, never a gap or half a file."""
         ckpt_dir = self.run_dir / "checkpoints"
         path = ckpt_dir / f"epoch_{self.epoch:04d}" / "checkpoint.pt"
         state = {
@@ -192,21 +195,13 @@ class Trainer:
             "wall_s": extra.pop("wall_s", 0.0), **extra,
         }
         self.learner.save(path, extra=state)
-        latest = ckpt_dir / "latest"
-        tmp = ckpt_dir / ".latest.tmp"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True)
-        shutil.copy2(path, tmp / "checkpoint.pt")
-        if latest.exists():
-            old = ckpt_dir / ".latest.old"
-            if old.exists():
-                shutil.rmtree(old)
-            latest.rename(old)
-            tmp.rename(latest)
-            shutil.rmtree(old)
-        else:
-            tmp.rename(latest)
+        latest = ckpt_dir / "latest" / "checkpoint.pt"
+        latest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = latest.with_name(".checkpoint.pt.tmp")
+        shutil.copy2(path, tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, latest)
         return path
 
     def init_weights(self, path: str | Path) -> None:

@@ -14,6 +14,7 @@ new weights and hands it to every worker. Every actor declares its CPUs.
 from __future__ import annotations
 
 import time
+import uuid
 from collections.abc import Callable
 from typing import Any
 
@@ -38,12 +39,17 @@ class _NullSink:
 @ray.remote
 class TaskServerActor:
     def __init__(self, spec: RunSpec, eval_time_limit_s: float):
+        self._spec = spec
         self.factory = build_task_factory(spec, eval_time_limit_s)
         self.n_workers = spec.cluster.rollout_workers
         self.ready = False
 
     def next_task(self, worker_id: int):
         return self.factory.next_task(worker_id, self.n_workers, self.ready)
+
+    def spec(self) -> RunSpec:
+        """The run's spec, for a rollout actor's constructor (a first start or a restart)."""
+        return self._spec
 
     def set_ready(self, ready: bool) -> None:
         self.ready = bool(ready)
@@ -106,10 +112,17 @@ class LearnerActor:
 
 @ray.remote
 class RolloutActor:
-    def __init__(self, spec: RunSpec, worker_id: int, task_server, learner):
+    """Restartable, so its constructor takes plain values only: the worker's index and the run's
+    actor names. It looks up the task server and the learner by name, and the spec (the track's
+    arrays make it large) comes from the task server. An object-store argument or an actor handle
+    could be gone when Ray re-runs the constructor (ray-project/ray#53727)."""
+
+    def __init__(self, worker_id: int, names: dict[str, str]):
         import torch
 
         torch.set_num_threads(1)
+        task_server, learner = ray.get_actor(names["tasks"]), ray.get_actor(names["learner"])
+        spec = ray.get(task_server.spec.remote())
         from sophy.env.features import FeatureSpec
         from sophy.scenarios.opponents import Population
 
@@ -145,11 +158,15 @@ class RayRun:
         self.session = session
         spec = session.spec
         c = spec.cluster
-        self.task_server = TaskServerActor.options(num_cpus=0).remote(spec, session.factory.eval_time_limit_s)
-        self.learner = LearnerActor.options(num_cpus=c.cpus_learner).remote(spec, sink_factory, self.task_server)
+        run_token = uuid.uuid4().hex[:12]  # names unique to this run, in a cluster shared by others
+        names = {"tasks": f"sophy-{run_token}-tasks", "learner": f"sophy-{run_token}-learner"}
+        self.task_server = TaskServerActor.options(num_cpus=0, name=names["tasks"]).remote(
+            spec, session.factory.eval_time_limit_s)
+        self.learner = LearnerActor.options(num_cpus=c.cpus_learner, name=names["learner"]).remote(
+            spec, sink_factory, self.task_server)
         self.workers = [
             RolloutActor.options(num_cpus=c.cpus_per_worker, max_restarts=c.max_restarts, max_task_retries=0).remote(
-                spec, i, self.task_server, self.learner)
+                i, names)
             for i in range(c.rollout_workers)
         ]
         self.weights_ref = self.learner.weights.remote()
@@ -245,8 +262,12 @@ def start_ray(cluster, log_to_driver: bool = False) -> None:
         _check_live(address)
         ray.init(address=address, log_to_driver=log_to_driver)
     else:
-        # "local": always a cluster of our own, whatever a stale ray_current_cluster file says
-        ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=log_to_driver)
+        # "local": always a cluster of our own, whatever a stale ray_current_cluster file says.
+        # Worker niceness 0, not Ray's 15: the actors are the job, not background work. At nice 15
+        # any other process on the machine starves them (a 2-epoch smoke run took 31 s alone and
+        # 137 s beside one busy core, with the same CPU time).
+        ray.init(address="local", num_cpus=cluster.num_cpus, include_dashboard=False, log_to_driver=log_to_driver,
+                 _system_config={"worker_niceness": 0})
 
 
 def run_ray(session: RunSession, sink_factory: Callable[[], Any] | None = None) -> RunResult:
