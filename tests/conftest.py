@@ -2,6 +2,12 @@ import os
 
 import pytest
 
+# Under xdist two test processes share the 2 cores: one torch thread each (and in the `sophy`
+# commands they start), or their intra-op threads spin against each other.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 # Keep test caches and outputs out of the working tree's runs/; one folder per xdist worker, so
 # that two workers never create the same MLflow store at once.
 os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), "..", "runs", "test",
@@ -10,10 +16,22 @@ os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), 
 
 def pytest_collection_modifyitems(config, items):
     """Tests that start a Ray cluster share one xdist group: under ``--dist loadgroup`` they run
-    one at a time on one worker, so two local clusters never compete for the same 2 CPUs."""
+    one at a time on one worker, so two local clusters never compete for the same 2 CPUs.
+    Longest first, so that both workers stay busy to the end: the Ray group, then the modules
+    whose tests run whole ``sophy`` commands, then the rest, each in collection order."""
     for item in items:
         if item.get_closest_marker("ray"):
             item.add_marker(pytest.mark.xdist_group("ray"))
+
+    def rank(item) -> int:
+        if item.get_closest_marker("ray"):
+            return 0
+        return 1 if item.module.__name__.rsplit(".", 1)[-1] in WHOLE_COMMAND_MODULES else 2
+
+    items.sort(key=rank)  # stable
+
+
+WHOLE_COMMAND_MODULES = ("test_train", "test_select", "test_demo", "test_cli")
 
 
 @pytest.fixture(scope="session")

@@ -23,5 +23,6 @@ trainer:
   demo_share: 0.0           # the pure-RL path (tests/test_demo.py runs the smoke with demonstrations)
 cluster:
   rollout_workers: 1
+  learner_threads: 1        # a 32x32 network gains nothing from a second thread
   worlds_per_worker: 1
   cars_per_world: 8
