@@ -63,10 +63,13 @@ def ours(cfg: QRSACConfig, dim: int, steps: int) -> float:
         np.zeros((b, 1), np.float32), np.full((b, 1), cfg.gamma**cfg.n_step, np.float32))
     for _ in range(2):
         learner.update(batch)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        learner.update(batch)
-    return steps / (time.perf_counter() - t0)
+    rates = []
+    for _ in range(3):  # best of three: the host's noise only ever slows a run down
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            learner.update(batch)
+        rates.append(steps / (time.perf_counter() - t0))
+    return max(rates)
 
 
 class BoxEnv(gym.Env):
@@ -94,9 +97,12 @@ def tqc(cfg: QRSACConfig, dim: int, steps: int) -> float | None:
     )
     model.learn(cfg.batch_size + 10)
     model.train(gradient_steps=2, batch_size=cfg.batch_size)
-    t0 = time.perf_counter()
-    model.train(gradient_steps=steps, batch_size=cfg.batch_size)
-    return steps / (time.perf_counter() - t0)
+    rates = []
+    for _ in range(3):  # best of three, as for ours
+        t0 = time.perf_counter()
+        model.train(gradient_steps=steps, batch_size=cfg.batch_size)
+        rates.append(steps / (time.perf_counter() - t0))
+    return max(rates)
 
 
 TRAININGS = (("time_trial", ["experiment=time_trial"]), ("racing_mix", []))
@@ -148,7 +154,7 @@ def main() -> None:
     torch.set_num_threads(threads)
     dim = obs_dim()
     out: dict = {"threads": threads, "obs_dim": dim, "act_dim": ACT_DIM}
-    for name, steps in (("qr_sac", 200), ("qr_sac_paper", 3)):
+    for name, steps in (("qr_sac", 100), ("qr_sac_paper", 2)):
         cfg = preset(name)
         a = ours(cfg, dim, steps)
         b = tqc(cfg, dim, steps)
@@ -161,7 +167,7 @@ def main() -> None:
     if args.in_training > 0:
         before = out["qr_sac_updates_per_s"]
         trainings = in_training(args.in_training, overrides)
-        after = ours(preset("qr_sac"), dim, 200)
+        after = ours(preset("qr_sac"), dim, 100)
         standalone = (before + after) / 2
         out["in_training"] = {"minutes": args.in_training, "overrides": overrides,
                               "standalone_updates_per_s": [round(before, 2), round(after, 2)], **trainings}

@@ -184,3 +184,13 @@ def test_warm_start_takes_the_networks_with_fresh_counters_and_refuses_misfits(t
         Trainer(6, tiny(), replay, {"a": 1.0}, TrainerConfig(), tmp_path / "r2").init_weights(path)
     with pytest.raises(SophyInputError, match="algo.hidden"):
         Trainer(5, QRSACConfig(hidden=[16], n_quantiles=8), replay, {"a": 1.0}, TrainerConfig(), tmp_path / "r3").init_weights(path)
+
+
+def test_the_learner_keeps_freed_memory_for_the_next_update_on_glibc():
+    import platform
+
+    from sophy.core.allocator import keep_freed_memory
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("glibc's mallopt only")
+    assert keep_freed_memory() is True and keep_freed_memory() is True  # once per process, then cached

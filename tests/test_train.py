@@ -94,6 +94,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["resume=/no/such/run"], "resume"),
     (["algo.critic_lr=1e6"], "learning rates must be in (0, 1]"),
     (["cluster.num_cpus=0"], "cluster.num_cpus must be > 0"),
+    (["cluster.rollout_niceness=25"], "cluster.rollout_niceness must be in 0..19"),
     (["-m", "hydra/launcher=sophy_ray", "cluster.job_cpus=0,1"], "cluster.job_cpus must be > 0"),
     (["-m", "hydra/launcher=sophy_rayy", "seed=0,1"], "sophy_rayy"),
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
@@ -341,6 +342,7 @@ def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_pat
                 ray.kill(run.workers[1], no_restart=False)
             elif "killed" in pids and "restarted" not in pids and state["epoch"] >= 3:
                 pids["restarted"] = ray.get(run.workers[1].pid.remote(), timeout=300)
+                pids["niceness"] = ray.get(run.workers[1].niceness.remote())  # re-applied by the restart
 
         run = RayRun(RunSession(spec, progress=progress, build_trainer=False))
         result = run.run()
@@ -348,6 +350,7 @@ def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_pat
         ray.shutdown()
     assert result.epochs == 5 and result.stopped_by == "max_epochs"
     assert run.restarts >= 1 and pids["restarted"] != pids["killed"], pids
+    assert pids["niceness"] == spec.cluster.rollout_niceness == 10, pids
     err = capfd.readouterr().err
     assert "constructor arguments in the object store" not in err, err[-3000:]
 

@@ -33,6 +33,7 @@ import torch
 from sophy.agent.config import QRSACConfig
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
 from sophy.agent.losses import bootstrap_target, critic_loss, policy_loss, polyak_update
+from sophy.core.allocator import keep_freed_memory
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import CheckpointError, DivergenceError
 
@@ -52,6 +53,7 @@ class QRSACLearner:
     def __init__(self, obs_dim: int, act_dim: int, config: QRSACConfig | None = None):
         self.config = config = config or QRSACConfig()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        keep_freed_memory()  # an update reuses the same tensors' memory (sophy/core/allocator.py)
         if config.threads > 0:
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)

@@ -21,6 +21,10 @@ class ClusterConfig:
     cpus_learner: float = 1.0
     max_restarts: int = 3
     learner_threads: int = 1
+    #: Niceness added to each rollout actor. The learner's intra-op threads wait for each other at
+    #: every op, so a rollout that takes one of their cores stalls both; a nicer rollout runs in
+    #: what the learner leaves, and the replay ratio (car-steps per update) keeps the two in step.
+    rollout_niceness: int = 0
     #: CPUs of one sweep job under ``hydra/launcher=sophy_ray`` (the job runs in-process in them).
     job_cpus: float = 1.0
 
@@ -33,6 +37,8 @@ class ClusterConfig:
             raise SophyInputError("cluster.cars_per_world must be in 1..20 (the game's limit)")
         if self.cpus_per_worker < 0 or self.cpus_learner < 0:
             raise SophyInputError("cluster CPUs must be >= 0")
+        if not 0 <= self.rollout_niceness <= 19:
+            raise SophyInputError(f"cluster.rollout_niceness must be in 0..19, got {self.rollout_niceness}")
         if self.job_cpus <= 0:
             raise SophyInputError(f"cluster.job_cpus must be > 0, got {self.job_cpus:g}")
         if self.num_cpus is not None and self.num_cpus <= 0:

@@ -13,6 +13,7 @@ new weights and hands it to every worker. Every actor declares its CPUs.
 
 from __future__ import annotations
 
+import os
 import time
 import uuid
 from collections.abc import Callable
@@ -123,6 +124,8 @@ class RolloutActor:
         torch.set_num_threads(1)
         task_server, learner = ray.get_actor(names["tasks"]), ray.get_actor(names["learner"])
         spec = ray.get(task_server.spec.remote())
+        if spec.cluster.rollout_niceness:
+            os.nice(spec.cluster.rollout_niceness)  # cluster.rollout_niceness: the learner first
         from sophy.env.features import FeatureSpec
         from sophy.scenarios.opponents import Population
 
@@ -146,9 +149,10 @@ class RolloutActor:
         return chunk.car_steps
 
     def pid(self) -> int:
-        import os
-
         return os.getpid()
+
+    def niceness(self) -> int:
+        return os.nice(0)
 
 
 class RayRun:
