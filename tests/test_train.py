@@ -322,8 +322,8 @@ def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_
 
 @pytest.mark.ray
 def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_path, monkeypatch, capfd):
-    """The driver's own progress callback kills worker 1 after the first epoch and, two epochs
-    later, asks the restarted actor for its process id: states, not sleeps."""
+    """The driver's own progress callback kills worker 1 after the first epoch and, from the third,
+    asks the restarted actor for its process id until it answers: states, not sleeps."""
     import ray
 
     from sophy.orchestration.ray_runner import RayRun, start_ray
@@ -341,15 +341,29 @@ def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_pat
                 pids["killed"] = ray.get(run.workers[1].pid.remote())
                 ray.kill(run.workers[1], no_restart=False)
             elif "killed" in pids and "restarted" not in pids and state["epoch"] >= 3:
-                pids["restarted"] = ray.get(run.workers[1].pid.remote(), timeout=300)
-                pids["niceness"] = ray.get(run.workers[1].niceness.remote())  # re-applied by the restart
+                pids["restarted"] = answer(run.workers[1].pid)
+                pids["niceness"] = answer(run.workers[1].niceness)  # re-applied by the restart
+
+        def answer(method, guard_s=300.0):
+            """The actor's answer once it is back: a call while it restarts fails at once
+            (ActorUnavailableError), so ask again until it answers (the guard is for a hung one)."""
+            import time
+
+            deadline = time.monotonic() + guard_s
+            while True:
+                try:
+                    return ray.get(method.remote(), timeout=guard_s)
+                except ray.exceptions.ActorUnavailableError:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.1)
 
         run = RayRun(RunSession(spec, progress=progress, build_trainer=False))
         result = run.run()
     finally:
         ray.shutdown()
     assert result.epochs == 5 and result.stopped_by == "max_epochs"
-    assert run.restarts >= 1 and pids["restarted"] != pids["killed"], pids
+    assert pids["restarted"] != pids["killed"], pids  # a new process answers for worker 1
     assert pids["niceness"] == spec.cluster.rollout_niceness == 10, pids
     err = capfd.readouterr().err
     assert "constructor arguments in the object store" not in err, err[-3000:]

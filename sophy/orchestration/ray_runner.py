@@ -99,6 +99,12 @@ class LearnerActor:
     def weights(self) -> dict:
         return self.session.trainer.learner.policy_weights()
 
+    def acting_weights(self) -> tuple[dict, int]:
+        """The acting policy's weights and their version (the update count), for a rollout
+        actor's constructor."""
+        learner = self.session.trainer.learner
+        return learner.policy_weights(), learner.updates
+
     def finish(self, stopped_by: str) -> RunResult:
         self.session.write_checkpoint()
         self.session.log_training(force=True)
@@ -134,6 +140,9 @@ class RolloutActor:
         self.worker_id = worker_id
         self.task_server, self.learner = task_server, learner
         self._pending = None
+        # A restart the driver never sees fail (the actor was idle, held back by the replay
+        # ratio) must not leave the new process acting with untrained networks.
+        self.worker.set_weights(*ray.get(learner.acting_weights.remote()))
 
     def set_weights(self, weights: dict, version: int) -> None:
         self.worker.set_weights(weights, version)
