@@ -14,6 +14,9 @@ os.environ.setdefault("SOPHY_RUNS_DIR", os.path.join(os.path.dirname(__file__), 
                                                      os.environ.get("PYTEST_XDIST_WORKER", "main")))
 
 
+WHOLE_COMMAND_MODULES = ("test_train", "test_select", "test_demo", "test_cli")  # they run `sophy` commands
+
+
 def pytest_collection_modifyitems(config, items):
     """Tests that start a Ray cluster share one xdist group: under ``--dist loadgroup`` they run
     one at a time on one worker, so two local clusters never compete for the same 2 CPUs.
@@ -30,8 +33,6 @@ def pytest_collection_modifyitems(config, items):
 
     items.sort(key=rank)  # stable
 
-
-WHOLE_COMMAND_MODULES = ("test_train", "test_select", "test_demo", "test_cli")
 
 
 @pytest.fixture(scope="session")

@@ -11,8 +11,6 @@ under ``<run_dir>/checkpoints/epoch_NNNN/`` and ``latest/``.
 
 from __future__ import annotations
 
-import os
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.qr_sac import QRSACLearner, load_checkpoint
+from sophy.agent.qr_sac import QRSACLearner, load_checkpoint, write_atomic
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import DivergenceError, SophyInputError
 from sophy.replay import MultiTableReplay, ReplayConfig
@@ -195,13 +193,7 @@ class Trainer:
             "wall_s": extra.pop("wall_s", 0.0), **extra,
         }
         self.learner.save(path, extra=state)
-        latest = ckpt_dir / "latest" / "checkpoint.pt"
-        latest.parent.mkdir(parents=True, exist_ok=True)
-        tmp = latest.with_name(".checkpoint.pt.tmp")
-        shutil.copy2(path, tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, latest)
+        write_atomic(path.read_bytes(), ckpt_dir / "latest" / "checkpoint.pt")
         return path
 
     def init_weights(self, path: str | Path) -> None:
