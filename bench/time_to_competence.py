@@ -2,19 +2,30 @@
 
 Usage::
 
-    python bench/time_to_competence.py [minutes] [--seeds K] [--track NAME] [extra overrides...]
+    python bench/time_to_competence.py --updates 40000 [--seeds K] [--track NAME] [overrides...]
+    python bench/time_to_competence.py [minutes] [--seeds K] [--track NAME] [overrides...]
+    python bench/time_to_competence.py --read FOLDER [FOLDER ...]   # figures of finished runs
 
 Runs the real command once per seed (``seed=0..K-1``), one after another, each in a fresh runs
-folder under ``runs/bench/``, and reads each run's ``summary.json``. Per seed and as the median:
+folder under ``runs/bench/``, to a number of learner updates (``--updates``: the host's speed
+varies 2-3x from hour to hour, learning per update much less) or of minutes, and reads each
+run's ``summary.json``. Per seed and as the median:
 
-- ``first_clean_lap_min``: minutes to the first clean lap of an eval (``null``: none);
-- ``ratio_at_10/20/30``: the best clean lap so far / the reference lap at that minute;
-- ``consistency``: the mean share of eval cars with a clean lap, over the last 5 evals;
+- ``first_clean_lap_updates`` and ``first_clean_lap_min``: the first eval holding a clean lap;
+- ``ratio_at_10k`` / ``ratio_at_20k`` / ``ratio_at_40k``: the best clean lap so far / the
+  reference lap at that update count (``ratio_at_10/20/30``: at those minutes);
+- ``consistency``: the mean share of eval cars with a clean lap over the last 5 evals, and
+  ``consistency_cars``, how many eval cars that mean pools (an eval's share alone, 20 cars,
+  has a standard error of about 0.11; five of them about 0.05);
 - ``updates_per_s``: learner updates per second between the first and the last eval.
 
+``--read`` takes run folders (``runs/.../train/<stamp>``) or folders holding them (a bench
+folder, a multirun) and reports the same figures, one seed per run found.
+
 Writes ``curves.png`` (lap ratio and off-course time against minutes, one line per seed) in the
-bench folder and prints one JSON line last. Goals (issue 10, Maggiore, median of 3 seeds over
-30 minutes): first clean lap <= 3 min, best <= 1.03x, consistency >= 0.8.
+bench folder and prints one JSON line last. Goals (issue 24, Maggiore, median of 3 seeds to
+40,000 updates): first clean lap <= 3,000 updates, <= 1.08x by 10,000 and <= 1.03x by 40,000,
+consistency >= 0.9.
 """
 
 from __future__ import annotations
@@ -30,18 +41,26 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MARKS_MIN = (10.0, 20.0, 30.0)
-GOALS = {"first_clean_lap_min": 3.0, "best_ratio": 1.03, "consistency": 0.8}
+MARKS_UPDATES = (10_000, 20_000, 40_000)
+GOALS = {"first_clean_lap_updates": 3000, "ratio_at_10k": 1.08, "ratio_at_40k": 1.03, "consistency": 0.9}
 
 
-def ratio_at(evals: list[dict], reference_s: float, minute: float) -> float | None:
-    """Best clean lap so far / reference, over the evals reported by ``minute``."""
-    laps = [e["best_lap_s"] for e in evals if e["minutes"] <= minute + 1e-9 and _finite(e.get("best_lap_s"))]
+def ratio_at(evals: list[dict], reference_s: float, mark: float, key: str = "minutes") -> float | None:
+    """Best clean lap so far / reference, over the evals reported by ``mark`` (of ``key``)."""
+    laps = [e["best_lap_s"] for e in evals if e[key] <= mark + 1e-9 and _finite(e.get("best_lap_s"))]
     return round(min(laps) / reference_s, 4) if laps else None
 
 
-def consistency(evals: list[dict], last: int = 5) -> float | None:
+def consistency(evals: list[dict], last: int = 5) -> tuple[float | None, int]:
+    """The mean clean share of the last ``last`` evals, and the eval cars it pools."""
     tail = [e for e in evals if e.get("cars")][-last:]
-    return round(statistics.fmean(e.get("clean_share", 0.0) for e in tail), 3) if tail else None
+    if not tail:
+        return None, 0
+    return round(statistics.fmean(e.get("clean_share", 0.0) for e in tail), 3), int(sum(e["cars"] for e in tail))
+
+
+def first_clean(evals: list[dict]) -> dict | None:
+    return next((e for e in evals if _finite(e.get("best_lap_s"))), None)
 
 
 def updates_per_s(evals: list[dict]) -> float | None:
@@ -57,12 +76,18 @@ def _finite(x) -> bool:
 def seed_figures(summary: dict) -> dict:
     evals, ref = summary["evals"], summary["reference_lap_s"]
     best = summary["best_lap_s"]
+    first = first_clean(evals)
+    share, cars = consistency(evals)
     return {
+        "first_clean_lap_updates": None if first is None else int(first["updates"]),
         "first_clean_lap_min": None if summary["first_clean_lap_min"] is None else round(summary["first_clean_lap_min"], 2),
-        # a mark past the run's end has no figure (a 10-minute run says nothing about minute 30)
+        # a mark past the run's end has no figure (a 10k-update run says nothing about 40k)
+        **{f"ratio_at_{m // 1000}k": ratio_at(evals, ref, m, "updates") if summary["updates"] >= m * 0.99 else None
+           for m in MARKS_UPDATES},
         **{f"ratio_at_{int(m)}": ratio_at(evals, ref, m) if summary["minutes"] >= m - 0.5 else None for m in MARKS_MIN},
         "best_ratio": round(best / ref, 4) if _finite(best) else None,
-        "consistency": consistency(evals),
+        "consistency": share,
+        "consistency_cars": cars,
         "updates_per_s": updates_per_s(evals),
         "updates": summary["updates"],
         "minutes": round(summary["minutes"], 1),
@@ -82,25 +107,25 @@ def median(values: list) -> float | None:
     return None if a is None or b is None else (a + b) / 2
 
 
-def plot(curves: dict[int, dict], reference_s: float, path: Path) -> None:
+def plot(curves: dict[str, dict], reference_s: float, path: Path) -> None:
     from sophy.reports.training_plots import competence_curves
 
     runs = {}
-    for seed, summary in curves.items():
+    for name, summary in curves.items():
         ev = summary["evals"]
-        runs[f"seed {seed}"] = {
+        runs[name] = {
             "minutes": [e["minutes"] for e in ev],
             "ratio": [e["best_lap_s"] / reference_s if _finite(e.get("best_lap_s")) else float("nan") for e in ev],
             "off_course_s": [e.get("off_course_s", float("nan")) for e in ev],
         }
-    competence_curves(runs, path, GOALS["best_ratio"])
+    competence_curves(runs, path, GOALS["ratio_at_40k"])
 
 
-def run_seed(track: str, minutes: float, seed: int, extra: list[str], folder: Path) -> dict:
+def run_seed(track: str, limit: list[str], seed: int, extra: list[str], folder: Path) -> dict:
     runs = folder / f"seed{seed}"
     runs.mkdir(parents=True)
     cmd = [sys.executable, "-m", "sophy.cli.main", "train", f"track={track}", "experiment=time_trial",
-           f"trainer.max_minutes={minutes}", f"seed={seed}", *extra]
+           *limit, f"seed={seed}", *extra]
     proc = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "SOPHY_RUNS_DIR": str(runs)}, capture_output=True, text=True)
     print(proc.stdout[-1200:], flush=True)
     if proc.returncode != 0:
@@ -110,33 +135,64 @@ def run_seed(track: str, minutes: float, seed: int, extra: list[str], folder: Pa
     return json.loads((run_dir / "summary.json").read_text())
 
 
+def find_summaries(folders: list[str]) -> dict[str, dict]:
+    """Every ``summary.json`` under the given folders (a run folder, or any folder above runs)."""
+    found = {}
+    for folder in folders:
+        path = Path(folder)
+        listed = [path / "summary.json"] if (path / "summary.json").is_file() else path.rglob("summary.json")
+        for summary in sorted(x for x in listed if "mlartifacts" not in x.parts):  # not MLflow's copies
+            found[str(summary.parent.relative_to(path) if summary.parent != path else path.name)] = json.loads(summary.read_text())
+    return found
+
+
+def goal_met(med: dict) -> bool:
+    def at_most(key):
+        return med[key] is not None and med[key] <= GOALS[key]
+    return bool(at_most("first_clean_lap_updates") and at_most("ratio_at_10k") and at_most("ratio_at_40k")
+                and med["consistency"] is not None and med["consistency"] >= GOALS["consistency"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("minutes", nargs="?", type=float, default=30.0)
+    parser.add_argument("minutes", nargs="?", type=float, default=None, help="a time limit instead of --updates")
+    parser.add_argument("--updates", type=int, default=None, help="run each seed to this many learner updates")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--track", default="maggiore")
+    parser.add_argument("--read", nargs="+", metavar="FOLDER", help="report finished runs instead of training")
     args, extra = parser.parse_known_args()
-    if args.seeds < 1 or args.minutes <= 0:
-        parser.error("--seeds must be >= 1 and minutes > 0")
-    folder = ROOT / "runs" / "bench" / f"competence-{args.track}-{time.strftime('%Y%m%d-%H%M%S')}"
     t0 = time.time()
-    summaries = {seed: run_seed(args.track, args.minutes, seed, extra, folder) for seed in range(args.seeds)}
-    per_seed = {seed: seed_figures(s) for seed, s in summaries.items()}
-    keys = ("first_clean_lap_min", *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "updates_per_s")
+    if args.read:
+        summaries = find_summaries(args.read)
+        if not summaries:
+            parser.error(f"no summary.json under {' '.join(args.read)}")
+        folder = Path(args.read[0])
+    else:
+        if args.seeds < 1 or (args.minutes is not None and args.minutes <= 0) or (args.updates is not None and args.updates < 1):
+            parser.error("--seeds and --updates must be >= 1 and minutes > 0")
+        if args.minutes is not None and args.updates is not None:
+            parser.error("give minutes or --updates, not both")
+        if args.updates is not None:  # epochs of trainer.epoch_updates (500 unless overridden)
+            epoch = next((int(e.split("=", 1)[1]) for e in extra if e.startswith("trainer.epoch_updates=")), 500)
+            limit = [f"trainer.max_epochs={-(-args.updates // epoch)}", "trainer.max_minutes=0"]
+        else:
+            limit = [f"trainer.max_minutes={args.minutes if args.minutes is not None else 30.0}"]
+        folder = ROOT / "runs" / "bench" / f"competence-{args.track}-{time.strftime('%Y%m%d-%H%M%S')}"
+        summaries = {f"seed {seed}": run_seed(args.track, limit, seed, extra, folder) for seed in range(args.seeds)}
+    per_seed = {name: seed_figures(s) for name, s in summaries.items()}
+    keys = ("first_clean_lap_updates", "first_clean_lap_min", *(f"ratio_at_{m // 1000}k" for m in MARKS_UPDATES),
+            *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "updates_per_s")
     med = {k: median([f[k] for f in per_seed.values()]) for k in keys}
     # consistency: higher is better, so its median counts a missing figure as 0
     med["consistency"] = median([f["consistency"] or 0.0 for f in per_seed.values()])
     reference_s = next(iter(summaries.values()))["reference_lap_s"]
     plot(summaries, reference_s, folder / "curves.png")
-    for seed, f in per_seed.items():
-        print(f"seed {seed}: " + ", ".join(f"{k} {v}" for k, v in f.items()))
-    goal_met = (med["first_clean_lap_min"] is not None and med["first_clean_lap_min"] <= GOALS["first_clean_lap_min"]
-                and med["best_ratio"] is not None and med["best_ratio"] <= GOALS["best_ratio"]
-                and med["consistency"] is not None and med["consistency"] >= GOALS["consistency"])
+    for name, f in per_seed.items():
+        print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in f.items()))
     print(json.dumps({
-        "bench": "time_to_competence", "track": args.track, "minutes": args.minutes, "seeds": args.seeds,
-        "extra": extra, "reference_lap_s": reference_s, "wall_s": round(time.time() - t0),
-        "median": med, "per_seed": per_seed, "goals": GOALS, "goal_met": bool(goal_met),
+        "bench": "time_to_competence", "track": args.track, "minutes": args.minutes, "updates": args.updates,
+        "seeds": len(summaries), "extra": extra, "reference_lap_s": reference_s, "wall_s": round(time.time() - t0),
+        "median": med, "per_seed": per_seed, "goals": GOALS, "goal_met": goal_met(med),
         "curves_png": str(folder / "curves.png"),
     }))
 

@@ -22,8 +22,20 @@ def test_demo_share_decays_linearly_and_scenarios_keep_their_proportions():
     assert not off.demo and off.batch_shares(shares, 0) == shares and off.demo_epochs() == 0
 
 
+def test_demo_share_decays_to_its_floor_and_stays_there():
+    cfg = TrainerConfig(demo_share=0.5, demo_floor=0.1, demo_decay_updates=1000, epoch_updates=300)
+    shares = {"a": 3.0, "b": 1.0}
+    # hand-worked: 0.1 + 0.4 * (1 - 500 / 1000) = 0.3 at update 500
+    assert cfg.batch_shares(shares, 500)[DEMO_TABLE] == pytest.approx(0.3)
+    for updates in (1000, 5000, 10**6):
+        late = cfg.batch_shares(shares, updates)
+        assert late == pytest.approx({"a": 0.675, "b": 0.225, DEMO_TABLE: 0.1})
+    assert cfg.demo_epochs() == 4  # demo tasks still stop with the decay; the table stays sampled
+
+
 @pytest.mark.parametrize("bad", [{"demo_share": 1.0}, {"demo_share": -0.1}, {"demo_task_share": 2.0},
-                                 {"demo_decay_updates": 0}, {"demo_pace": [0.9]}, {"demo_pace": [0.05, 0.9]}])
+                                 {"demo_decay_updates": 0}, {"demo_pace": [0.9]}, {"demo_pace": [0.05, 0.9]},
+                                 {"demo_share": 0.2, "demo_floor": 0.3}, {"demo_share": 0.2, "demo_floor": -0.1}])
 def test_bad_demo_settings_are_input_errors(bad):
     with pytest.raises(SophyInputError, match="demo"):
         TrainerConfig(**bad)

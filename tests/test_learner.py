@@ -194,3 +194,54 @@ def test_the_learner_keeps_freed_memory_for_the_next_update_on_glibc():
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("glibc's mallopt only")
     assert keep_freed_memory() is True and keep_freed_memory() is True  # once per process, then cached
+
+
+def test_behaviour_cloning_pulls_the_policy_toward_demo_actions_only_where_asked():
+    b = batch(seed=4)
+    demo_rows = np.zeros(16, bool)
+    demo_rows[:8] = True
+    target = np.tile(np.array([[0.8, -0.6]], np.float32), (16, 1))
+    b = TransitionBatch(b.obs, np.where(demo_rows[:, None], target, b.action).astype(np.float32), b.reward,
+                        b.next_obs, b.done, b.discount)
+
+    def gap(learner):
+        with torch.no_grad():
+            mean, _ = learner.policy.distribution(torch.as_tensor(b.obs[:8]))
+        return float((torch.tanh(mean) - torch.as_tensor(target[:8])).pow(2).sum(-1).mean())
+
+    runs = {}
+    for name, cfg, rows in (("off", tiny(seed=2, policy_dropout=0.0, policy_lr=2e-3), demo_rows),
+                            ("no rows", tiny(seed=2, policy_dropout=0.0, policy_lr=2e-3, bc_weight=5.0), None),
+                            ("bc", tiny(seed=2, policy_dropout=0.0, policy_lr=2e-3, bc_weight=5.0, bc_q_filter=False), demo_rows)):
+        learner = QRSACLearner(5, 2, cfg)
+        before = gap(learner)
+        for _ in range(40):
+            m = learner.update(b, demo_rows=rows)
+        runs[name] = (before, gap(learner), m)
+    # without the option, or without demo rows, the update is the plain one: same seed, same result
+    assert runs["off"][1] == pytest.approx(runs["no rows"][1], abs=1e-6)
+    assert "loss_bc" not in runs["off"][2] and "loss_bc" not in runs["no rows"][2]
+    before, after, m = runs["bc"]
+    assert after < 0.2 * before and after < 0.5 * runs["off"][1]
+    assert m["bc_kept"] == 1.0 and m["loss_bc"] >= 0.0
+
+
+def test_q_filter_keeps_only_rows_whose_demo_action_the_critics_prefer():
+    cfg = tiny(seed=5, bc_weight=1.0, policy_dropout=0.0)
+    b = batch(seed=6)
+    m = QRSACLearner(5, 2, cfg).update(b, demo_rows=np.ones(16, bool))
+    # the reference: the same seed replayed by hand, Q(s, a_demo) from the critics before their
+    # step, Q(s, a_pi) after it, for the action the policy step draws
+    fresh = QRSACLearner(5, 2, cfg)
+    obs, act, reward, next_obs, done, discount = fresh._tensors(b)
+    _, _, quantiles, _ = fresh._critic_step(obs, act, reward, next_obs, done, discount, fresh.alpha)
+    with torch.no_grad():
+        q_demo = quantiles.mean(2).min(0).values
+        mean, log_std = fresh.policy.distribution(obs)
+        action, _ = fresh.policy.draw(mean, log_std)
+        q_pi = fresh.critics(obs, action).mean(2).min(0).values
+    expected = float((q_demo > q_pi).float().mean())
+    assert 0.0 < expected < 1.0  # the case is not trivial
+    assert m["bc_kept"] == pytest.approx(expected)
+    with pytest.raises(SophyInputError, match="bc_weight"):
+        tiny(bc_weight=-1.0)

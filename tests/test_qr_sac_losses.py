@@ -3,10 +3,13 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy, squashed_log_prob
 from sophy.agent.losses import (
+    bc_loss,
+    critic_value,
     bootstrap_target,
     critic_loss,
     minimum_quantile,
@@ -210,3 +213,31 @@ def test_layer_norm_option_reaches_the_learner_and_its_gradients():
     learner.update(batch)
     assert any(not torch.equal(b, g) for b, g in zip(before, learner.critics.norm_gains))
     assert not QRSACLearner(4, 2, QRSACConfig(hidden=[8, 8], n_quantiles=4)).critics.norm_gains
+
+
+def test_bc_loss_matches_a_loop_with_and_without_the_q_filter():
+    g = torch.Generator().manual_seed(3)
+    mean = torch.randn(6, 2, generator=g)
+    demo = torch.rand(6, 2, generator=g) * 2 - 1
+    q_demo = torch.randn(6, 1, generator=g)
+    q_pi = torch.randn(6, 1, generator=g)
+    kept_rows, total = 0, 0.0
+    for i in range(6):
+        sq = sum((math.tanh(float(mean[i, j])) - float(demo[i, j])) ** 2 for j in range(2))
+        if float(q_demo[i]) > float(q_pi[i]):
+            kept_rows += 1
+            total += sq
+    loss, kept = bc_loss(mean, demo, q_demo, q_pi)
+    assert float(loss) == pytest.approx(total / 6, rel=1e-5) and float(kept) == pytest.approx(kept_rows / 6)
+    plain, all_kept = bc_loss(mean, demo)
+    expected = sum(sum((math.tanh(float(mean[i, j])) - float(demo[i, j])) ** 2 for j in range(2)) for i in range(6)) / 6
+    assert float(plain) == pytest.approx(expected, rel=1e-5) and float(all_kept) == 1.0
+    # the gradient pulls tanh(mean) toward the demonstrated action
+    m = mean.clone().requires_grad_(True)
+    bc_loss(m, demo)[0].backward()
+    assert torch.all(torch.sign(m.grad) == torch.sign(torch.tanh(mean) - demo))
+
+
+def test_critic_value_is_the_smallest_critic_mean():
+    q = torch.tensor([[[1.0, 3.0], [0.0, 0.0]], [[2.0, 0.0], [5.0, 7.0]]])  # [K=2, B=2, M=2]
+    assert critic_value(q).flatten().tolist() == [1.0, 0.0]

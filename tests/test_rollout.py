@@ -71,3 +71,22 @@ def test_an_eval_task_reports_its_laps_and_distance_and_records_nothing():
     # 6 s at part throttle from the launch speed covers real ground along the track.
     assert 30.0 < m["distance_m"] < 6.0 * 90.0
     assert ev[0].car_steps == pytest.approx(60, abs=1)
+
+
+def test_the_worlds_of_one_eval_merge_into_one_report():
+    from sophy.rollout.worker import merge_eval_metrics
+
+    a = {"laps": 2.0, "cars": 20.0, "clean_share": 0.1, "best_lap_s": 110.0, "mean_lap_s": 112.0,
+         "invalid_laps": 5.0, "off_course_s": 1.0, "distance_m": 3000.0, "opponents": 0.0, "lost_control": 4.0}
+    b = {"laps": 6.0, "cars": 20.0, "clean_share": 0.3, "best_lap_s": 108.0, "mean_lap_s": 109.0,
+         "invalid_laps": 1.0, "off_course_s": 3.0, "distance_m": 5000.0, "opponents": 0.0, "lost_control": 2.0}
+    none = {**b, "laps": 0.0, "cars": 10.0, "clean_share": 0.0, "best_lap_s": float("nan"), "mean_lap_s": float("nan")}
+    m = merge_eval_metrics([a, b])
+    # hand-worked: sums, the least best lap, lap-weighted mean lap, car-weighted per-car figures
+    assert m == pytest.approx({"laps": 8.0, "cars": 40.0, "clean_share": 0.2, "best_lap_s": 108.0,
+                               "mean_lap_s": (2 * 112 + 6 * 109) / 8, "invalid_laps": 6.0, "off_course_s": 2.0,
+                               "distance_m": 4000.0, "opponents": 0.0, "lost_control": 6.0})
+    m = merge_eval_metrics([a, none])
+    assert m["best_lap_s"] == 110.0 and m["mean_lap_s"] == 112.0
+    assert m["clean_share"] == pytest.approx(2.0 / 30) and m["cars"] == 30.0
+    assert merge_eval_metrics([a]) == a

@@ -64,6 +64,23 @@ def test_the_task_factory_warms_up_then_evaluates_first_then_draws_by_share():
     assert draws.count("solo") / len(draws) == pytest.approx(0.75, abs=0.03)
 
 
+def test_an_eval_spanning_worlds_issues_one_group_with_one_opponent_setting():
+    from sophy.scenarios.tasks import EVAL, TRAIN, TaskFactory
+
+    f = TaskFactory(_mix(solo=0.5, duel=0.5), eval_every_epochs=1, mistake_share=0.0, seed=0, eval_worlds=2)
+    f.on_epoch(1)
+    a, b = f.next_task(0, 1, True), f.next_task(0, 1, True)
+    assert (a.kind, b.kind) == (EVAL, EVAL) and a.eval_group == b.eval_group == 1
+    assert a.eval_parts == b.eval_parts == 2 and a.eval_opponents == b.eval_opponents == 0
+    assert f.next_task(0, 1, True).kind == TRAIN
+    f.on_epoch(2)
+    c = f.next_task(0, 1, True)
+    f.on_epoch(3)  # the next epoch while the eval's second world is not issued: the group stays whole
+    d = f.next_task(0, 1, True)
+    assert c.eval_group == d.eval_group == 2 and c.eval_opponents == d.eval_opponents == 3
+    assert f.next_task(0, 1, True).kind == TRAIN
+
+
 def test_mistake_memory_keeps_the_newest_points_and_feeds_mistake_tasks():
     from sophy.scenarios.tasks import MISTAKE, MistakeMemory, TaskFactory
 

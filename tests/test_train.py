@@ -99,6 +99,9 @@ def mlflow_runs(runs, experiment="oval"):
     (["-m", "hydra/launcher=sophy_rayy", "seed=0,1"], "sophy_rayy"),
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
     (["trainer.init_from=/no/such/checkpoint"], "no such checkpoint"),
+    (["trainer.eval_worlds=4"], "exceeds cluster.worlds_per_worker=3"),
+    (["trainer.demo_floor=0.6"], "trainer.demo_floor must be in [0, demo_share=0.5]"),
+    (["algo.bc_weight=-1"], "bc_weight must be >= 0"),
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
     """In this process, through the same ``main`` the ``sophy`` script calls (tests/test_cli.py
@@ -473,3 +476,20 @@ def test_user_track_configs_in_a_folder_of_their_own(tmp_path):
         assert spec.track.name == "myring" and spec.car.name == "road" and spec.track.kerb_m == 0.5, argv
     with pytest.raises(SophyInputError, match="myring"):
         compose_checked("train", [["track=myring"]])  # without the folder it is not found
+
+
+def test_an_eval_spanning_two_worlds_is_one_eval_of_both_worlds_cars(tmp_path, monkeypatch):
+    """In-process smoke run with two worlds per eval: every eval the run records holds both
+    worlds' cars (2 x 8), once, and the parts' figures merge (tests/test_rollout.py checks how)."""
+    from sophy.orchestration.inprocess import run_inprocess
+    from sophy.orchestration.run_session import RunSession
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    cfg = composed([*SMOKE, "trainer.max_epochs=5", "trainer.epoch_updates=60",
+                     "trainer.eval_time_limit_s=6", "cluster.worlds_per_worker=2", "trainer.eval_worlds=2"])
+    spec, _ = build_run_spec(cfg, tmp_path / "run")
+    result = run_inprocess(RunSession(spec))
+    assert result.evals, "no eval finished"
+    assert all(e["cars"] == 16 for e in result.evals)
+    assert all(0.0 <= e["clean_share"] <= 1.0 for e in result.evals)
+    assert len({e["epoch"] for e in result.evals}) == len(result.evals)

@@ -18,6 +18,7 @@ critic_clip_norm: 10.0
 huber_kappa: 1.0
 critic_layer_norm: false   # LayerNorm in the critic MLPs (BRO / SimBa)
 policy_ema_tau: 0.0        # the acting policy: an EMA of the trained one (0: the policy itself)
+bc_weight: 0.0             # the paper learns without demonstrations
 batch_size: 1024
 threads: 0
 seed: ${seed}             # follows the run seed (sophy train seed=K)

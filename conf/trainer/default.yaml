@@ -5,6 +5,7 @@ max_minutes: 30.0           # 0 = no time limit
 car_steps_per_update: 64    # fresh data: one update per 64 collected car-steps (CALIBRATION.md)
 chunk_steps: 25             # env steps a worker collects between weight refreshes / hand-offs
 eval_every_epochs: 2
+eval_worlds: 1              # worlds (of cluster.cars_per_world cars) one eval spans
 eval_laps: 1                # an eval task lasts long enough for this many timed laps
 eval_time_limit_s: null     # or a fixed length (s)
 checkpoint_every_epochs: 1
@@ -17,7 +18,8 @@ stuck_reset_s: 5.0          # a 1v0 training car off course or stopped this long
 log_every_updates: 100
 # Demonstration table (RLPD-style symmetric sampling; 0 = off, the paper's pure-RL path):
 demo_share: 0.5             # the demo table's share of every batch at the first update ...
-demo_decay_updates: 20000   # ... decaying linearly to 0 over this many updates
+demo_decay_updates: 20000   # ... decaying linearly to demo_floor over this many updates
+demo_floor: 0.0             # the demo table's share from then on (demo tasks stop at the decay's end)
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile
 init_from: null            # warm start: a checkpoint's networks (file, folder or models:/ URI); fresh counters

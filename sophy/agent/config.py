@@ -45,6 +45,13 @@ class QRSACConfig:
     policy_ema_tau: float = 0.0
     #: LayerNorm after every hidden layer of the critics (BRO / SimBa / RLPD; paper: none).
     critic_layer_norm: bool = False
+    #: Behaviour cloning on the demonstration rows of each batch (0: off; the paper has none):
+    #: the policy loss gains ``bc_weight * max(mean|Q|, 1) * mean_d ||tanh(mu(s_d)) - a_d||^2``.
+    #: The ``mean|Q|`` factor (TD3+BC's normalisation) keeps the term's pull in proportion to the
+    #: Q-gradient as the values grow. With ``bc_q_filter`` a demo row counts only where the
+    #: critics rate its action above the policy's (Nair et al. 2018).
+    bc_weight: float = 0.0
+    bc_q_filter: bool = True
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: Torch intra-op threads for the learner; 0 keeps torch's default.
@@ -69,6 +76,7 @@ class QRSACConfig:
             (0.0 < self.tau <= 1.0, "tau must be in (0, 1]"),
             (0.0 <= self.policy_ema_tau <= 1.0, "policy_ema_tau must be in [0, 1]"),
             (self.alpha >= 0.0, "alpha must be >= 0"),
+            (self.bc_weight >= 0.0, "bc_weight must be >= 0"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),

@@ -102,8 +102,30 @@ def policy_loss(log_prob: torch.Tensor, quantiles: torch.Tensor, alpha: float) -
     """``E[alpha log pi(a|s) - min_k Q_k(s, a)]`` with ``Q_k`` the mean of critic k's quantiles."""
     if log_prob.dim() != 2 or log_prob.shape[1] != 1:
         raise ValueError(f"log_prob must be [B, 1], got {tuple(log_prob.shape)}")
-    q = quantiles.mean(dim=2, keepdim=True).min(dim=0).values  # [B, 1]
-    return (alpha * log_prob - q).mean()
+    return (alpha * log_prob - critic_value(quantiles)).mean()
+
+
+def critic_value(quantiles: torch.Tensor) -> torch.Tensor:
+    """``min_k mean_i Z_k,i``: the pessimistic value of stacked critics ``[K, B, M] -> [B, 1]``."""
+    return quantiles.mean(dim=2, keepdim=True).min(dim=0).values
+
+
+def bc_loss(mean: torch.Tensor, demo_action: torch.Tensor, q_demo: torch.Tensor | None = None,
+            q_policy: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The behaviour-cloning term on demonstration rows, and the share of rows it kept.
+
+    ``mean_d ||tanh(mu(s_d)) - a_d||^2``, summed over action dims and averaged over the demo
+    rows. With both values given it is Q-filtered (Nair et al. 2018): a row counts only where
+    the critics value the demonstrated action above the policy's, ``Q(s, a_d) > Q(s, a_pi)``, so
+    the policy is pulled toward the demonstrator only where the demonstrator is still better.
+    ``mean [D, A]`` (pre-tanh), ``demo_action [D, A]``, the values ``[D, 1]`` (detached).
+    """
+    sq = (torch.tanh(mean) - demo_action).pow(2).sum(dim=-1, keepdim=True)  # [D, 1]
+    if q_demo is None or q_policy is None:
+        keep = torch.ones_like(sq)
+    else:
+        keep = (q_demo > q_policy).to(sq.dtype)
+    return (keep * sq).mean(), keep.mean()
 
 
 @torch.no_grad()

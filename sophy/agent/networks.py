@@ -65,7 +65,13 @@ class SquashedGaussianPolicy(nn.Module):
 
     def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action in [-1, 1] and its log-prob ``[B, 1]``."""
-        mean, log_std = self.distribution(obs)
+        return self.draw(*self.distribution(obs), generator=generator)
+
+    @staticmethod
+    def draw(mean: torch.Tensor, log_std: torch.Tensor,
+             generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``tanh(mean + std * eps)`` and its log-prob, from :meth:`distribution`'s outputs (a
+        caller that also needs the mean, such as the behaviour-cloning term, runs the net once)."""
         eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
         u = mean + log_std.exp() * eps
         return torch.tanh(u), squashed_log_prob(u, eps, log_std)

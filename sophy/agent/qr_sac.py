@@ -32,7 +32,7 @@ import torch
 
 from sophy.agent.config import QRSACConfig
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
-from sophy.agent.losses import bootstrap_target, critic_loss, policy_loss, polyak_update
+from sophy.agent.losses import bc_loss, bootstrap_target, critic_loss, critic_value, policy_loss, polyak_update
 from sophy.core.allocator import keep_freed_memory
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import CheckpointError, DivergenceError
@@ -90,16 +90,24 @@ class QRSACLearner:
         return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
 
     # ------------------------------------------------------------------ update
-    def update(self, batch: TransitionBatch) -> dict[str, float]:
-        """One gradient step on the critics, then the policy (and alpha), then Polyak."""
+    def update(self, batch: TransitionBatch, demo_rows: np.ndarray | None = None) -> dict[str, float]:
+        """One gradient step on the critics, then the policy (and alpha), then Polyak.
+
+        ``demo_rows`` (a boolean mask over the batch) marks demonstrations; with
+        ``bc_weight > 0`` the policy also clones their actions (:func:`losses.bc_loss`).
+        """
         cfg = self.config
         t0 = time.perf_counter()
         obs, act, reward, next_obs, done, discount = self._tensors(batch)
         alpha = self.alpha
         loss_critic, critic_grad_norm, quantiles, target = self._critic_step(
             obs, act, reward, next_obs, done, discount, alpha)
-        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha)
         metrics: dict[str, float] = {}
+        bc = None
+        if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
+            rows = torch.as_tensor(np.asarray(demo_rows, bool))
+            bc = (rows, act[rows], critic_value(quantiles.detach()[:, rows]))
+        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, bc, metrics)
         if self.alpha_opt is not None:
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
@@ -160,12 +168,26 @@ class QRSACLearner:
         self.critic_opt.step()
         return loss_critic, critic_grad_norm, quantiles, target
 
-    def _policy_step(self, obs, alpha: float):
+    def _policy_step(self, obs, alpha: float, bc=None, metrics: dict[str, float] | None = None):
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
-        are frozen for this pass, so the loss moves only the policy and no critic grads are computed."""
+        are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
+
+        ``bc``: ``(rows, demo actions, Q(s, a_demo))`` adds the behaviour-cloning term on those
+        rows, from the same forward pass (its mean), scaled by ``bc_weight * max(mean|Q(s, a_pi)|, 1)``."""
+        cfg = self.config
         self.critics.requires_grad_(False)
-        action, log_prob = self.policy.sample(obs)
-        loss_policy = policy_loss(log_prob, self.critics(obs, action), alpha)
+        mean, log_std = self.policy.distribution(obs)
+        action, log_prob = self.policy.draw(mean, log_std)
+        q_pi = self.critics(obs, action)
+        loss_policy = policy_loss(log_prob, q_pi, alpha)
+        if bc is not None:
+            rows, demo_action, q_demo = bc
+            value = critic_value(q_pi.detach())
+            filtered = (q_demo, value[rows]) if cfg.bc_q_filter else (None, None)
+            loss_bc, kept = bc_loss(mean[rows], demo_action, *filtered)
+            # at least 1: with fresh critics (Q near 0) the term still acts from the first update
+            loss_policy = loss_policy + cfg.bc_weight * value.abs().mean().clamp_min(1.0) * loss_bc
+            metrics.update(loss_bc=float(loss_bc.detach()), bc_kept=float(kept))
         self.policy_opt.zero_grad(set_to_none=True)
         loss_policy.backward()
         self.critics.requires_grad_(True)

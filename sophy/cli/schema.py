@@ -69,6 +69,9 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     )
     if spec.trainer.demo and DEMO_TABLE in mix.shares:
         raise SophyInputError(f"scenarios: a scenario may not be named {DEMO_TABLE!r} while trainer.demo_share > 0")
+    if spec.trainer.eval_worlds > spec.cluster.worlds_per_worker:
+        raise SophyInputError(f"trainer.eval_worlds={spec.trainer.eval_worlds} exceeds cluster.worlds_per_worker="
+                              f"{spec.cluster.worlds_per_worker}: one worker runs every world of an eval")
     if spec.trainer.init_from:
         _check_init_from(spec)
     if not isinstance(cfg.get("seed", 0), int):

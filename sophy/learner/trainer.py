@@ -34,6 +34,9 @@ class TrainerConfig:
     car_steps_per_update: float = 64.0
     chunk_steps: int = 25
     eval_every_epochs: int = 2
+    #: Worlds one eval spans, ``cluster.cars_per_world`` cars each: a clean share of 20 cars has
+    #: a standard error of about 0.11, of 40 about 0.08.
+    eval_worlds: int = 1
     eval_laps: int = 1
     #: Eval task length; null: (1 + eval_laps) standing reference laps x 1.25 + 10 s.
     eval_time_limit_s: float | None = None
@@ -54,6 +57,9 @@ class TrainerConfig:
     #: drawn from ``demo_pace`` (fractions of the reference speed), whose transitions fill it.
     demo_share: float = 0.0
     demo_decay_updates: int = 20000
+    #: The demo table's share after the decay, for the rest of the run (its data stays valid: the
+    #: built-in AI does not change). Demo tasks still stop at the end of the decay.
+    demo_floor: float = 0.0
     demo_task_share: float = 0.34
     demo_pace: list[float] = field(default_factory=lambda: [0.9, 1.0])
     #: A warm start: a checkpoint (file or folder) whose networks and entropy temperature the
@@ -61,7 +67,7 @@ class TrainerConfig:
     init_from: str | None = None
 
     def __post_init__(self) -> None:
-        for key in ("epoch_updates", "max_epochs", "chunk_steps", "eval_every_epochs", "checkpoint_every_epochs", "log_every_updates"):
+        for key in ("epoch_updates", "max_epochs", "chunk_steps", "eval_every_epochs", "eval_worlds", "checkpoint_every_epochs", "log_every_updates"):
             if getattr(self, key) < 1:
                 raise SophyInputError(f"trainer.{key} must be >= 1")
         if self.car_steps_per_update <= 0:
@@ -72,6 +78,8 @@ class TrainerConfig:
             raise SophyInputError("trainer.mistake_share must be in [0, 1]")
         if not (0 <= self.demo_share < 1 and 0 <= self.demo_task_share <= 1 and self.demo_decay_updates >= 1):
             raise SophyInputError("trainer.demo_share must be in [0, 1), demo_task_share in [0, 1], demo_decay_updates >= 1")
+        if not 0 <= self.demo_floor <= self.demo_share:
+            raise SophyInputError(f"trainer.demo_floor must be in [0, demo_share={self.demo_share:g}], got {self.demo_floor:g}")
         if len(self.demo_pace) != 2 or not 0.1 <= min(self.demo_pace) <= max(self.demo_pace) <= 1.05:
             raise SophyInputError("trainer.demo_pace must be [lo, hi] within [0.1, 1.05]")
 
@@ -84,11 +92,11 @@ class TrainerConfig:
         return -(-self.demo_decay_updates // self.epoch_updates) if self.demo else 0
 
     def batch_shares(self, shares: dict[str, float], updates: int) -> dict[str, float]:
-        """The tables' batch shares at ``updates``: the demo share decays linearly to 0 and the
-        scenario tables keep their proportions in the rest."""
+        """The tables' batch shares at ``updates``: the demo share decays linearly to
+        ``demo_floor`` and the scenario tables keep their proportions in the rest."""
         if not self.demo:
             return dict(shares)
-        demo = self.demo_share * max(0.0, 1.0 - updates / self.demo_decay_updates)
+        demo = self.demo_floor + (self.demo_share - self.demo_floor) * max(0.0, 1.0 - updates / self.demo_decay_updates)
         total = sum(shares.values())
         return {**{k: (1.0 - demo) * v / total for k, v in shares.items()}, DEMO_TABLE: demo}
 
@@ -103,6 +111,7 @@ class Trainer:
         if config.demo:  # the demo table's capacity as if it kept its first share
             tables[DEMO_TABLE] = config.demo_share * sum(shares.values()) / (1 - config.demo_share)
         self.replay = MultiTableReplay(replay, tables, obs_dim, 2, algo.batch_size)
+        self._demo_index = self.replay.sampler.names.index(DEMO_TABLE) if config.demo else -1
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
         self.replay.set_ratio(0.0)
         self.run_dir = Path(run_dir)
@@ -155,7 +164,7 @@ class Trainer:
             t0 = time.perf_counter()
             batch = self.replay.sample()
             t1 = time.perf_counter()
-            metrics = self.learner.update(batch)
+            metrics = self.learner.update(batch, demo_rows=batch.table == self._demo_index)
             t2 = time.perf_counter()
             self.timers["replay_sample"] += t1 - t0
             self.timers["learner_update"] += t2 - t1

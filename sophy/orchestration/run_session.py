@@ -9,6 +9,7 @@ Metrics leave through ``sink(metrics, step)``; the CLI wires it to MLflow.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -26,7 +27,7 @@ from sophy.env.rewards import RewardConfig
 from sophy.learner.trainer import Trainer, TrainerConfig
 from sophy.orchestration.config import ClusterConfig
 from sophy.replay import ReplayConfig
-from sophy.rollout.worker import RolloutWorker, TaskReport
+from sophy.rollout.worker import RolloutWorker, TaskReport, merge_eval_metrics
 from sophy.scenarios.opponents import OpponentsConfig, Population
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, TaskFactory
@@ -87,7 +88,7 @@ def build_task_factory(spec: RunSpec, eval_time_limit_s: float) -> TaskFactory:
     return TaskFactory(
         spec.mix, t.eval_every_epochs, t.mistake_slots, t.mistake_share, eval_time_limit_s=eval_time_limit_s,
         max_task_s=t.max_task_s, seed=spec.seed, demo_task_share=t.demo_task_share if t.demo else 0.0,
-        demo_until_epoch=t.demo_epochs(),
+        demo_until_epoch=t.demo_epochs(), eval_worlds=t.eval_worlds,
     )
 
 
@@ -111,6 +112,7 @@ class RunSession:
         self.best_lap_s = math.inf
         self.first_clean_lap_min: float | None = None
         self.evals: list[dict] = []
+        self._eval_parts: dict[int, list[TaskReport]] = {}  # evals spanning worlds, until whole
         self.stop_requested: str | None = None
         self.failure: str | None = None  # why the run stopped itself (divergence), if it did
         self.last_checkpoint: Path | None = None
@@ -181,6 +183,14 @@ class RunSession:
                 self._reward_n += 1
 
     def _eval(self, r: TaskReport, step: int) -> None:
+        if r.eval_parts > 1:
+            parts = self._eval_parts.setdefault(r.eval_group, [])
+            parts.append(r)
+            if len(parts) < r.eval_parts:
+                return
+            del self._eval_parts[r.eval_group]
+            r = dataclasses.replace(parts[0], metrics=merge_eval_metrics([p.metrics for p in parts]),
+                                    policy_version=min(p.policy_version for p in parts))
         m = r.metrics
         ref = self.ref.lap_time_s
         best = m.get("best_lap_s", float("nan"))

@@ -55,6 +55,39 @@ class TaskReport:
     car_steps: int
     metrics: dict[str, float] = field(default_factory=dict)
     mistakes: list[dict] = field(default_factory=list)
+    eval_group: int = 0  # an eval's part: its group and how many parts (worlds) the group has
+    eval_parts: int = 1
+
+
+#: How the metrics of an eval's parts combine (:func:`merge_eval_metrics`): summed, the least,
+#: the first part's; any other metric is a per-car mean, weighted by the parts' cars.
+EVAL_SUMS = ("laps", "cars", "invalid_laps", "lost_control")
+EVAL_MIN = ("best_lap_s",)
+EVAL_SAME = ("opponents",)
+
+
+def merge_eval_metrics(parts: list[dict[str, float]]) -> dict[str, float]:
+    """One eval's report from the reports of its worlds: counts summed, the best lap the least,
+    per-car figures (and the clean share) weighted by each part's cars, the mean lap by its laps."""
+    if len(parts) == 1:
+        return dict(parts[0])
+    cars = np.array([p["cars"] for p in parts], float)
+    laps = np.array([p["laps"] for p in parts], float)
+    out: dict[str, float] = {}
+    for key in parts[0]:
+        values = np.array([p[key] for p in parts], float)
+        if key in EVAL_SUMS:
+            out[key] = float(values.sum())
+        elif key in EVAL_MIN:
+            finite = values[np.isfinite(values)]
+            out[key] = float(finite.min()) if finite.size else float("nan")
+        elif key in EVAL_SAME:
+            out[key] = float(values[0])
+        elif key == "mean_lap_s":
+            out[key] = float((values[laps > 0] * laps[laps > 0]).sum() / laps.sum()) if laps.sum() else float("nan")
+        else:
+            out[key] = float((values * cars).sum() / max(cars.sum(), 1.0))
+    return out
 
 
 @dataclass
@@ -427,7 +460,7 @@ class RolloutWorker:
                 metrics[f"reward_{k}"] = float(st.reward[i] / st.steps)
             metrics["reward"] = float(st.reward[-1] / st.steps)
         return TaskReport(task.kind, task.scenario, task.epoch, st.version, int(self.task_steps[w] * cars),
-                          metrics, [dataclasses.asdict(m) for m in st.mistakes])
+                          metrics, [dataclasses.asdict(m) for m in st.mistakes], task.eval_group, task.eval_parts)
 
 def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
     out = np.zeros(n)

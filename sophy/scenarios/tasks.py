@@ -5,7 +5,9 @@ In order (PAPER_NOTES §6):
 1. **warm-up** while the replay is below its minimum fill: 20 cars per world over the whole lap,
    0-60 mph with jitter, uniformly random actions;
 2. **eval** when one is due (every ``eval_every_epochs`` epochs): exploit actions, no training
-   data; with two or more workers, worker 0 takes the evals and trains only when none is due;
+   data; with two or more workers, worker 0 takes the evals and trains only when none is due.
+   An eval spans ``eval_worlds`` worlds (one task each, the same group number and opponents),
+   which the session merges into one report;
 3. **demo** with probability ``demo_task_share`` while the demonstration phase lasts (epochs
    below ``demo_until_epoch``, warm-up included): the built-in AI drives a 1v0 world and its
    transitions go to the ``demo`` replay table (RLPD-style symmetric sampling; off by default);
@@ -38,6 +40,8 @@ class Task:
     epoch: int = 0
     eval_opponents: int = 0
     points: list[dict] = field(default_factory=list)
+    eval_group: int = 0  # which eval this world's task is part of (1, 2, ...)
+    eval_parts: int = 1  # how many worlds that eval spans
 
 
 class MistakeMemory:
@@ -74,7 +78,10 @@ class TaskFactory:
         seed: int = 0,
         demo_task_share: float = 0.0,
         demo_until_epoch: int = 0,
+        eval_worlds: int = 1,
     ):
+        self.eval_worlds = max(1, int(eval_worlds))
+        self._eval_opponents = 0
         self.demo_task_share = float(demo_task_share)
         self.demo_until_epoch = int(demo_until_epoch)
         self.max_task_s = max_task_s
@@ -98,10 +105,11 @@ class TaskFactory:
 
     def on_epoch(self, epoch: int) -> None:
         self.epoch = epoch
-        if epoch % self.eval_every == 0:
+        if epoch % self.eval_every == 0 and self.evals_due == 0:
             # at most one eval waits: a backlog would only run late evals back to back and
-            # starve a small cluster's training worlds (one world evaluated without end)
-            self.evals_due = 1
+            # starve a small cluster's training worlds (one world evaluated without end); an
+            # eval whose worlds are not all issued yet keeps its group
+            self.evals_due = self.eval_worlds
 
     def next_task(self, worker_id: int, n_workers: int, replay_ready: bool) -> Task:
         seed = int(self.rng.integers(2**31))
@@ -112,10 +120,13 @@ class TaskFactory:
             return self._count(Task(WARMUP, self.names[0], seed, self.warmup_time_limit_s, epoch=self.epoch))
         evaluator = n_workers == 1 or worker_id == 0
         if evaluator and self.evals_due > 0:
+            if self.evals_due == self.eval_worlds:  # the first world of a new eval
+                self.evals_issued += 1
+                self._eval_opponents = 3 if (self.race_eval and self.evals_issued % 2 == 0) else 0
             self.evals_due -= 1
-            self.evals_issued += 1
-            opponents = 3 if (self.race_eval and self.evals_issued % 2 == 0) else 0
-            return self._count(Task(EVAL, "", seed, self.eval_time_limit_s, epoch=self.epoch, eval_opponents=opponents))
+            return self._count(Task(EVAL, "", seed, self.eval_time_limit_s, epoch=self.epoch,
+                                    eval_opponents=self._eval_opponents, eval_group=self.evals_issued,
+                                    eval_parts=self.eval_worlds))
         if len(self.mistakes) and self.rng.uniform() < self.mistake_share:
             points = self.mistakes.sample(20, self.rng)
             return self._count(Task(MISTAKE, self.mistake_table, seed, 15.0, epoch=self.epoch, points=points))
