@@ -146,6 +146,14 @@ def find_summaries(folders: list[str]) -> dict[str, dict]:
     return found
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def goal_met(med: dict) -> bool:
     def at_most(key):
         return med[key] is not None and med[key] <= GOALS[key]
@@ -155,12 +163,15 @@ def goal_met(med: dict) -> bool:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("minutes", nargs="?", type=float, default=None, help="a time limit instead of --updates")
+    parser.usage = "%(prog)s [minutes] [--updates N] [--seeds K] [--track T] [--read FOLDER ...] [overrides ...]"
     parser.add_argument("--updates", type=int, default=None, help="run each seed to this many learner updates")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--track", default="maggiore")
     parser.add_argument("--read", nargs="+", metavar="FOLDER", help="report finished runs instead of training")
-    args, extra = parser.parse_known_args()
+    argv = sys.argv[1:]
+    minutes = float(argv.pop(0)) if argv and _is_number(argv[0]) else None  # optional, first
+    args, extra = parser.parse_known_args(argv)
+    args.minutes = minutes
     t0 = time.time()
     if args.read:
         summaries = find_summaries(args.read)
