@@ -31,11 +31,16 @@ def test_demo_share_decays_to_its_floor_and_stays_there():
         late = cfg.batch_shares(shares, updates)
         assert late == pytest.approx({"a": 0.675, "b": 0.225, DEMO_TABLE: 0.1})
     assert cfg.demo_epochs() == 4  # demo tasks still stop with the decay; the table stays sampled
+    # a floor above the start share holds the start share; without demonstrations it is moot
+    high = TrainerConfig(demo_share=0.2, demo_floor=0.3, demo_decay_updates=1000)
+    assert high.batch_shares(shares, 0)[DEMO_TABLE] == pytest.approx(0.2) == high.batch_shares(shares, 10**6)[DEMO_TABLE]
+    off = TrainerConfig(demo_share=0.0, demo_floor=0.2)
+    assert not off.demo and off.batch_shares(shares, 10**6) == shares
 
 
 @pytest.mark.parametrize("bad", [{"demo_share": 1.0}, {"demo_share": -0.1}, {"demo_task_share": 2.0},
                                  {"demo_decay_updates": 0}, {"demo_pace": [0.9]}, {"demo_pace": [0.05, 0.9]},
-                                 {"demo_share": 0.2, "demo_floor": 0.3}, {"demo_share": 0.2, "demo_floor": -0.1}])
+                                 {"demo_floor": 1.0}, {"demo_floor": -0.1}])
 def test_bad_demo_settings_are_input_errors(bad):
     with pytest.raises(SophyInputError, match="demo"):
         TrainerConfig(**bad)
@@ -97,7 +102,7 @@ def test_smoke_run_with_demonstrations_fills_samples_and_retires_the_demo_table(
     from mlflow.tracking import MlflowClient
 
     args = ["train", "experiment=smoke", "cluster.runner=inprocess", "trainer.max_epochs=5", "trainer.eval_every_epochs=4",
-            "trainer.demo_share=0.5", "trainer.demo_decay_updates=300", "trainer.demo_task_share=0.5"]
+            "trainer.demo_share=0.5", "trainer.demo_decay_updates=300", "trainer.demo_task_share=0.5", "trainer.demo_floor=0"]
     proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", *args], capture_output=True, text=True,
                           env={**os.environ, "SOPHY_RUNS_DIR": str(tmp_path)}, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -100,7 +100,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
     (["trainer.init_from=/no/such/checkpoint"], "no such checkpoint"),
     (["trainer.eval_worlds=4"], "exceeds cluster.worlds_per_worker=3"),
-    (["trainer.demo_floor=0.6"], "trainer.demo_floor must be in [0, demo_share=0.5]"),
+    (["trainer.demo_floor=1.5"], "trainer.demo_floor must be in [0, 1)"),
     (["algo.bc_weight=-1"], "bc_weight must be >= 0"),
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
@@ -485,8 +485,9 @@ def test_an_eval_spanning_two_worlds_is_one_eval_of_both_worlds_cars(tmp_path, m
     from sophy.orchestration.run_session import RunSession
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
-    cfg = composed([*SMOKE, "trainer.max_epochs=5", "trainer.epoch_updates=60",
-                     "trainer.eval_time_limit_s=6", "cluster.worlds_per_worker=2", "trainer.eval_worlds=2"])
+    # (the first epochs pass inside the warm-up tasks: 6 of 150 updates leave room for evals)
+    cfg = composed([*SMOKE, "trainer.max_epochs=6", "trainer.eval_time_limit_s=6", "cluster.worlds_per_worker=2",
+                    "trainer.eval_worlds=2"])
     spec, _ = build_run_spec(cfg, tmp_path / "run")
     result = run_inprocess(RunSession(spec))
     assert result.evals, "no eval finished"

@@ -19,7 +19,7 @@ critic_clip_norm: 10.0
 huber_kappa: 1.0
 critic_layer_norm: true    # LayerNorm in the critic MLPs (BRO / SimBa)
 policy_ema_tau: 0.002      # the acting policy: an EMA of the trained one (0: the policy itself)
-bc_weight: 0.0             # behaviour cloning on the demo rows, x mean|Q| (0: off)
+bc_weight: 0.2             # behaviour cloning on the demo rows, x mean|Q| (0: off)
 bc_q_filter: true          # ... only where Q(s, a_demo) > Q(s, a_policy)
 batch_size: 256
 threads: 0

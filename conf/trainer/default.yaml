@@ -19,7 +19,7 @@ log_every_updates: 100
 # Demonstration table (RLPD-style symmetric sampling; 0 = off, the paper's pure-RL path):
 demo_share: 0.5             # the demo table's share of every batch at the first update ...
 demo_decay_updates: 20000   # ... decaying linearly to demo_floor over this many updates
-demo_floor: 0.0             # the demo table's share from then on (demo tasks stop at the decay's end)
+demo_floor: 0.2             # the demo table's share from then on (<= demo_share; demo tasks stop at the decay's end)
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile
 init_from: null            # warm start: a checkpoint's networks (file, folder or models:/ URI); fresh counters

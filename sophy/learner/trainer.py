@@ -58,7 +58,8 @@ class TrainerConfig:
     demo_share: float = 0.0
     demo_decay_updates: int = 20000
     #: The demo table's share after the decay, for the rest of the run (its data stays valid: the
-    #: built-in AI does not change). Demo tasks still stop at the end of the decay.
+    #: built-in AI does not change); at most ``demo_share``, and nothing with ``demo_share=0``.
+    #: Demo tasks still stop at the end of the decay.
     demo_floor: float = 0.0
     demo_task_share: float = 0.34
     demo_pace: list[float] = field(default_factory=lambda: [0.9, 1.0])
@@ -78,8 +79,8 @@ class TrainerConfig:
             raise SophyInputError("trainer.mistake_share must be in [0, 1]")
         if not (0 <= self.demo_share < 1 and 0 <= self.demo_task_share <= 1 and self.demo_decay_updates >= 1):
             raise SophyInputError("trainer.demo_share must be in [0, 1), demo_task_share in [0, 1], demo_decay_updates >= 1")
-        if not 0 <= self.demo_floor <= self.demo_share:
-            raise SophyInputError(f"trainer.demo_floor must be in [0, demo_share={self.demo_share:g}], got {self.demo_floor:g}")
+        if not 0 <= self.demo_floor < 1:
+            raise SophyInputError(f"trainer.demo_floor must be in [0, 1), got {self.demo_floor:g}")
         if len(self.demo_pace) != 2 or not 0.1 <= min(self.demo_pace) <= max(self.demo_pace) <= 1.05:
             raise SophyInputError("trainer.demo_pace must be [lo, hi] within [0.1, 1.05]")
 
@@ -96,7 +97,8 @@ class TrainerConfig:
         ``demo_floor`` and the scenario tables keep their proportions in the rest."""
         if not self.demo:
             return dict(shares)
-        demo = self.demo_floor + (self.demo_share - self.demo_floor) * max(0.0, 1.0 - updates / self.demo_decay_updates)
+        floor = min(self.demo_floor, self.demo_share)
+        demo = floor + (self.demo_share - floor) * max(0.0, 1.0 - updates / self.demo_decay_updates)
         total = sum(shares.values())
         return {**{k: (1.0 - demo) * v / total for k, v in shares.items()}, DEMO_TABLE: demo}
 
