@@ -52,9 +52,10 @@ class TrainerConfig:
     stuck_reset_s: float = 5.0
     log_every_updates: int = 100
     #: Demonstration table (RLPD-style; 0 = off, the paper's pure-RL path): its share of every
-    #: batch at the first update, decaying linearly to 0 over ``demo_decay_updates``. While it
-    #: lasts, ``demo_task_share`` of the tasks are 1v0 worlds driven by the built-in AI at a pace
-    #: drawn from ``demo_pace`` (fractions of the reference speed), whose transitions fill it.
+    #: batch at the first update, decaying linearly to ``demo_floor`` over ``demo_decay_updates``.
+    #: During the decay, ``demo_task_share`` of the tasks are 1v0 worlds driven by the built-in AI
+    #: at a pace drawn from ``demo_pace`` (fractions of the reference speed), whose transitions
+    #: fill it.
     demo_share: float = 0.0
     demo_decay_updates: int = 20000
     #: The demo table's share after the decay, for the rest of the run (its data stays valid: the
