@@ -114,7 +114,9 @@ class Trainer:
         if config.demo:  # the demo table's capacity as if it kept its first share
             tables[DEMO_TABLE] = config.demo_share * sum(shares.values()) / (1 - config.demo_share)
         self.replay = MultiTableReplay(replay, tables, obs_dim, 2, algo.batch_size)
-        self._demo_index = self.replay.sampler.names.index(DEMO_TABLE) if config.demo else -1
+        # the demo rows of a batch matter only to the behaviour-cloning term
+        cloning = config.demo and algo.bc_weight > 0
+        self._demo_index = self.replay.sampler.names.index(DEMO_TABLE) if cloning else None
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
         self.replay.set_ratio(0.0)
         self.run_dir = Path(run_dir)
@@ -167,7 +169,8 @@ class Trainer:
             t0 = time.perf_counter()
             batch = self.replay.sample()
             t1 = time.perf_counter()
-            metrics = self.learner.update(batch, demo_rows=batch.table == self._demo_index)
+            demo_rows = None if self._demo_index is None else batch.table == self._demo_index
+            metrics = self.learner.update(batch, demo_rows=demo_rows)
             t2 = time.perf_counter()
             self.timers["replay_sample"] += t1 - t0
             self.timers["learner_update"] += t2 - t1

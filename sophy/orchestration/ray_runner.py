@@ -102,8 +102,7 @@ class LearnerActor:
     def acting_weights(self) -> tuple[dict, int]:
         """The acting policy's weights and their version (the update count), for a rollout
         actor's constructor."""
-        learner = self.session.trainer.learner
-        return learner.policy_weights(), learner.updates
+        return self.weights(), self.session.trainer.learner.updates
 
     def finish(self, stopped_by: str) -> RunResult:
         self.session.write_checkpoint()
