@@ -6,9 +6,11 @@ model URI, or ``champion`` (the track's ``models:/sophy-<track>@champion``).
 
 The 4 v 4 races alternate the grid: in even races the agents take the odd slots (1, 3, 5, 7),
 in odd races the even ones. The AI drives at the track's pace unless ``--pace`` says otherwise.
-Team points are 10-8-6-5-4-3-2-1 (double at Sarthe). Per race it reports the places,
-collisions and at-fault collisions of the agent team, its clean passes, off-course seconds and
-unfinished cars; then the totals. The 1 v 7 races start the agent last on the grid and report
+Team points are 10-8-6-5-4-3-2-1 (double at Sarthe), by the places after the stewards'
+penalties (:mod:`sophy.selection.stewards`, the defaults of ``conf/select.yaml``; ``--no-stewards``
+races without). Per race it reports the places, collisions and at-fault collisions of the agent
+team, its penalties and warnings, clean passes, off-course seconds and unfinished cars; then the
+totals. The 1 v 7 races start the agent last on the grid and report
 its place and passes. Statistics are :mod:`sophy.env.race_stats`'s. Prints one JSON line last.
 """
 
@@ -28,18 +30,21 @@ from sophy.env.rewards import load_reward  # noqa: E402
 from sophy.reports.run_store import local_path  # noqa: E402
 from sophy.selection.race import Entry, load_racer, run_race  # noqa: E402
 from sophy.selection.scoring import place_points  # noqa: E402
+from sophy.selection.stewards import StewardsConfig  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.track_io import get_track, load_track_spec, track_names  # noqa: E402
 
 AGENT, AI = "agent", "builtin_ai"
 
 
-def team_race(track, car, policy, features, laps: int, seed: int, pace: float | None, swap: bool, double: bool) -> dict:
+def team_race(track, car, policy, features, laps: int, seed: int, pace: float | None, swap: bool, double: bool,
+              stewards: StewardsConfig) -> dict:
     entries = []
     for slot in range(8):
         agent_slot = (slot % 2 == 1) if swap else (slot % 2 == 0)
         entries.append(Entry(AGENT, policy) if agent_slot else Entry(AI, pace=pace))
-    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed)
+    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed,
+                   stewards=stewards)
     cars = res.cars
     points = {AGENT: 0, AI: 0}
     for row in cars.itertuples():
@@ -51,6 +56,10 @@ def team_race(track, car, policy, features, laps: int, seed: int, pace: float | 
         "agent_places": sorted(int(p) for p in agents["place"]),
         "collisions": int(agents["collisions"].sum()),
         "at_fault_collisions": int(agents["at_fault_collisions"].sum()),
+        "penalties": int(agents["penalties"].sum()),
+        "penalty_s": round(float(agents["penalty_s"].sum()), 1),
+        "warnings": int(agents["warnings"].sum()),
+        "ai_penalties": int(cars[cars["entry"] == AI]["penalties"].sum()),
         "clean_passes": int(agents["clean_passes"].sum()),
         "passes": int(agents["passes"].sum()),
         "off_course_s": round(float(agents["off_course_s"].sum()), 2),
@@ -59,12 +68,14 @@ def team_race(track, car, policy, features, laps: int, seed: int, pace: float | 
     }
 
 
-def from_the_back(track, car, policy, features, laps: int, seed: int, pace: float | None) -> dict:
+def from_the_back(track, car, policy, features, laps: int, seed: int, pace: float | None, stewards: StewardsConfig) -> dict:
     entries = [Entry(AI, pace=pace) for _ in range(7)] + [Entry(AGENT, policy)]
-    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed)
+    res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed,
+                   stewards=stewards)
     me = res.cars.iloc[7]
-    return {"place": int(me["place"]), "passes": int(me["passes"]), "clean_passes": int(me["clean_passes"]),
-            "at_fault_collisions": int(me["at_fault_collisions"]), "finished": bool(me["finished"])}
+    return {"place": int(me["place"]), "road_place": int(me["road_place"]), "passes": int(me["passes"]),
+            "clean_passes": int(me["clean_passes"]), "at_fault_collisions": int(me["at_fault_collisions"]),
+            "penalties": int(me["penalties"]), "warnings": int(me["warnings"]), "finished": bool(me["finished"])}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pace", type=float, default=None, help="AI pace (fraction of the reference speed); default: the track's")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tracking-uri", default=None)
+    p.add_argument("--no-stewards", action="store_true", help="race without penalties or warnings")
     args = p.parse_args(argv)
     try:
         if args.races < 1 or args.laps < 1 or args.back_races < 0:
@@ -91,18 +103,22 @@ def main(argv: list[str] | None = None) -> int:
     except SophyInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    stewards = StewardsConfig(enabled=not args.no_stewards)
     t0 = time.perf_counter()
     races = []
     for k in range(args.races):
-        r = team_race(track, car, policy, features, args.laps, args.seed + k, args.pace, swap=k % 2 == 1, double=double)
+        r = team_race(track, car, policy, features, args.laps, args.seed + k, args.pace, swap=k % 2 == 1, double=double,
+                      stewards=stewards)
         races.append(r)
         print(f"race {k + 1} ({r['grid']} grid): agents {r['agent_places']}, points {r['points'][AGENT]}-{r['points'][AI]}, "
-              f"collisions {r['collisions']} (at fault {r['at_fault_collisions']}), clean passes {r['clean_passes']}, "
+              f"collisions {r['collisions']} (at fault {r['at_fault_collisions']}), penalties {r['penalties']} "
+              f"(+{r['penalty_s']} s), warnings {r['warnings']}, clean passes {r['clean_passes']}, "
               f"off course {r['off_course_s']} s, unfinished {r['unfinished']}", flush=True)
-    back = [from_the_back(track, car, policy, features, args.laps, args.seed + 100 + k, args.pace) for k in range(args.back_races)]
+    back = [from_the_back(track, car, policy, features, args.laps, args.seed + 100 + k, args.pace, stewards)
+            for k in range(args.back_races)]
     for k, b in enumerate(back):
         print(f"1 v 7 from the back, race {k + 1}: place {b['place']}, passes {b['passes']} (clean {b['clean_passes']}), "
-              f"at fault {b['at_fault_collisions']}", flush=True)
+              f"at fault {b['at_fault_collisions']}, penalties {b['penalties']}, warnings {b['warnings']}", flush=True)
     agent_pts = sum(r["points"][AGENT] for r in races)
     ai_pts = sum(r["points"][AI] for r in races)
     out = {
@@ -112,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
         "points_ratio": round(agent_pts / ai_pts, 3) if ai_pts else None,
         "at_fault_per_race": round(sum(r["at_fault_collisions"] for r in races) / args.races, 2),
         "collisions_per_race": round(sum(r["collisions"] for r in races) / args.races, 2),
+        "stewards": not args.no_stewards,
+        "penalties_per_race": round(sum(r["penalties"] for r in races) / args.races, 2),
+        "warnings_per_race": round(sum(r["warnings"] for r in races) / args.races, 2),
         "clean_passes": sum(r["clean_passes"] for r in races),
         "off_course_s": round(sum(r["off_course_s"] for r in races), 2),
         "agent_unfinished": sum(r["unfinished"] for r in races),

@@ -51,7 +51,7 @@ def test_env_describe_bad_track_exits_2():
     assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "unknown track" in proc.stderr
 
 
-def test_race_command_writes_results_replay_and_plots(tmp_path, monkeypatch, tiny_run):
+def test_race_command_writes_results_replay_and_plots(tmp_path, monkeypatch, tiny_run, capsys):
     import pandas as pd
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
@@ -61,6 +61,13 @@ def test_race_command_writes_results_replay_and_plots(tmp_path, monkeypatch, tin
     out = next((tmp_path / "race").iterdir())
     results = pd.read_csv(out / "results.csv")
     assert sorted(results["place"]) == [1, 2] and (out / "replay.npz").is_file() and (out / "gap_to_leader.png").is_file()
+    incidents = pd.read_csv(out / "incidents.csv")
+    printed = capsys.readouterr().out
+    for row in results.itertuples():  # each car's penalties and warnings, as the stewards logged them
+        label = f"{row.entry}@{row.grid}"
+        assert (incidents["car"] == label).sum() >= row.penalties + row.warnings
+        assert f"{label}: place {row.place} after penalties" in printed
+        assert f"{row.penalties} penalties (+{row.penalty_s:.1f} s), {row.warnings} warnings" in printed
     assert main(["race", "--track", "oval", str(tmp_path / "missing.pt")]) == 2
 
 

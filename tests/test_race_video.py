@@ -55,3 +55,17 @@ def test_the_camera_choice_is_checked():
     for bad in ("0", "5", "car"):
         with pytest.raises(ValueError, match="follow"):
             parse_follow(bad, 4)
+
+
+def test_the_leaderboard_shows_each_cars_penalties_and_warnings(race):
+    track, res = race
+    trace = dict(res.trace)
+    trace["penalty_s"] = np.zeros_like(trace["distance"])
+    trace["warnings"] = np.zeros_like(trace["distance"], dtype=np.int64)
+    trace["penalty_s"][30:, 2] = 5.0  # car 3: a 5 s penalty from step 30
+    trace["warnings"][20:, 1] = 2  # car 2: two warnings
+    scene = _Scene(track, trace, ["alpha", "beta", "gamma"], "leader", res.gap_s, (4.6, 2.0))
+    scene.frame(40)
+    rows = {line.split()[1]: line for line in scene.rows.get_text().splitlines()[1:]}
+    assert rows["3"].split()[-1] == "5s" and rows["2"].split()[-1] == "2" and rows["1"].split()[-1] != "5s"
+    assert "pen" in scene.rows.get_text().splitlines()[0]

@@ -71,8 +71,12 @@ def test_select_end_to_end_on_three_tiny_checkpoints(tmp_path, flag, tiny_run):
     assert standings["points"].sum() == 39 * len(races)
     for name in ("pareto.png", "nathlon.png", "cross_table.png", "gap_to_leader.png", "passes_by_section.png", "filter.html"):
         assert (out_dir / name).is_file(), name
+    assert {"penalties", "penalty_s", "warnings", "at_fault_collisions"} <= set(standings.columns)
     sel = json.loads((out_dir / "selection.json").read_text())
     assert sel["winner"] == standings["candidate"].iloc[0]
+    # Random-init policies drive no clean lap, and the report says the rule could not apply.
+    assert not pd.read_csv(out_dir / "filter.csv")["clean_lap"].any()
+    assert "no candidate drove a clean lap" in proc.stdout
     import mlflow
     from mlflow.tracking import MlflowClient
 
@@ -80,6 +84,11 @@ def test_select_end_to_end_on_three_tiny_checkpoints(tmp_path, flag, tiny_run):
     client = MlflowClient(uri)
     run_info = client.get_run(sel["run_id"])
     assert run_info.info.status == "FINISHED" and run_info.data.tags["sophy.kind"] == "select"
+    metrics = run_info.data.metrics
+    for name in standings["candidate"]:
+        safe = name.replace("/", "_")
+        assert metrics[f"round_robin.penalties.{safe}"] == standings.set_index("candidate").loc[name, "penalties"]
+        assert f"filter.warnings.{safe}" in metrics
     champion = client.get_model_version_by_alias("sophy-oval", "champion")
     assert champion.tags["candidate"] == sel["winner"]
     mlflow.set_tracking_uri(uri)

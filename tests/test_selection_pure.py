@@ -57,3 +57,49 @@ def test_round_robin_pair_counts_and_side_swaps():
     assert [r.odd for r in first] == ["p3", "p1", "p3"]  # the better qualifier starts on pole, then sides swap
     with pytest.raises(ValueError):
         schedule(["x", "x"])
+
+
+def filter_table(rows):
+    """A filter table by hand: candidate, best lap (nan: no clean lap), off course, at fault, penalties."""
+    t = pd.DataFrame(rows, columns=["candidate", "best_lap_s", "off_course_s", "at_fault_collisions", "penalties"])
+    t["clean_lap"] = t["best_lap_s"].notna()
+    t["pareto"] = pareto_front(t, ["best_lap_s", "off_course_s", "at_fault_collisions", "penalties"])
+    return t
+
+
+def test_candidates_without_a_clean_lap_go_no_further_while_another_has_one():
+    from sophy.selection.config import SelectConfig
+    from sophy.selection.pipeline import _champion, _top_up
+
+    t = filter_table([["a", np.nan, 0.0, 0, 0],  # no clean lap, nothing else against it: on the frontier
+                      ["b", 101.0, 3.0, 0, 1],
+                      ["c", 103.0, 4.0, 1, 1]])
+    assert t["pareto"].tolist() == [True, True, False]
+    by_name = {n: n for n in t["candidate"]}
+    assert _top_up(t, by_name, SelectConfig(top_k=2)) == ["b", "c"]  # topped up from the clean ones
+    assert _top_up(t, by_name, SelectConfig(top_k=2, include=["a"])) == ["b", "c", "a"]  # the committee's call
+    assert _champion(["a", "c", "b"], {"b", "c"}) == "c"  # a round robin won by a, but a drove no clean lap
+    assert _champion(["a", "c"], set()) == "a"  # none has one: the order decides
+    none = filter_table([["a", np.nan, 0.0, 0, 0], ["b", np.nan, 1.0, 0, 0]])
+    assert _top_up(none, {"a": "a", "b": "b"}, SelectConfig(top_k=1)) == ["a"]
+
+
+def test_the_filter_minimises_the_collisions_a_candidate_caused_and_its_penalties():
+    from sophy.selection.config import SelectConfig
+
+    assert SelectConfig().filter.minimize == ["best_lap_s", "off_course_s", "at_fault_collisions", "penalties"]
+    # Being hit often does not keep a candidate off the frontier.
+    t = filter_table([["hit", 100.0, 0.0, 0, 0], ["hitter", 100.0, 0.0, 2, 1]])
+    assert t["pareto"].tolist() == [True, False]
+
+
+def test_the_stewards_yaml_holds_the_defaults():
+    from pathlib import Path
+
+    import yaml
+
+    from sophy.selection.stewards import StewardsConfig
+
+    conf = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf" / "select.yaml").read_text())
+    assert StewardsConfig(**conf["select"]["stewards"]) == StewardsConfig()
+    assert conf["select"]["filter"]["minimize"] == ["best_lap_s", "off_course_s", "at_fault_collisions", "penalties"]

@@ -27,6 +27,7 @@ def run(argv: list[str]) -> int:
     from sophy.reports.race_video import save_replay
     from sophy.reports.selection_report import gap_to_leader
     from sophy.selection.race import run_race
+    from sophy.selection.stewards import StewardsConfig
     from sophy.sim.reference import reference_lap
     from sophy.sim.car import get_car
     from sophy.sim.track_io import get_track
@@ -44,6 +45,7 @@ def run(argv: list[str]) -> int:
     p.add_argument("--follow", default="leader", metavar="leader|all|N",
                    help="the video's camera: the leader, the whole track, or car N (its grid slot)")
     p.add_argument("--no-video", action="store_true", help="the same as --video none")
+    p.add_argument("--no-stewards", action="store_true", help="race without penalties or warnings")
     args = p.parse_args(argv)
     if not 1 <= len(args.entries) <= 20:
         raise SophyInputError("a race takes 1 to 20 entries")
@@ -57,11 +59,13 @@ def run(argv: list[str]) -> int:
     car = get_car(args.car or track.default_car)
     entries, features = _entries(args.entries, track)
     res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
-                   features=features, seed=args.seed, record=True, rolling_start=args.rolling_start)
+                   features=features, seed=args.seed, record=True, rolling_start=args.rolling_start,
+                   stewards=StewardsConfig(enabled=not args.no_stewards))
     out = runs_dir() / "race" / time.strftime("%Y-%m-%d_%H-%M-%S")
     out.mkdir(parents=True, exist_ok=True)
     labels = [f"{e.name}@{k + 1}" for k, e in enumerate(entries)]
     res.cars.to_csv(out / "results.csv", index=False)
+    res.incidents.to_csv(out / "incidents.csv", index=False)
     save_replay(out / "replay.npz", res.trace, labels, track.name)
     gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
     if args.video != "none" and not args.no_video:
@@ -69,8 +73,21 @@ def run(argv: list[str]) -> int:
                             follow, every=1 if args.video == "mp4" else 2, fps=10 if args.video == "mp4" else 5,
                             gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m))
         print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
+    _print_results(res, entries, labels, reference_lap(track, car).lap_time_s)
+    print(f"race files: {out}")
+    return 0
+
+
+def _print_results(res, entries: list, labels: list[str], ref_s: float) -> None:
+    """The results table, the stewards' log, each car's penalties and warnings, and each
+    policy's lap and incidents."""
     print(res.cars.sort_values("place").to_string(index=False))
-    ref_s = reference_lap(track, car).lap_time_s
+    if not res.incidents.empty:
+        print("stewards:")
+        print(res.incidents[["time_s", "car", "incident", "decision"]].to_string(index=False))
+    for label, row in zip(labels, res.cars.itertuples()):
+        print(f"{label}: place {row.place} after penalties (on the road {row.road_place}), "
+              f"{row.penalties} penalties (+{row.penalty_s:.1f} s), {row.warnings} warnings")
     for label, entry, row in zip(labels, entries, res.cars.itertuples()):
         if entry.policy is None:
             continue
@@ -78,8 +95,6 @@ def run(argv: list[str]) -> int:
         print(f"{label}: best clean lap {lap} (reference {ref_s:.2f} s), {row.off_course_s:.1f} s off course, "
               f"{row.collisions} collisions ({row.at_fault_collisions} at fault), {row.clean_passes} clean passes, "
               f"{'finished' if row.finished else 'retired' if row.retired else 'did not finish'}")
-    print(f"race files: {out}")
-    return 0
 
 
 def _entries(names: list[str], track) -> tuple[list, object]:

@@ -97,11 +97,13 @@ def run_job(cfg) -> None:
     with run_store.tracked_run(cl, exp_id, f"select-{out_dir.name}", tags) as tracked:
         sink, run_id = tracked.sink, tracked.run_id
         say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-        arena = Arena(track, car, reward, feats[cands[0].name], scfg.start.rolling, scfg.start.retire_after_s)
+        arena = Arena(track, car, reward, feats[cands[0].name], scfg.start.rolling, scfg.start.retire_after_s,
+                      scfg.stewards)
         say(f"sophy select: {len(cands)} candidates on {track.name} / {car.name}")
         sel = run_selection(arena, cands, scfg, double, _mapper(scfg), say)
         tables, chosen, winner = sel.tables, sel.chosen, sel.winner
         plot_paths = plots.selection_plots(sel, [t.name for t in scfg.nathlon], out_dir, track)
+        sink(_steward_metrics(tables), 0)
         if sel.round_robin is not None:
             standings = sel.round_robin["standings"]
             sink({f"round_robin.points.{_safe(n)}": float(p) for n, p in zip(standings["candidate"], standings["points"])}, 0)
@@ -113,7 +115,8 @@ def run_job(cfg) -> None:
         for p in plot_paths:
             sink.log_artifact(p, "plots")
         sink.log_params({"track": track.name, "car": car.name, "candidates": str(len(cands)),
-                         "round_robin": str(scfg.round_robin), "winner": winner})
+                         "round_robin": str(scfg.round_robin), "winner": winner,
+                         "no_clean_lap": str(sel.no_clean_lap)})
         versions = {}
         if scfg.register:
             versions = run_store.register_models(cl, run_id, scfg.model_name or f"sophy-{track.name}",
@@ -138,15 +141,30 @@ def _same_features(cands):
 
 def _print_outcome(sel, scfg, track, versions: dict, out_dir: Path, run_id: str, uri: str) -> None:
     ranked, tables, winner = sel.ranked, sel.tables, sel.winner
-    print(ranked[["rank", "candidate", "overall", "best_lap_s", "off_course_s", "collisions"]].to_string(index=False))
+    print(ranked[["rank", "candidate", "overall", "best_lap_s", "off_course_s", "at_fault_collisions", "penalties",
+                  "warnings"]].to_string(index=False))
     if "standings" in tables:
         print(tables["standings"].to_string(index=False))
     print(f"champion: {winner}")
+    if sel.no_clean_lap:
+        print("  no candidate drove a clean lap in the filter races: the champion was chosen without one")
     if versions:
         model = scfg.model_name or f"sophy-{track.name}"
         print(f"  registered as models:/{model}@champion (version {versions[winner]})")
     print(f"  tables and plots: {out_dir}")
     print(f"  MLflow run: {run_id} ({uri})")
+
+
+def _steward_metrics(tables) -> dict[str, float]:
+    """The stewards' figures per candidate: the filter races' means and, with a round robin,
+    its totals (``filter.penalties.<name>``, ``round_robin.warnings.<name>``, ...)."""
+    out = {}
+    for stage, table in (("filter", tables["filter"]), ("round_robin", tables.get("standings"))):
+        if table is None:
+            continue
+        for key in ("penalties", "penalty_s", "warnings", "at_fault_collisions"):
+            out.update({f"{stage}.{key}.{_safe(n)}": float(v) for n, v in zip(table["candidate"], table[key])})
+    return out
 
 
 def _mapper(scfg):

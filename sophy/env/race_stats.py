@@ -86,6 +86,8 @@ class RaceStats:
         self.onset_step = np.full(n, NEVER)
         self.last_foul = np.full(n, NEVER)
         self.episode_fault = np.zeros(n, bool)
+        self.last_onset = np.zeros(n, bool)  # the last step counted: a collision started...
+        self.last_new_fault = np.zeros(n, bool)  # ...a collision became the car's fault
         self.prev_off = world.off_course_time.copy()
         self.prev_wall = world.wall_time.copy()
         self.settled = np.zeros((w, c, c), bool)  # [w, i, j]: i ahead of j in the order held
@@ -126,6 +128,7 @@ class RaceStats:
         self.onset_step[onset] = t
         new_fault = fouled & ~self.episode_fault & (t - self.onset_step < self.fault_window)
         self.at_fault_collisions += new_fault
+        self.last_onset, self.last_new_fault = onset, new_fault
         self.episode_fault |= fouled
         self.last_contact[touching] = t
         self.last_foul[fouled] = t

@@ -1,7 +1,8 @@
 """Race videos people can watch: MP4 (through imageio-ffmpeg's own ffmpeg) or GIF.
 
 Each frame shows the cars as rectangles at their real size and heading, coloured per entry and
-numbered by grid slot; a leaderboard (order, gap to the leader, lap, last lap time); a
+numbered by grid slot; a leaderboard (order, gap to the leader, lap, last lap time, the stewards'
+penalty seconds and warnings so far); a
 whole-track inset with every car on it; and the race clock. The camera follows the leader, a
 chosen car, or shows the whole track. A frame is one matplotlib canvas draw of the main view
 (the track and the cars, their polygons moved in place, and the clock); what changes slowly or
@@ -60,7 +61,7 @@ def render_race(track: Track, trace: dict[str, np.ndarray], labels: list[str], p
                 follow: str | int = "leader", every: int = 1, fps: int = 10, gap_s: np.ndarray | None = None,
                 car_size_m: tuple[float, float] = (4.6, 2.0)) -> RenderStats:
     """Write the race in ``trace`` (``x, y, yaw`` and, for the leaderboard, ``distance, laps,
-    last_lap``: ``[steps, cars]``) as ``fmt`` to ``path``, one frame per ``every`` steps."""
+    last_lap, penalty_s, warnings``: ``[steps, cars]``) as ``fmt`` to ``path``, one frame per ``every`` steps."""
     if fmt not in FORMATS[:2]:
         raise ValueError(f"video format must be one of {', '.join(FORMATS[:2])}")
     t0 = time.perf_counter()
@@ -225,14 +226,18 @@ class _Scene:
         self.ax.set_ylim(cy - half, cy + half)
 
     def _leaderboard(self, t: int, order: np.ndarray) -> str:
-        lines = [" P  #  car            gap    lap  last lap"]
+        lines = [" P  #  car          gap    lap  last lap pen w"]
         laps, last = self.trace.get("laps"), self.trace.get("last_lap")
+        pen, warn = self.trace.get("penalty_s"), self.trace.get("warnings")
         for place, k in enumerate(order, 1):
             gap = "leader" if place == 1 else (f"+{self.gap_s[t][k]:.1f}s" if self.gap_s is not None else "")
             lap = f"{int(laps[t][k]) + 1:>3}" if laps is not None else "  -"
             lt = last[t][k] if last is not None else np.nan
             last_txt = f"{lt:7.2f}" if np.isfinite(lt) else "      -"
-            lines.append(f"{place:>2} {k + 1:>2}  {self.labels[k][:12]:<12} {gap:>7} {lap} {last_txt}")
+            p = float(pen[t][k]) if pen is not None else 0.0
+            w = int(warn[t][k]) if warn is not None else 0
+            steward = f"{f'{p:.0f}s' if p > 0 else '':>4}{w if w else '':>2}"
+            lines.append(f"{place:>2} {k + 1:>2}  {self.labels[k][:10]:<10} {gap:>7} {lap} {last_txt}{steward}")
         return "\n".join(lines)
 
 

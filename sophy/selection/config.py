@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from sophy.core.errors import SophyInputError
+from sophy.selection.stewards import StewardsConfig
 
 TEST_KINDS = ("time_trial", "grid_start", "slipstream_pass", "chicane_traffic", "defend")
 
@@ -14,7 +15,9 @@ class FilterConfig:
     opponents: int = 3  # built-in AI cars in the common eval race
     laps: int = 1
     seeds: list[int] = field(default_factory=lambda: [0, 1])
-    minimize: list[str] = field(default_factory=lambda: ["best_lap_s", "off_course_s", "collisions"])
+    #: Minimised over the filter races: the best clean lap, the time off course, the collisions
+    #: the candidate caused and the stewards' penalties (being hit is not the candidate's doing).
+    minimize: list[str] = field(default_factory=lambda: ["best_lap_s", "off_course_s", "at_fault_collisions", "penalties"])
 
 
 @dataclass
@@ -65,6 +68,7 @@ class SelectConfig:
     double_points: bool | None = None  # null: the track decides (Sarthe counts double)
     starter: StarterConfig = field(default_factory=StarterConfig)
     start: StartConfig = field(default_factory=StartConfig)
+    stewards: StewardsConfig = field(default_factory=StewardsConfig)  # penalties and warnings in every race
     parallel: bool = False  # races on Ray workers instead of in-process
     register: bool = True  # registered model version per candidate, alias champion on the winner
     model_name: str | None = None  # null: sophy-<track>

@@ -5,9 +5,11 @@ the second column half a row back) for a standing start, or roll off it at ``rol
 times the reference speed. A car leaves the field when it takes the flag (``laps`` laps after
 its first line crossing) and retires (DNF) when it has gained less than ``RETIRE_M`` in
 ``retire_after_s``: it is parked out of contacts either way. The race ends when every car has
-finished or retired, or at ``time_limit_s``. Finishers rank by time, the rest by distance. Every
-policy drives its own cars with one batched exploit pass per step; AI entries use the built-in
-AI at its track pace. The statistics are :mod:`sophy.env.race_stats`'s.
+finished or retired, or at ``time_limit_s``. The stewards (:mod:`sophy.selection.stewards`)
+judge every step; the places are after their penalties (finishers by race time plus penalties,
+the rest by distance), and ``road_place`` is the order as driven. Every policy drives its own
+cars with one batched exploit pass per step; AI entries use the built-in AI at its track pace.
+The statistics are :mod:`sophy.env.race_stats`'s.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
 from sophy.scenarios.opponents import MixedDriver
+from sophy.selection.stewards import Stewards, StewardsConfig, adjusted_standings
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
@@ -54,6 +57,7 @@ class RaceResult:
     gap_s: np.ndarray  # [steps, cars] time behind the leader (s)
     passes_by_section: dict[str, int]
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # x, y, yaw per step for replays
+    incidents: pd.DataFrame = field(default_factory=pd.DataFrame)  # the stewards' decisions, in order
 
 
 RETIRE_M = 10.0
@@ -72,7 +76,8 @@ def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
 #: What a recorded race keeps per step and car (for replays and videos): pose, progress, laps.
 TRACE_KEYS = {"x": ("state", "x"), "y": ("state", "y"), "yaw": ("state", "yaw"),
               "distance": ("world", "distance_m"), "laps": ("world", "laps_completed"),
-              "last_lap": ("world", "last_lap_time")}
+              "last_lap": ("world", "last_lap_time"), "penalty_s": ("stewards", "penalty_s"),
+              "warnings": ("stewards", "warnings")}
 
 
 def run_race(
@@ -90,10 +95,12 @@ def run_race(
     switch: tuple[Policy, float] | None = None,
     rolling_start: float = 0.0,
     retire_after_s: float = 20.0,
+    stewards: StewardsConfig | None = None,
 ) -> RaceResult:
     """``switch=(policy, distance_m)``: every car of the *first* policy entry hands over to
     ``policy`` once it has driven ``distance_m`` (the starter-policy option). ``rolling_start``:
-    0 for a standing start, else the grid's speed as a fraction of the reference speed there."""
+    0 for a standing start, else the grid's speed as a fraction of the reference speed there.
+    ``stewards``: their scale (the defaults when None; ``enabled=False`` judges nothing)."""
     n = len(entries)
     if not 1 <= n <= 20:
         raise ValueError("a race takes 1 to 20 cars")
@@ -103,43 +110,66 @@ def run_race(
     race = _start(track, car, entries, ref, reward, features, seed, launch, start_distance_m, rolling_start)
     world = race.world
     stats = RaceStats(world)
-    # The finish is the start/finish line `laps` laps after the first line crossing ahead of the
-    # leader, so every car's last lap is a timed lap.
-    finish_m = (np.floor(world.distance_m.max() / track.length_m) + 1 + laps) * track.length_m
+    judges = Stewards(world, stats, ref, stewards, [f"{e.name}@{k + 1}" for k, e in enumerate(entries)])
+    start_dist = world.distance_m.copy()
     limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
-    retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
+    flag = _Flag(world, laps, retire_after_s)
     drive = _Drivers(race, entries, switch)
     obs = race.observe()
-    finished_at = np.full(n, np.nan)
-    retired = np.zeros(n, bool)
-    progress_ring = np.tile(world.distance_m, (retire_steps, 1))
     gaps, trace = [], {key: [] for key in TRACE_KEYS}
     section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
     passes_before = np.zeros(n, np.int64)
+    holders = {"state": world.state, "world": world, "stewards": judges}
     for t in range(int(limit / STEP_DT)):
         obs = race.step(drive.actions(obs)).obs
         stats.update()
+        judges.update()
         for k in np.flatnonzero(stats.passes > passes_before):
             section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
         passes_before = stats.passes.copy()
         dist = world.distance_m.copy()
-        racing = np.isnan(finished_at) & ~retired
-        newly = racing & (dist >= finish_m)
-        finished_at[newly] = (t + 1) * STEP_DT
-        slot = t % retire_steps
-        stuck = racing & ~newly & (t >= retire_steps) & (dist - progress_ring[slot] < RETIRE_M)
-        retired |= stuck
-        progress_ring[slot] = dist
-        if (newly | stuck).any():
-            world.deactivate(newly | stuck)  # parked, out of contacts and slipstream
+        flag.update(t, dist)
         gaps.append(gaps_s(dist, np.where(world.active, world.speed(), 0.0)))
         if record:
             for key, (holder, attr) in TRACE_KEYS.items():
-                trace[key].append(getattr(world.state if holder == "state" else world, attr).copy())
-        if not (np.isnan(finished_at) & ~retired).any():
+                trace[key].append(getattr(holders[holder], attr).copy())
+        if not flag.racing().any():
             break
-    table = _result_table(entries, world, stats, finished_at, retired)
-    return RaceResult(table, np.array(gaps), section_of_pass, {k: np.array(v) for k, v in trace.items()} if record else {})
+    judges.finish()
+    table = _result_table(entries, world, stats, judges, flag.finished_at, flag.retired, start_dist, stats.t * STEP_DT)
+    return RaceResult(table, np.array(gaps), section_of_pass, {k: np.array(v) for k, v in trace.items()} if record else {},
+                      judges.log())
+
+
+class _Flag:
+    """Who has taken the flag and who has retired. The finish is the start/finish line ``laps``
+    laps after the first line crossing ahead of the leader, so every car's last lap is a timed
+    lap; a car retires when it has gained under ``RETIRE_M`` in ``retire_after_s``. Either way
+    it is parked, out of contacts and slipstream."""
+
+    def __init__(self, world, laps: int, retire_after_s: float):
+        self.world = world
+        length = world.track.length_m
+        self.finish_m = (np.floor(world.distance_m.max() / length) + 1 + laps) * length
+        self.retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
+        self.finished_at = np.full(world.n, np.nan)
+        self.retired = np.zeros(world.n, bool)
+        self.ring = np.tile(world.distance_m, (self.retire_steps, 1))
+
+    def racing(self) -> np.ndarray:
+        return np.isnan(self.finished_at) & ~self.retired
+
+    def update(self, t: int, dist: np.ndarray) -> None:
+        """After step ``t``, with every car at ``dist``."""
+        racing = self.racing()
+        newly = racing & (dist >= self.finish_m)
+        self.finished_at[newly] = (t + 1) * STEP_DT
+        slot = t % self.retire_steps
+        stuck = racing & ~newly & (t >= self.retire_steps) & (dist - self.ring[slot] < RETIRE_M)
+        self.retired |= stuck
+        self.ring[slot] = dist
+        if (newly | stuck).any():
+            self.world.deactivate(newly | stuck)
 
 
 def _start(track: Track, car: CarParams, entries: list[Entry], ref, reward: RewardConfig | None,
@@ -198,17 +228,20 @@ class _Drivers:
         return actions
 
 
-def _result_table(entries: list[Entry], world, stats: RaceStats, finished_at: np.ndarray,
-                  retired: np.ndarray) -> pd.DataFrame:
+def _result_table(entries: list[Entry], world, stats: RaceStats, judges: Stewards, finished_at: np.ndarray,
+                  retired: np.ndarray, start_dist: np.ndarray, elapsed_s: float) -> pd.DataFrame:
     final_dist = world.distance_m.copy()
-    place = standings(final_dist, finished_at)
+    road = standings(final_dist, finished_at)
+    place, total = adjusted_standings(final_dist, final_dist - start_dist, finished_at, judges.penalty_s, elapsed_s)
     counts = stats.per_car()
     rows = []
     for k, e in enumerate(entries):
         rows.append({
-            "entry": e.name, "grid": k + 1, "place": int(place[k]), "finished": bool(np.isfinite(finished_at[k])),
-            "retired": bool(retired[k]),
-            "race_time_s": float(finished_at[k]), "laps": int(world.laps_completed[k]),
+            "entry": e.name, "grid": k + 1, "place": int(place[k]), "road_place": int(road[k]),
+            "finished": bool(np.isfinite(finished_at[k])), "retired": bool(retired[k]),
+            "race_time_s": float(finished_at[k]), "penalties": int(judges.penalties[k]),
+            "penalty_s": float(judges.penalty_s[k]), "warnings": int(judges.warnings[k]),
+            "total_time_s": float(total[k]), "laps": int(world.laps_completed[k]),
             "best_lap_s": float(world.best_lap_time[k]), "off_course_s": float(counts["off_course_s"][k]),
             "wall_s": float(counts["wall_s"][k]), "collisions": int(counts["collisions"][k]),
             "at_fault_collisions": int(counts["at_fault_collisions"][k]), "passes": int(counts["passes"][k]),

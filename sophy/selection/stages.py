@@ -34,6 +34,7 @@ from sophy.selection.pareto import pareto_front
 from sophy.selection.race import Entry, Launch, RaceResult, run_race
 from sophy.selection.round_robin import schedule
 from sophy.selection.scoring import team_points
+from sophy.selection.stewards import StewardsConfig
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
@@ -45,10 +46,10 @@ class Arena:
     """A track, a car and a feature config on which candidates race."""
 
     def __init__(self, track: Track, car: CarParams, reward: RewardConfig, features: FeatureConfig,
-                 rolling_start: float = 0.0, retire_after_s: float = 20.0):
+                 rolling_start: float = 0.0, retire_after_s: float = 20.0, stewards: StewardsConfig | None = None):
         self.track, self.car, self.reward, self.features = track, car, reward, features
         self.ref = reference_lap(track, car)
-        self.start = {"rolling_start": rolling_start, "retire_after_s": retire_after_s}
+        self.start = {"rolling_start": rolling_start, "retire_after_s": retire_after_s, "stewards": stewards}
 
     def race(self, entries: list[Entry], **kw) -> RaceResult:
         return run_race(self.track, self.car, entries, reward=self.reward, features=self.features, **{**self.start, **kw})
@@ -90,7 +91,11 @@ def _filter_row(arena: Arena, c: Candidate, cfg: SelectConfig) -> dict:
         "wall_s": float(df["wall_s"].mean()),
         "collisions": float(df["collisions"].mean()),
         "at_fault_collisions": float(df["at_fault_collisions"].mean()),
+        "penalties": float(df["penalties"].mean()),
+        "penalty_s": float(df["penalty_s"].mean()),
+        "warnings": float(df["warnings"].mean()),
         "place": float(df["place"].mean()),
+        "clean_lap": bool(df["best_lap_s"].notna().any()),
     }
 
 
@@ -216,8 +221,8 @@ def round_robin_stage(arena: Arena, cands: dict[str, Candidate], names: list[str
     ratings = {n: model.rating(name=n) for n in names}
     points = {n: 0 for n in names}
     cross = pd.DataFrame(0, index=names, columns=names, dtype=int)
-    collisions = {n: 0 for n in names}
-    at_fault = {n: 0 for n in names}
+    counted = ("collisions", "at_fault_collisions", "penalties", "penalty_s", "warnings")
+    totals = {n: dict.fromkeys(counted, 0) for n in names}
     races = []
     last = None
     passes = {sec.name: 0 for sec in arena.track.sections}
@@ -239,8 +244,8 @@ def round_robin_stage(arena: Arena, cands: dict[str, Candidate], names: list[str
         cross.loc[a, b] += score[a]
         cross.loc[b, a] += score[b]
         for r in res.cars.itertuples():
-            collisions[r.entry] += int(r.collisions)
-            at_fault[r.entry] += int(r.at_fault_collisions)
+            for key in counted:
+                totals[r.entry][key] += getattr(r, key)
         ranks = [1, 1] if score[a] == score[b] else ([1, 2] if score[a] > score[b] else [2, 1])
         (ra,), (rb,) = model.rate([[ratings[a]], [ratings[b]]], ranks=ranks)
         ratings[a], ratings[b] = ra, rb
@@ -252,7 +257,7 @@ def round_robin_stage(arena: Arena, cands: dict[str, Candidate], names: list[str
         if progress:
             progress(f"round robin: race {i + 1}: {a} {score[a]} - {score[b]} {b}")
     standings = pd.DataFrame([{
-        "candidate": n, "points": points[n], "collisions": collisions[n], "at_fault_collisions": at_fault[n],
+        "candidate": n, "points": points[n], **totals[n],
         "rating_mu": ratings[n].mu, "rating_sigma": ratings[n].sigma, "rating": ratings[n].ordinal(),
     } for n in names]).sort_values(["points", "rating"], ascending=False).reset_index(drop=True)
     standings["place"] = np.arange(1, len(standings) + 1)
