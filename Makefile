@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
 	$(BIN)/python -m pip install -q -e '.[test]'
-	$(BIN)/python -c "from sophy.env.kernels import warm_up; print(f'sophy: simulator and env kernels compiled in {warm_up():.1f} s (cached on disk)')"
+	$(BIN)/python -c "from sophy.env.batched_race import warm_up; print(f'sophy: simulator and env kernels compiled in {warm_up():.1f} s (cached on disk)')"
 	touch $(STAMP)
 
 # The layer contract of DESIGN.md first (pyproject.toml [tool.importlinter]): an upward import,

@@ -17,6 +17,7 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
+import contextlib  # noqa: E402
 import json  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -28,7 +29,7 @@ import numpy as np  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.drivers import BuiltinAI  # noqa: E402
 from sophy.sim.track_io import get_track  # noqa: E402
-from sophy.sim.world import World  # noqa: E402
+from sophy.sim.world import BACKEND_ENV, World  # noqa: E402
 
 GOAL_SIM = 200_000
 GOAL_ENV = 100_000
@@ -66,6 +67,20 @@ def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "mag
     }
 
 
+@contextlib.contextmanager
+def _simulator(backend: str):
+    """Worlds built inside take ``backend``."""
+    old = os.environ.get(BACKEND_ENV)
+    os.environ[BACKEND_ENV] = backend
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(BACKEND_ENV)
+        else:
+            os.environ[BACKEND_ENV] = old
+
+
 class _Idle:
     """Opponent driver for a field of agent cars only (its actions are all overridden)."""
 
@@ -83,9 +98,9 @@ def measure_env(n_worlds: int = 16, n_cars: int = 20, steps: int = 100, track: s
     from sophy.env.rewards import load_reward
 
     tr = get_track(track)
-    race = BatchedRace(tr, get_car(tr.default_car), n_worlds, n_cars, np.ones((n_worlds, n_cars), bool),
-                       load_reward(tr.default_reward), opponents=_Idle((n_worlds, n_cars, 2)), seed=0,
-                       backend=backend)
+    with _simulator(backend):  # the env never names a backend; its world reads $SOPHY_SIM_BACKEND
+        race = BatchedRace(tr, get_car(tr.default_car), n_worlds, n_cars, np.ones((n_worlds, n_cars), bool),
+                           load_reward(tr.default_reward), opponents=_Idle((n_worlds, n_cars, 2)), seed=0)
     s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
     race.reset(np.ones((n_worlds, n_cars), bool), s, speed=30.0)
     driver = BuiltinAI(race.world, seed=0)  # agent actions that drive like a racer; not timed

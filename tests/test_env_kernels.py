@@ -1,11 +1,13 @@
-"""The compiled features and reward components (``env/kernels.py``) against their numpy paths.
+"""The compiled features and reward components (``env/kernels.py``) against their slow numpy
+references (``tests/reference_env.py``), on both simulator paths.
 
-Tolerances: standardised features within 2e-5 (the numpy path builds course points from float32
+Tolerances: standardised features within 2e-5 (the reference builds course points from float32
 matrices, whose world-to-car offsets round to ~1e-4 m; here they are float64); raw features
 within 2e-4 m; the reward components within 1e-9 (sums in another order)."""
 
 import numpy as np
 import pytest
+from reference_env import features_raw, reward_components
 
 from sophy.env.batched_race import BatchedRace
 from sophy.env.features import FeatureConfig
@@ -25,7 +27,7 @@ class _Idle:
 def _race(track, features=None):
     race = BatchedRace(track, get_car(track.default_car), 3, 20, np.ones((3, 20), bool),
                        load_reward(track.default_reward), features=features, opponents=_Idle((3, 20, 2)),
-                       seed=0, backend="numba")
+                       seed=0)
     i = np.arange(20)
     race.reset(np.ones((3, 20), bool), np.tile(-7.0 * i, (3, 1)), np.tile(np.where(i % 2, 1.7, -1.7), (3, 1)),
                np.tile(np.linspace(40, 25, 20), (3, 1)))
@@ -34,7 +36,9 @@ def _race(track, features=None):
 
 @pytest.mark.parametrize("name", ["maggiore", "seaside", "sarthe"])
 @pytest.mark.parametrize("features", [None, FeatureConfig(n_course_points=20, max_nearby=2)])
-def test_features_and_rewards_match_numpy(tracks, name, features):
+@pytest.mark.parametrize("sim", ["numba", "numpy"])
+def test_features_and_rewards_match_their_references(tracks, name, features, sim, monkeypatch):
+    monkeypatch.setenv("SOPHY_SIM_BACKEND", sim)  # the env's kernels read either path's arrays
     race = _race(tracks[name], features)
     f, rc, cars = race.features, race.rewards, race.agent_cars
     ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)
@@ -42,11 +46,11 @@ def test_features_and_rewards_match_numpy(tracks, name, features):
     for _ in range(40):
         before = RaceSnapshot.take(race.world)
         race.world.step(np.clip(ai.actions() + rng.normal(0, 0.3, (3, 20, 2)), -1, 1))
-        ref = f.raw_numpy(cars)
+        ref = features_raw(f, cars)
         np.testing.assert_allclose(f.raw(cars), ref, rtol=0, atol=2e-4)
         z_ref = np.clip((ref - f._mean) * f._inv_std, -5, 5)
         np.testing.assert_allclose(f(cars), z_ref, rtol=0, atol=2e-5)
-        fast, slow = rc._components_kernel(before, cars), rc.components_numpy(before, cars)
+        fast, slow = rc.components(before, cars), reward_components(rc, before, cars)
         for k in nonzero:
             np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
             nonzero[k] += int(np.count_nonzero(slow[k]))
@@ -64,11 +68,48 @@ def test_features_into_a_given_buffer(tracks):
 def test_one_car_worlds_have_no_pair_components(tracks):
     track = tracks["oval"]
     race = BatchedRace(track, get_car("gt3"), 2, 1, np.ones((2, 1), bool), load_reward("maggiore"),
-                       opponents=_Idle((2, 1, 2)), seed=0, backend="numba")
+                       opponents=_Idle((2, 1, 2)), seed=0)
     race.reset(np.ones((2, 1), bool), np.array([[0.0], [50.0]]), speed=30.0)
     before = RaceSnapshot.take(race.world)
     race.world.step(np.tile([0.0, 1.0], (2, 1, 1)))
-    fast, slow = race.rewards._components_kernel(before, race.agent_cars), race.rewards.components_numpy(before, race.agent_cars)
+    fast, slow = race.rewards.components(before, race.agent_cars), reward_components(race.rewards, before, race.agent_cars)
     for k in COMPONENTS:
         np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
     assert fast["progress"].min() > 2.0 and not fast["collision"].any()
+
+
+PLAIN_PYTHON_RUN = """
+import numpy as np
+from sophy.env.batched_race import BatchedRace
+from sophy.env.features import FeatureConfig
+from sophy.env.rewards import load_reward
+from sophy.sim.car import get_car
+from sophy.sim.track_io import get_track
+race = BatchedRace(get_track("oval"), get_car("gt3"), 1, 3, np.ones((1, 3), bool), load_reward("maggiore"),
+                   features=FeatureConfig(n_course_points=10, max_nearby=2), seed=0)
+race.reset(np.ones((1, 3), bool), np.array([[0.0, 9.0, 18.0]]), np.array([[1.5, -1.5, 0.0]]), speed=25.0)
+rows = []
+for t in range(3):
+    step = race.step(np.tile([0.05 * t, 0.8], (3, 1)))
+    rows.append(np.concatenate([step.obs.ravel(), step.reward]))
+np.save(__import__("sys").argv[1], np.array(rows))
+"""
+
+
+def test_the_kernels_run_as_plain_python(tmp_path):
+    # NUMBA_DISABLE_JIT=1 runs every kernel (simulator and env) uncompiled, for a debugger; a
+    # short race gives the compiled run's observations and rewards.
+    import os
+    import subprocess
+    import sys
+
+    out = {}
+    for flag in ("1", "0"):
+        path = tmp_path / f"run_{flag}.npy"
+        env = {**os.environ, "NUMBA_DISABLE_JIT": flag}
+        proc = subprocess.run([sys.executable, "-c", PLAIN_PYTHON_RUN, str(path)], env=env, capture_output=True,
+                              text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        out[flag] = np.load(path)
+    assert np.abs(out["0"]).max() > 0
+    np.testing.assert_allclose(out["1"], out["0"], rtol=0, atol=1e-5)

@@ -1,4 +1,4 @@
-"""QR-SAC pure functions against loop references and the PAPER_NOTES §9 examples."""
+"""QR-SAC pure functions against loop references and the docs/paper.md §9 examples."""
 
 import math
 

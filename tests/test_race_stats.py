@@ -153,3 +153,20 @@ def test_ghost_cars_do_not_pass_each_other(tracks):
         w.step(driver.actions())
         stats.update()
     assert w.distance_m[0] > w.distance_m[1] and stats.passes.tolist() == [0, 0]
+
+
+def test_the_unsporting_rule_against_its_slow_reference():
+    from reference_env import swiping, unsporting as reference
+    from sophy.env.race_stats import unsporting
+
+    rng = np.random.default_rng(0)
+    shape = (4000,)
+    contact = rng.random(shape) < 0.8
+    kind = rng.integers(0, 4, shape).astype(np.int8)
+    ahead, straight = rng.random(shape) < 0.5, rng.random(shape) < 0.5
+    li, lj, vi, vj = (rng.normal(0, 2, shape) for _ in range(4))
+    lj[:50] = li[:50]  # side by side: no side to close in from
+    got = unsporting(contact, kind, ahead, straight, li, lj, vi, vj)
+    want = reference(contact, kind, ahead, straight, swiping(li, lj, vi, vj))
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.sum() < contact.sum()

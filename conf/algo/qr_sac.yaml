@@ -1,4 +1,4 @@
-# QR-SAC, CPU default: sizes that learn in minutes on 2 cores (PAPER_NOTES §5 for the paper's).
+# QR-SAC, CPU default: sizes that learn in minutes on 2 cores (docs/paper.md §5 for the paper's).
 # auto-alpha, N 3, LayerNorm critics and an EMA acting policy: the README's study picked them.
 name: qr_sac
 hidden: [256, 256]

@@ -1,4 +1,4 @@
-# QR-SAC at the paper's sizes (PAPER_NOTES §5): for a GPU machine.
+# QR-SAC at the paper's sizes (docs/paper.md §5): for a GPU machine.
 name: qr_sac_paper
 hidden: [2048, 2048, 2048, 2048]
 n_quantiles: 32

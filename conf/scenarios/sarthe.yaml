@@ -1,4 +1,4 @@
-# Circuit de la Sarthe racing mix (PAPER_NOTES §6): base launches, an 8-car grid start, a 1v1
+# Circuit de la Sarthe racing mix (docs/paper.md §6): base launches, an 8-car grid start, a 1v1
 # slipstream pass on the Mulsanne against a PID opponent on the left or the right line, and the
 # final (Ford) chicanes in light traffic.
 name: sarthe

@@ -2,7 +2,7 @@
 epoch_updates: 500          # gradient steps per epoch (paper: 6,000); weights go out after each
 max_epochs: 1000
 max_minutes: 30.0           # 0 = no time limit
-car_steps_per_update: 64    # fresh data: one update per 64 collected car-steps (CALIBRATION.md)
+car_steps_per_update: 64    # fresh data: one update per 64 collected car-steps (on 2 cores, plain SAC learned better at 1 per 64 than at 1 per 16)
 chunk_steps: 25             # env steps a worker collects between weight refreshes / hand-offs
 eval_every_epochs: 2
 eval_worlds: 1              # worlds (of cluster.cars_per_world cars) one eval spans

@@ -1,4 +1,4 @@
-"""QR-SAC hyper-parameters (``conf/algo/*.yaml`` fills this; PAPER_NOTES §5 gives the paper's)."""
+"""QR-SAC hyper-parameters (``conf/algo/*.yaml`` fills this; docs/paper.md §5 gives the paper's)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""QR-SAC losses as pure functions (PAPER_NOTES §5 and §9).
+"""QR-SAC losses as pure functions (docs/paper.md §5 and §9).
 
 Shapes: rewards, dones, discounts and log-probs are ``[B, 1]`` (a ``[B]`` tensor would silently
 broadcast to ``[B, B]``); quantiles are ``[B, M]``; stacked critics are ``[K, B, M]``.

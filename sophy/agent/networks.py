@@ -1,4 +1,4 @@
-"""Policy and quantile-critic networks for QR-SAC (PAPER_NOTES §5).
+"""Policy and quantile-critic networks for QR-SAC (docs/paper.md §5).
 
 - :class:`SquashedGaussianPolicy`: an MLP with dropout 0.1 in its hidden layers, giving the mean
   and log-std of a diagonal Normal over the pre-tanh action ``u``; the action is ``tanh(u)``.
@@ -41,7 +41,7 @@ def squashed_log_prob(u: torch.Tensor, eps: torch.Tensor, log_std: torch.Tensor)
     The Gaussian density is computed from ``eps`` directly (``u = mu + sigma * eps``), because with
     a log-std near -40, ``mu + sigma * eps == mu`` in float32 and ``(u - mu) / sigma`` would be 0/0.
     The tanh Jacobian uses ``log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u))``, which stays
-    finite where ``tanh(u)`` rounds to +-1 (PAPER_NOTES §9).
+    finite where ``tanh(u)`` rounds to +-1 (docs/paper.md §9).
     """
     gauss = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
     jacobian = 2.0 * (LOG2 - u - nn.functional.softplus(-2.0 * u))

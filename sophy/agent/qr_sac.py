@@ -48,7 +48,7 @@ def _grad_norm(params: list[torch.nn.Parameter]) -> torch.Tensor:
 
 
 class QRSACLearner:
-    """Soft actor-critic with quantile critics and N-step targets (PAPER_NOTES §5)."""
+    """Soft actor-critic with quantile critics and N-step targets (docs/paper.md §5)."""
 
     def __init__(self, obs_dim: int, act_dim: int, config: QRSACConfig | None = None):
         self.config = config = config or QRSACConfig()

@@ -1,6 +1,6 @@
 """``sophy select [--round-robin] [overrides]``: choose the champion among training checkpoints.
 
-Stages (PAPER_NOTES §7): the single-race filter to the Pareto frontier, the n-athlon of skill
+Stages (docs/paper.md §7): the single-race filter to the Pareto frontier, the n-athlon of skill
 tests in one ranked table, the committee's include/exclude lists, and (with ``--round-robin``)
 a policy-v-policy tournament with team scoring. Everything lands in one MLflow run of the
 track's experiment: the tables (CSV and HTML), the plots, and a registered model version per

@@ -63,9 +63,8 @@ class BatchedRace:
         opponents=None,
         time_limit_s: float = 150.0,
         seed: int = 0,
-        backend: str | None = None,
     ):
-        self.world = World(track, car, n_worlds, n_cars, seed=seed, backend=backend)
+        self.world = World(track, car, n_worlds, n_cars, seed=seed)
         self.features = FeatureComputer(self.world, features)
         self.rewards = RewardComputer(self.world, reward)
         self.delay = ActionDelay(self.world.n, delay or DelayConfig(), seed=seed + 1)
@@ -158,3 +157,23 @@ class BatchedRace:
 
 
 __all__ = ["BatchedRace", "IdleDriver", "RaceStep"]
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's on-disk cache) the simulator's and the env's kernels, and
+    the race statistics', with one step of a two-car race on a small ring; the seconds it took.
+    ``make install`` runs it, so the compile is paid once, at install."""
+
+    from sophy.env.race_stats import RaceStats
+    from sophy.env.rewards import load_reward
+    from sophy.sim.car import get_car
+
+    t0 = time.perf_counter()
+    angle = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
+    race = BatchedRace(ring, get_car("gt3"), 1, 2, np.ones((1, 2), bool), load_reward("maggiore"), seed=0)
+    race.reset(np.ones((1, 2), bool), np.array([[0.0, 8.0]]), speed=10.0)
+    stats = RaceStats(race.world)
+    race.step(np.zeros((2, 2)))
+    stats.update()
+    return time.perf_counter() - t0

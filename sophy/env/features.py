@@ -1,4 +1,4 @@
-"""GT Sophy's observation features (PAPER_NOTES §3), for all agent cars of all worlds at once.
+"""GT Sophy's observation features (docs/paper.md §3), for all agent cars of all worlds at once.
 
 Every feature is a named slice of the observation vector with a declared physical range
 ``[lo, hi]``. The value is standardised as if uniform on that range:
@@ -28,9 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sophy.env.kernels import CLIP
+from sophy.env.layout import CLIP, FEATURE_ORDER
 from sophy.sim.car import GRAVITY, CarParams
-from sophy.sim.dynamics import rotate
 from sophy.sim.track import Track
 from sophy.sim.world import SLIP_MAX_CUT, World
 
@@ -104,7 +103,7 @@ def build_features(cfg: FeatureConfig, car: CarParams | None = None) -> list[Fea
     steer_hi = car.max_steer_rad if car else math.radians(20.0)
     k = cfg.n_course_points
     course_lo, course_hi = course_point_ranges(cfg)
-    return [
+    blocks = [
         Feature("velocity", 3, -v, v, "m/s", "body-frame velocity (forward, left, up)"),
         Feature("angular_velocity", 3, -3.0, 3.0, "rad/s", "roll, pitch and yaw rates"),
         Feature("acceleration", 3, -40.0, 40.0, "m/s^2", "body-frame acceleration (forward, left, up)"),
@@ -129,6 +128,10 @@ def build_features(cfg: FeatureConfig, car: CarParams | None = None) -> list[Fea
         Feature("nearby_acceleration", 2 * cfg.max_nearby, -40.0, 40.0, "m/s^2", "their acceleration relative to the agent, egocentric"),
         Feature("nearby_present", cfg.max_nearby, 0.0, 1.0, "flag", "1 where the slot holds a car"),
     ]
+    by_name = {f.name: f for f in blocks}
+    if set(by_name) != set(FEATURE_ORDER):
+        raise RuntimeError("the feature blocks and sophy/env/layout.py's FEATURE_ORDER name different blocks")
+    return [by_name[name] for name in FEATURE_ORDER]  # the layout's order, which the kernel writes
 
 
 def course_point_ranges(cfg: FeatureConfig) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -179,7 +182,7 @@ class FeatureComputer:
         self._frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
         self._dslope = np.gradient(track.slope, track.ds_m)
         self._dbank = np.gradient(track.bank, track.ds_m)
-        self._packs = self._kernel_packs() if world.backend == "numba" else None
+        self._packs = self._kernel_packs()
 
     def _kernel_packs(self) -> tuple:
         """The compiled path's arguments (``env/kernels.py``: views of the world's arrays), its
@@ -187,7 +190,6 @@ class FeatureComputer:
         from sophy.env import kernels
 
         w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
-        assert tuple(self.slices) == kernels.FEATURE_ORDER, "features.py and env/kernels.py disagree on the blocks"
         starts = np.array([sl.start for sl in self.slices.values()], np.int64)
         return (
             (st.vx, st.vy, st.yaw_rate, st.yaw, st.ax, st.ay, st.tyre_load, st.slip_angle, st.steer, st.throttle,
@@ -216,112 +218,8 @@ class FeatureComputer:
 
     def raw(self, cars: np.ndarray) -> np.ndarray:
         """Unstandardised float32 features ``[len(cars), size]`` for flat car indices ``cars``."""
-        if self._packs is not None:
-            return self._run_kernel(cars, False, None)
-        return self.raw_numpy(cars)
-
-    def raw_numpy(self, cars: np.ndarray) -> np.ndarray:
-        """:meth:`raw` by whole-array numpy calls: the reference of the compiled path."""
-        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
-        n = len(cars)
-        out = np.zeros((n, self.size), np.float32)
-        sl = self.slices
-        vx, vy, yaw_rate = st.vx[cars], st.vy[cars], st.yaw_rate[cars]
-        idx = w.track_index[cars]
-        rel = np.angle(np.exp(1j * (st.yaw[cars] - w.track_heading[cars])))
-        c_rel, s_rel = np.cos(rel), np.sin(rel)
-        slope = track.slope[idx]
-        bank = track.bank[idx]
-        pitch = slope * c_rel + bank * s_rel
-        roll = bank * c_rel - slope * s_rel
-        v_along = rotate(vx, vy, c_rel, s_rel)[0]  # speed along the centre line
-        out[:, sl["velocity"]] = np.column_stack([vx, vy, v_along * slope])
-        out[:, sl["angular_velocity"]] = np.column_stack(
-            [v_along * self._dbank[idx], v_along * self._dslope[idx], yaw_rate])
-        out[:, sl["acceleration"]] = np.column_stack([st.ax[cars], st.ay[cars], v_along**2 * self._dslope[idx]])
-        out[:, sl["tyre_load"]] = st.tyre_load[cars]
-        out[:, sl["slip_angle"]] = st.slip_angle[cars]
-        phase = 2 * np.pi * w.s[cars] / track.length_m
-        out[:, sl["progress"]] = np.column_stack([np.sin(phase), np.cos(phase)])
-        out[:, sl["inclination"]] = np.column_stack([pitch, roll])
-        out[:, sl["heading_to_centre_line"]] = np.column_stack([s_rel, c_rel])
-        self._course_points(cars, out)
-        out[:, sl["wall_contact"]][:, 0] = w.wall_contact[cars]
-        out[:, sl["off_course"]][:, 0] = w.off_course[cars]
-        out[:, sl["steering"]][:, 0] = st.steer[cars]
-        out[:, sl["throttle"]][:, 0] = st.throttle[cars]
-        out[:, sl["brake"]][:, 0] = st.brake[cars]
-        contact_any = w.contact.reshape(w.n, w.n_cars).any(axis=1)
-        out[:, sl["car_contact"]][:, 0] = contact_any[cars]
-        out[:, sl["slipstream"]][:, 0] = w.slipstream[cars]
-        if w.n_cars > 1 and cfg.max_nearby > 0:
-            self._nearby(cars, out)
-        return out
+        return self._run_kernel(cars, False, None)
 
     def __call__(self, cars: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Standardised, clipped float32 observations ``[len(cars), size]``."""
-        if self._packs is not None:
-            return self._run_kernel(cars, True, out)
-        z = self.raw(cars)
-        z -= self._mean
-        z *= self._inv_std
-        np.clip(z, -CLIP, CLIP, out=z)
-        if out is not None:
-            out[:] = z
-            return out
-        return z
-
-    def _course_points(self, cars: np.ndarray, out: np.ndarray) -> None:
-        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
-        n, k = len(cars), cfg.n_course_points
-        speed = np.hypot(st.vx[cars], st.vy[cars])
-        span = np.maximum(cfg.lookahead_s * speed, cfg.min_span_m)
-        u = (np.mod(w.s[cars], track.length_m)[:, None] + span[:, None] * self._frac[None, :]) * self._inv_fine_ds
-        idx = np.rint(u).astype(np.int64) % (track.n_points * self._sub)
-        yaw = st.yaw[cars]
-        c, s = np.cos(yaw), np.sin(yaw)
-        x, y, z = st.x[cars], st.y[cars], track.z[w.track_index[cars]]
-        m = np.zeros((n, 4, 3), np.float32)  # world (x, y, z, 1) -> egocentric (x, y, z)
-        m[:, 0, 0], m[:, 0, 1] = c, -s
-        m[:, 1, 0], m[:, 1, 1] = s, c
-        m[:, 2, 2] = 1.0
-        m[:, 3, 0] = -(x * c + y * s)
-        m[:, 3, 1] = x * s - y * c
-        m[:, 3, 2] = -z
-        block = out[:, self.slices["course_left"].start : self.slices["course_right"].stop].reshape(n, 3, k, 3)
-        for line, table in enumerate(self._lines):
-            np.matmul(np.take(table, idx, axis=0), m, out=block[:, line])
-
-    def _nearby(self, cars: np.ndarray, out: np.ndarray) -> None:
-        w, st, cfg = self.world, self.world.state, self.config
-        c = w.n_cars
-        world_of = cars // c
-        others = world_of[:, None] * c + np.arange(c)[None, :]  # [n, C] flat indices
-        L = w.track.length_m
-        gap = np.mod(w.distance_m[others] - w.distance_m[cars][:, None] + L / 2, L) - L / 2
-        inside = (gap >= -cfg.rear_m) & (gap <= cfg.forward_m) & w.active[others] & (others != cars[:, None])
-        key = np.where(inside, np.abs(gap), np.inf)
-        k = min(cfg.max_nearby, c - 1)
-        order = np.argsort(key, axis=1, kind="stable")[:, :k]
-        pick = np.take_along_axis(others, order, axis=1)  # [n, k]
-        present = np.take_along_axis(inside, order, axis=1)
-        c, s = np.cos(st.yaw), np.sin(st.yaw)  # every car once, then gathered
-        vxw, vyw = rotate(st.vx, st.vy, c, s)
-        axw, ayw = rotate(st.ax, st.ay, c, s)
-        ci, si = c[cars][:, None], s[cars][:, None]
-
-        def ego(field_x, field_y):
-            dx = field_x[pick] - field_x[cars][:, None]
-            dy = field_y[pick] - field_y[cars][:, None]
-            return rotate(dx, dy, ci, -si)
-
-        px, py = ego(st.x, st.y)
-        rvx, rvy = ego(vxw, vyw)
-        rax, ray = ego(axw, ayw)
-        n = len(cars)
-        for name, (a, b) in (("nearby_position", (px, py)), ("nearby_velocity", (rvx, rvy)),
-                             ("nearby_acceleration", (rax, ray))):
-            block = out[:, self.slices[name]].reshape(n, cfg.max_nearby, 2)  # a view into out
-            block[:, :k, 0] = np.where(present, a, 0.0)
-            block[:, :k, 1] = np.where(present, b, 0.0)
-        out[:, self.slices["nearby_present"]][:, :k] = present
+        return self._run_kernel(cars, True, out)

@@ -1,15 +1,16 @@
-"""Compiled observation features and pair rewards (numba, cached on disk), for worlds on the
-compiled simulator path (``World(backend="numba")``).
+"""Compiled observation features and pair rewards (numba, cached on disk): the env's one
+implementation of both, on either simulator path (they read the world's arrays in place).
 
-:func:`features` writes the whole observation of each agent car in one pass, the same features
-as ``FeatureComputer.raw`` (``features.py``, the readable reference). :func:`rewards`
-computes the nine reward components as ``RewardComputer.components_numpy`` does. ``tests/test_env_kernels.py`` holds both
-against their numpy paths. Like the simulator's kernels they never allocate (``_nrt=False``).
+:func:`features` writes the whole observation of each agent car in one pass, the features
+``sophy/env/features.py`` declares (names, ranges, standardisation). :func:`rewards` computes the
+nine reward components ``sophy/env/rewards.py`` defines. ``tests/test_env_kernels.py`` holds both
+against slow numpy references (``tests/reference_env.py``). Like the simulator's kernels they
+never allocate (``_nrt=False``); ``NUMBA_DISABLE_JIT=1`` runs them as plain Python.
 
-Two documented differences, both at rounding level: the course points here are computed in
-float64 from the car's exact position and heading, where the numpy path multiplies float32
-matrices (its world-to-car offsets lose ~1e-4 m to float32 rounding); and sums over the other
-cars run in index order, where numpy sums pairwise.
+Two differences from the references, both at rounding level: the course points here are
+computed in float64 from the car's exact position and heading, where the reference multiplies
+float32 matrices (its world-to-car offsets lose ~1e-4 m to float32 rounding); and sums over the
+other cars run in index order, where numpy sums pairwise.
 """
 
 from __future__ import annotations
@@ -19,22 +20,11 @@ import math
 import numpy as np
 from numba import njit
 
-from sophy.sim.contacts import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE
+from sophy.env.layout import (CLIP, F_ACC, F_ANG, F_BRAKE, F_CONTACT, F_HEAD, F_INCL, F_LEFT, F_LOAD, F_NPOS,
+                              F_NPRES, F_OFF, F_PROG, F_SLIP, F_SLIPSTREAM, F_STEER, F_THROTTLE, F_VEL, F_WALL)
+from sophy.env.race_stats import closes_in, fouls
 
 JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
-CLIP = 5.0  # standardised features are clipped to [-CLIP, CLIP]
-
-#: The order of ``build_features``; ``starts[i]`` is where block i begins in a row.
-FEATURE_ORDER = (
-    "velocity", "angular_velocity", "acceleration", "tyre_load", "slip_angle", "progress", "inclination",
-    "heading_to_centre_line", "course_left", "course_centre", "course_right", "wall_contact", "off_course",
-    "steering", "throttle", "brake", "car_contact", "slipstream", "nearby_position", "nearby_velocity",
-    "nearby_acceleration", "nearby_present",
-)
-(F_VEL, F_ANG, F_ACC, F_LOAD, F_SLIP, F_PROG, F_INCL, F_HEAD, F_LEFT, F_CENTRE, F_RIGHT, F_WALL, F_OFF, F_STEER,
- F_THROTTLE, F_BRAKE, F_CONTACT, F_SLIPSTREAM, F_NPOS, F_NVEL, F_NACC, F_NPRES) = range(len(FEATURE_ORDER))
-
-
 @njit(**JIT)
 def _standardise(row, mean, inv_std):
     """``clip((x - mean) * inv_std, -CLIP, CLIP)`` over a row, in float32 (a vector loop)."""
@@ -206,7 +196,7 @@ def _own_rewards(out, r, k, st, own, before, off_double, section):
 def rewards(out, cars, n_cars, st, own, before, active, contact, kind, straight, masks, section, lateral, window,
             length):
     """The nine components of ``cars`` into ``out[:, 0..8]`` in ``rewards.COMPONENTS`` order
-    (signed as the components), as ``RewardComputer.components_numpy`` computes them. ``st`` =
+    (signed as the components), as ``rewards.py`` defines them. ``st`` =
     (vx, vy, yaw, track_heading) of every car; ``own``/``before``: see :func:`_own_rewards`;
     ``window`` = (behind_m, ahead_m); ``straight`` and ``masks`` (off_course_double,
     passing_off): per section."""
@@ -238,36 +228,9 @@ def rewards(out, cars, n_cars, st, own, before, active, contact, kind, straight,
                 dvx = (st[0][g] * cg - st[1][g] * sg) - (st[0][k] * ck - st[1][k] * sk)
                 dvy = (st[0][g] * sg + st[1][g] * cg) - (st[0][k] * sk + st[1][k] * ck)
                 rear += dvx**2 + dvy**2
-            part = kind[w, slot, j]
-            d = lateral[g] - lateral[k]
-            towards = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
-            swipe = towards * _lateral_speed(st, k) >= -towards * _lateral_speed(st, g)
-            if on_straight:
-                foul |= (part == CONTACT_FRONT and is_ahead) or (part == CONTACT_SIDE and swipe)
-            else:
-                foul |= not (part == CONTACT_REAR and not is_ahead)
+            closing = closes_in(lateral[k], lateral[g], _lateral_speed(st, k), _lateral_speed(st, g))
+            foul |= fouls(kind[w, slot, j], is_ahead, on_straight, closing)
         out[r, 5] = 0.0 if masks[1][section[k]] else passing
         out[r, 6] = -1.0 if touched else 0.0
         out[r, 7] = -rear
         out[r, 8] = -1.0 if foul else 0.0
-
-
-def warm_up() -> float:
-    """Compile (or load from the on-disk cache) the simulator's and the env's kernels with one
-    step of a two-car race on a small ring; the seconds it took. ``make install`` runs it, so the
-    compile is paid once, at install."""
-    import time
-
-    from sophy.env.batched_race import BatchedRace
-    from sophy.env.rewards import load_reward
-    from sophy.sim.car import get_car
-    from sophy.sim.track import Track
-
-    t0 = time.perf_counter()
-    angle = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
-    ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
-    race = BatchedRace(ring, get_car("gt3"), 1, 2, np.ones((1, 2), bool), load_reward("maggiore"), seed=0,
-                       backend="numba")
-    race.reset(np.ones((1, 2), bool), np.array([[0.0, 8.0]]), speed=10.0)
-    race.step(np.zeros((2, 2)))
-    return time.perf_counter() - t0

@@ -2,9 +2,9 @@
 
 ## Description
 The agent drives one car of a batched multi-car simulator at 10 Hz (each step is 0.1 s, six
-physics frames of 1/60 s). It sees GT Sophy's features (PAPER_NOTES §3, ``sophy env describe``)
+physics frames of 1/60 s). It sees GT Sophy's features (docs/paper.md §3, ``sophy env describe``)
 and is rewarded by the weighted sum of the eight reward components of the track's reward table
-(PAPER_NOTES §4, Extended Data Table 1).
+(docs/paper.md §4, Extended Data Table 1).
 
 ## Action space
 ``Box(-1, 1, (2,), float32)``: steering (+ left) and a combined pedal (+ throttle, - brake).

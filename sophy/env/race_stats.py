@@ -7,10 +7,11 @@ benches count.
 - ``collisions``: contact onsets. A collision starts when a car touches any other car after at
   least ``quiet_s`` without contact, and lasts until it has been ``quiet_s`` clear again, so
   rubbing that flickers from step to step is one collision.
-- ``at_fault_collisions``: collisions in which the car broke the unsporting rule of PAPER_NOTES §4
+- ``at_fault_collisions``: collisions in which the car broke the unsporting rule of docs/paper.md §4
   (:func:`unsporting`) within their first ``fault_window_s``: who caused a contact is decided
   as it starts, not by how the cars part. Each collision is at fault at most once, so
-  ``at_fault_collisions <= collisions`` by construction.
+  ``at_fault_collisions <= collisions`` by construction. The rule is :func:`fouls`, which the
+  reward kernel uses too.
 - ``passes``: another car overtaken (by centre-line distance) and kept behind for ``hold_s``;
   ``clean_passes``: those with no at-fault contact by the passer from ``hold_s`` before the
   pass until it is held. A place is gained against the order last held for ``hold_s``: a
@@ -26,6 +27,7 @@ time behind the leader.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, STEP_DT, World
 
@@ -35,24 +37,46 @@ FAULT_WINDOW_S = 0.3
 NEVER = -(10**9)
 
 
-def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_straight: np.ndarray,
-               swiping: np.ndarray) -> np.ndarray:
-    """The unsporting rule, elementwise over (car, other car) pairs: on a straight, a contact is
-    the car's fault when it rear-ends the other (its front touches a car ahead) or side-swipes
-    it (side contact while closing in across the track at least as fast as the other); in a
-    curve or chicane, any contact except being rear-ended (its rear touched by a car behind).
-    ``kind`` is the car's part touching the other; ``ahead``: the other car is ahead;
-    ``on_straight``: the car is on a straight; ``swiping``: the car moves towards the other
-    across the track at least as fast as the other towards it (:func:`swiping`)."""
-    rear_ended = (kind == CONTACT_REAR) & ~ahead
-    straight_foul = ((kind == CONTACT_FRONT) & ahead) | ((kind == CONTACT_SIDE) & swiping)
-    return contact & np.where(on_straight, straight_foul, ~rear_ended)
+@njit(cache=True, nogil=True)
+def fouls(kind: int, ahead: bool, on_straight: bool, closing: bool) -> bool:
+    """The unsporting rule for one contact of a car with another: on a straight, the contact is
+    the car's fault when it rear-ends the other (its front touches a car ahead) or side-swipes it
+    (side contact while ``closing``: see :func:`closes_in`); in a curve or chicane, any contact
+    except being rear-ended (its rear touched by a car behind). ``kind``: the car's part that
+    touches the other (``CONTACT_FRONT``, ``CONTACT_SIDE``, ``CONTACT_REAR``); ``ahead``: the
+    other car is ahead. The env's reward kernel and :func:`unsporting` both judge with it."""
+    if on_straight:
+        return (kind == CONTACT_FRONT and ahead) or (kind == CONTACT_SIDE and closing)
+    return not (kind == CONTACT_REAR and not ahead)
 
 
-def swiping(lateral_i: np.ndarray, lateral_j: np.ndarray, vlat_i: np.ndarray, vlat_j: np.ndarray) -> np.ndarray:
-    """Car i closes in on car j across the track at least as fast as j on i (broadcasting)."""
-    towards = np.sign(lateral_j - lateral_i)
+@njit(cache=True, nogil=True)
+def closes_in(lateral_i: float, lateral_j: float, vlat_i: float, vlat_j: float) -> bool:
+    """Car i moves towards car j across the track at least as fast as j towards i (lateral
+    offsets in m, lateral speeds in m/s, + to the left)."""
+    d = lateral_j - lateral_i
+    towards = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
     return towards * vlat_i >= -towards * vlat_j
+
+
+@njit(cache=True, nogil=True)
+def _judge_all(out, contact, kind, ahead, on_straight, li, lj, vi, vj):
+    for e in range(out.shape[0]):
+        if contact[e]:
+            out[e] = fouls(kind[e], ahead[e], on_straight[e], closes_in(li[e], lj[e], vi[e], vj[e]))
+
+
+def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_straight: np.ndarray,
+               lateral_i: np.ndarray, lateral_j: np.ndarray, vlat_i: np.ndarray, vlat_j: np.ndarray) -> np.ndarray:
+    """:func:`fouls` elementwise over broadcast arrays of (car, other car) pairs: which contacts
+    break the unsporting rule. ``lateral_*`` and ``vlat_*``: the two cars' lateral offsets and
+    speeds (for :func:`closes_in`)."""
+    arrays = np.broadcast_arrays(contact, kind, ahead, on_straight, lateral_i, lateral_j, vlat_i, vlat_j)
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in arrays]
+    flat[1] = flat[1].astype(np.int64)
+    out = np.zeros(arrays[0].shape, bool)
+    _judge_all(out.reshape(-1), *flat)
+    return out
 
 
 def pair_fouls(world: World) -> np.ndarray:
@@ -63,8 +87,8 @@ def pair_fouls(world: World) -> np.ndarray:
     straight = np.array([sec.kind == "straight" for sec in world.track.sections])
     on_straight = world.grid(straight[world.section])[:, :, None]
     n, v = world.grid(world.lateral), world.grid(world.lateral_speed())
-    swipe = swiping(n[:, :, None], n[:, None, :], v[:, :, None], v[:, None, :])
-    return unsporting(world.contact, world.contact_kind, ahead, on_straight, swipe)
+    return unsporting(world.contact, world.contact_kind, ahead, on_straight, n[:, :, None], n[:, None, :],
+                      v[:, :, None], v[:, None, :])
 
 
 class RaceStats:

@@ -1,4 +1,4 @@
-"""The reward components, on the transition (s, s'): GT Sophy's eight (PAPER_NOTES §4), with the
+"""The reward components, on the transition (s, s'): GT Sophy's eight (docs/paper.md §4), with the
 off-course penalty in both its paper forms (squared and linear in speed), so nine arrays.
 
 Each component is returned as its own named array over the agent cars, signed as in the paper
@@ -36,8 +36,6 @@ import yaml
 
 from sophy.core.errors import SophyInputError
 from sophy.core.paths import CONF_DIR
-from sophy.env.race_stats import swiping, unsporting
-from sophy.sim.dynamics import rotate
 from sophy.sim.world import World
 
 COMPONENTS = (
@@ -141,7 +139,7 @@ class RewardComputer:
             self.section_masks[kind] = m
         self._straight = np.array([sec.kind == "straight" for sec in track.sections])
         self.weights = config.weights.as_array()
-        self._packs = self._kernel_packs() if world.backend == "numba" else None
+        self._packs = self._kernel_packs()
 
     def _kernel_packs(self) -> tuple:
         """The compiled path's kernel and its fixed arguments (views of the world's arrays), made once."""
@@ -159,32 +157,7 @@ class RewardComputer:
 
     def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
-        if self._packs is not None:
-            return self._components_kernel(before, cars)
-        return self.components_numpy(before, cars)
-
-    def components_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`components` by whole-array numpy calls: the reference of ``env/kernels.py``."""
-        w, st = self.world, self.world.state
-        kph = 3.6 * np.hypot(st.vx[cars], st.vy[cars])
-        section = w.section[cars]
-        off = w.off_course[cars]
-        d_off = w.off_course_time[cars] - before.off_course_time[cars]
-        d_wall = w.wall_time[cars] - before.wall_time[cars]
-        double = np.where(self.section_masks["off_course_double"][section], 2.0, 1.0)
-        out = {
-            "progress": np.where(off, 0.0, w.distance_m[cars] - before.distance_m[cars]),
-            "off_course": -d_off * kph**2,
-            "off_course_linear": -d_off * kph * double,
-            "wall": -d_wall * kph**2,
-            "tyre_slip": -(np.minimum(np.abs(st.slip_ratio[cars]), 1.0) * np.abs(st.slip_angle[cars])).sum(axis=1),
-        }
-        if w.n_cars < 2:
-            for k in ("passing", "collision", "rear_end", "unsporting"):
-                out[k] = np.zeros(len(cars))
-            return out
-        out.update(self.pairs_numpy(before, cars))
-        return out
+        return self._components_kernel(before, cars)
 
     def _components_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
         kernel, (st, own), rest = self._packs
@@ -192,38 +165,6 @@ class RewardComputer:
         kernel(res, np.ascontiguousarray(cars, np.int64), self.world.n_cars, st, own,
                (before.distance_m, before.off_course_time, before.wall_time), *rest)
         return dict(zip(COMPONENTS, res.T))
-
-    def pairs_numpy(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
-        """The four components that look at other cars, by whole-array numpy calls (the reference
-        of ``env/kernels.py:rewards``)."""
-        w, st, cfg = self.world, self.world.state, self.config
-        c = w.n_cars
-        section = w.section[cars]
-        out = {}
-        world_of = cars // c
-        slot = cars % c
-        others = world_of[:, None] * c + np.arange(c)[None, :]  # [n, C]
-        L = w.track.length_m
-        wrap = lambda d: np.mod(d + L / 2, L) - L / 2  # noqa: E731
-        gap_before = wrap(before.distance_m[others] - before.distance_m[cars][:, None])
-        gap_after = wrap(w.distance_m[others] - w.distance_m[cars][:, None])
-        real = w.active[others] & (others != cars[:, None])
-        window = lambda g: (g >= -cfg.behind_m) & (g <= cfg.ahead_m)  # noqa: E731
-        counted = real & (window(gap_before) | window(gap_after))
-        passing = np.where(counted, gap_before - gap_after, 0.0).sum(axis=1)
-        out["passing"] = np.where(self.section_masks["passing_off"][section], 0.0, passing)
-        contact = w.contact[world_of, slot] & real  # [n, C]
-        kind = w.contact_kind[world_of, slot]  # the agent's part touching car j
-        out["collision"] = -contact.any(axis=1).astype(np.float64)
-        vxw, vyw = rotate(st.vx, st.vy, np.cos(st.yaw), np.sin(st.yaw))
-        dv2 = (vxw[others] - vxw[cars][:, None]) ** 2 + (vyw[others] - vyw[cars][:, None]) ** 2
-        ahead = gap_after > 0
-        out["rear_end"] = -np.where(contact & ahead, dv2, 0.0).sum(axis=1)
-        vlat = w.lateral_speed()
-        swipe = swiping(w.lateral[cars][:, None], w.lateral[others], vlat[cars][:, None], vlat[others])
-        foul = unsporting(contact, kind, ahead, self._straight[section][:, None], swipe)
-        out["unsporting"] = -foul.any(axis=1).astype(np.float64)
-        return out
 
     def total(self, components: dict[str, np.ndarray]) -> np.ndarray:
         return sum(self.weights[i] * components[k] for i, k in enumerate(COMPONENTS))

@@ -10,7 +10,7 @@ and emits
 - at a trajectory end, every window still open, each cut short at the end: its reward sums the
   ``k < N`` steps it covers and its discount is ``gamma^k``. A terminated window has ``done = 1``
   (no bootstrap); a truncated one (time-out, the scenario's limit) keeps ``done = 0`` and
-  bootstraps from the true final observation (PAPER_NOTES §9).
+  bootstraps from the true final observation (docs/paper.md §9).
 
 A window never crosses a trajectory boundary: a stream's history is cleared at each end.
 """

@@ -1,4 +1,4 @@
-"""Multi-table stratified sampling (PAPER_NOTES §6): a fixed count from each table per batch.
+"""Multi-table stratified sampling (docs/paper.md §6): a fixed count from each table per batch.
 
 The counts come from the configured shares by largest-remainder rounding, so they always sum to
 the batch size and each table's count is its exact quota rounded up or down.

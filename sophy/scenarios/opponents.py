@@ -1,6 +1,6 @@
 """The opponent population and the driver that runs a mixed field.
 
-The population (PAPER_NOTES §6) holds the built-in AI (pace sampled per car), frozen snapshots of
+The population (docs/paper.md §6) holds the built-in AI (pace sampled per car), frozen snapshots of
 this run (added every ``snapshots.every_epochs`` epochs, the newest ``keep`` kept), and policies
 named in config by checkpoint path or MLflow model URI. Each opponent car draws one of them by
 weight; PID opponents are chosen by the scenario, not drawn.

@@ -1,6 +1,6 @@
 """Scenario specs: what a training task launches, where, against whom, and for how long.
 
-A scenario (PAPER_NOTES §6) has a name, which is also its replay table, and a share: its part of
+A scenario (docs/paper.md §6) has a name, which is also its replay table, and a share: its part of
 the task assignments and of every replay batch. It launches *groups*: one agent car with
 ``opponents`` opponents (1v0, 1v1, 1v2, 1v3, 1v7), or a standing grid (``grid: true``). Several
 groups share one 20-car world, spread evenly around the lap (or all before one section).

@@ -1,6 +1,6 @@
 """The task factory: what each world of each rollout worker does next.
 
-In order (PAPER_NOTES §6):
+In order (docs/paper.md §6):
 
 1. **warm-up** while the replay is below its minimum fill: 20 cars per world over the whole lap,
    0-60 mph with jitter, uniformly random actions;

@@ -1,4 +1,4 @@
-"""The selection stages (PAPER_NOTES §7): the single-race filter, the n-athlon, the round robin.
+"""The selection stages (docs/paper.md §7): the single-race filter, the n-athlon, the round robin.
 
 Every stage returns pandas tables; nothing here talks to MLflow or draws plots.
 
