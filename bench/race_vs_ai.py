@@ -9,8 +9,8 @@ in odd races the even ones. The AI drives at the track's pace unless ``--pace`` 
 Team points are 10-8-6-5-4-3-2-1 (double at Sarthe), by the places after the stewards'
 penalties (:mod:`sophy.selection.stewards`, the defaults of ``conf/select.yaml``; ``--no-stewards``
 races without). Per race it reports the places, collisions and at-fault collisions of the agent
-team, its penalties and warnings, clean passes, off-course seconds and unfinished cars; then the
-totals. The 1 v 7 races start the agent last on the grid and report
+team, its penalties and warnings, how many of its at-fault collisions were on team-mates (from
+the stewards' log), clean passes, off-course seconds and unfinished cars; then the totals. The 1 v 7 races start the agent last on the grid and report
 its place and passes. Statistics are :mod:`sophy.env.race_stats`'s. Prints one JSON line last.
 """
 
@@ -30,11 +30,12 @@ from sophy.env.rewards import load_reward  # noqa: E402
 from sophy.reports.run_store import local_path  # noqa: E402
 from sophy.selection.race import Entry, load_racer, run_race  # noqa: E402
 from sophy.selection.scoring import place_points  # noqa: E402
-from sophy.selection.stewards import StewardsConfig  # noqa: E402
+from sophy.selection.stewards import COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, StewardsConfig  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.track_io import get_track, load_track_spec, track_names  # noqa: E402
 
 AGENT, AI = "agent", "builtin_ai"
+CONTACTS = (COLLISION, HEAVY_COLLISION, LIGHT_CONTACT)  # the stewards' verdicts on at-fault collisions
 
 
 def team_race(track, car, policy, features, laps: int, seed: int, pace: float | None, swap: bool, double: bool,
@@ -46,19 +47,24 @@ def team_race(track, car, policy, features, laps: int, seed: int, pace: float | 
     res = run_race(track, car, entries, laps=laps, reward=load_reward(track.default_reward), features=features, seed=seed,
                    stewards=stewards)
     cars = res.cars
-    points = {AGENT: 0, AI: 0}
+    points, road = {AGENT: 0, AI: 0}, {AGENT: 0, AI: 0}
     for row in cars.itertuples():
         points[row.entry] += place_points(int(row.place), double)
+        road[row.entry] += place_points(int(row.road_place), double)
     agents = cars[cars["entry"] == AGENT]
+    log = res.incidents
+    fouls = log[log["car"].str.startswith(f"{AGENT}@") & log["incident"].isin(CONTACTS)] if stewards.enabled else log
     return {
         "grid": "even" if swap else "odd",
         "points": points,
+        "road_points": road,  # by the order on the road, before penalties
         "agent_places": sorted(int(p) for p in agents["place"]),
         "collisions": int(agents["collisions"].sum()),
         "at_fault_collisions": int(agents["at_fault_collisions"].sum()),
         "penalties": int(agents["penalties"].sum()),
         "penalty_s": round(float(agents["penalty_s"].sum()), 1),
         "warnings": int(agents["warnings"].sum()),
+        "at_fault_on_team_mates": int(fouls["other"].astype(str).str.startswith(f"{AGENT}@").sum()) if len(fouls) else 0,
         "ai_penalties": int(cars[cars["entry"] == AI]["penalties"].sum()),
         "clean_passes": int(agents["clean_passes"].sum()),
         "passes": int(agents["passes"].sum()),
@@ -126,8 +132,10 @@ def main(argv: list[str] | None = None) -> int:
         "double_points": double, "ai_pace": args.pace if args.pace is not None else track.ai_pace, "races": args.races, "laps": args.laps,
         "team_points": {AGENT: agent_pts, AI: ai_pts},
         "points_ratio": round(agent_pts / ai_pts, 3) if ai_pts else None,
+        "team_points_on_road": {k: sum(r["road_points"][k] for r in races) for k in (AGENT, AI)},
         "at_fault_per_race": round(sum(r["at_fault_collisions"] for r in races) / args.races, 2),
         "collisions_per_race": round(sum(r["collisions"] for r in races) / args.races, 2),
+        "at_fault_on_team_mates_per_race": round(sum(r["at_fault_on_team_mates"] for r in races) / args.races, 2),
         "stewards": not args.no_stewards,
         "penalties_per_race": round(sum(r["penalties"] for r in races) / args.races, 2),
         "warnings_per_race": round(sum(r["warnings"] for r in races) / args.races, 2),

@@ -109,7 +109,8 @@ def test_select_without_any_checkpoint_exits_2(tmp_path):
     assert not (tmp_path / "runs" / "mlflow.db").exists() and not list((tmp_path / "runs").glob("select/*"))
 
 
-def test_select_bad_override_exits_2_without_a_run(tmp_path):
-    proc = sophy(["select", "select.top_kk=3"], tmp_path)
+@pytest.mark.parametrize("override", ["select.top_kk=3", "select.stewards.heavy_mps=-1"])
+def test_select_bad_override_exits_2_without_a_run(tmp_path, override):
+    proc = sophy(["select", override], tmp_path)
     assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0
-    assert not (tmp_path / "mlflow.db").exists()
+    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "select").exists()
