@@ -71,7 +71,7 @@ def _scalars(row, o, k, st, wd, tr, tf):
 @njit(**JIT)
 def _course(row, o, k, st, wd, tr, lines, frac, tf):
     """The course points of the three lines ahead of car ``k``, egocentric (x, y, z)."""
-    length, inv_fine_ds, lookahead, min_span = tf[0], tf[1], tf[2], tf[3]
+    inv_fine_ds, lookahead, min_span = tf[1], tf[2], tf[3]
     n_fine = lines.shape[0]
     x, y, yaw = st[11][k], st[12][k], st[3][k]
     z = tr[4][wd[0][k]]

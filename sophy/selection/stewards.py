@@ -43,6 +43,7 @@ import pandas as pd
 
 from sophy.core.errors import SophyInputError
 from sophy.env.race_stats import RaceStats
+from sophy.sim.dynamics import rotate
 from sophy.sim.reference import ReferenceLap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT, World
@@ -80,8 +81,7 @@ class StewardsConfig:
 def reference_clock(track: Track, ref: ReferenceLap):
     """``clock(distance_m)``: the reference lap's elapsed time at an unwrapped centre-line
     distance (s), laps included, so ``clock(d1) - clock(d0)`` is its time from d0 to d1."""
-    dt = ref.path_ds / (0.5 * (ref.speed + np.roll(ref.speed, -1)))
-    at_point = np.concatenate([[0.0], np.cumsum(dt)])
+    at_point = np.concatenate([[0.0], np.cumsum(ref.point_times())])
     s_point = np.append(track.s, track.length_m)
     lap = float(at_point[-1])
 
@@ -126,9 +126,8 @@ class Stewards:
     def _remember(self) -> None:
         """The pose and world-frame velocity of every car, and its distance: the step before."""
         st = self.world.state
-        c, s = np.cos(st.yaw), np.sin(st.yaw)
         self.prev_pos = np.stack([st.x, st.y], axis=1)
-        self.prev_vel = np.stack([st.vx * c - st.vy * s, st.vx * s + st.vy * c], axis=1)
+        self.prev_vel = np.stack(rotate(st.vx, st.vy, np.cos(st.yaw), np.sin(st.yaw)), axis=1)
         self.prev_distance = self.world.distance_m.copy()
 
     def update(self) -> None:

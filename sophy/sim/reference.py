@@ -50,8 +50,12 @@ class ReferenceLap:
     def min_speed_kph(self) -> float:
         return float(self.speed.min() * 3.6)
 
+    def point_times(self) -> np.ndarray:
+        """The time from each track point to the next along the racing line (s)."""
+        return self.path_ds / (0.5 * (self.speed + np.roll(self.speed, -1)))
+
     def section_times(self, track: Track) -> list[tuple[str, float]]:
-        dt = self.path_ds / (0.5 * (self.speed + np.roll(self.speed, -1)))
+        dt = self.point_times()
         return [(sec.name, float(dt[track.section_id == i].sum())) for i, sec in enumerate(track.sections)]
 
 
