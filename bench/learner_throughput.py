@@ -1,5 +1,10 @@
 """Learner updates/s: our QR-SAC against sb3-contrib TQC at the same sizes and thread count,
-and the same learner inside a real ``sophy train``.
+in fp32 and in bf16 side by side, and the same learner inside a real ``sophy train``.
+
+The CPU's bf16 units (``sophy.agent.precision.cpu_bf16_units``: ``amx``, ``avx512-bf16`` or
+``none``) and its flags are printed with the figures. bf16 is measured in full only on AMX;
+elsewhere torch emulates it, 50-80x slower than fp32, and the bench times a few updates only
+(``bf16_emulated: true``) to show it.
 
 TQC is set to match: same hidden layers, batch, 32 quantiles, 2 critics, no truncation
 (``top_quantiles_to_drop_per_net=0``). The observation size is the race env's feature count.
@@ -49,11 +54,31 @@ def obs_dim() -> int:
         return 640
 
 
-def preset(name: str) -> QRSACConfig:
-    return QRSACConfig.preset(name)
+def preset(name: str, precision: str = "auto") -> QRSACConfig:
+    cfg = QRSACConfig.preset(name)
+    cfg.precision = precision
+    return cfg
 
 
-def ours(cfg: QRSACConfig, dim: int, steps: int) -> float:
+def cpu_facts() -> dict:
+    """The CPU's model, the bf16-relevant flags of /proc/cpuinfo, and torch's view of them."""
+    from sophy.agent.precision import cpu_bf16_units
+
+    model, flags = "", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and not model:
+                model = line.split(":", 1)[1].strip()
+            if line.startswith("flags") and not flags:
+                flags = set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    wanted = sorted(f for f in flags if f.startswith(("amx", "avx512")) or f in ("avx2", "fma"))
+    return {"cpu": model, "cpu_flags": wanted, "bf16_units": cpu_bf16_units(),
+            "torch": torch.__version__, "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
+
+
+def ours(cfg: QRSACConfig, dim: int, steps: int, rounds: int = 3) -> float:
     learner = QRSACLearner(dim, ACT_DIM, cfg)
     r = np.random.default_rng(0)
     b = cfg.batch_size
@@ -64,7 +89,7 @@ def ours(cfg: QRSACConfig, dim: int, steps: int) -> float:
     for _ in range(2):
         learner.update(batch)
     rates = []
-    for _ in range(3):  # best of three: the host's noise only ever slows a run down
+    for _ in range(rounds):  # best of three: the host's noise only ever slows a run down
         t0 = time.perf_counter()
         for _ in range(steps):
             learner.update(batch)
@@ -153,21 +178,35 @@ def main() -> None:
     threads = args.threads
     torch.set_num_threads(threads)
     dim = obs_dim()
-    out: dict = {"threads": threads, "obs_dim": dim, "act_dim": ACT_DIM}
+    facts = cpu_facts()
+    amx = facts["bf16_units"] == "amx"
+    out: dict = {"threads": threads, "obs_dim": dim, "act_dim": ACT_DIM, **facts, "bf16_emulated": not amx}
+    print(facts, flush=True)
     for name, steps in (("qr_sac", 100), ("qr_sac_paper", 2)):
-        cfg = preset(name)
-        a = ours(cfg, dim, steps)
-        b = tqc(cfg, dim, steps)
-        out[f"{name}_updates_per_s"] = round(a, 2)
+        fp32 = ours(preset(name, "fp32"), dim, steps)
+        # emulated bf16 is 50-80x slower: one update of the CPU preset only to show it, and
+        # none of the paper's (minutes an update)
+        if amx:
+            bf16 = ours(preset(name, "bf16"), dim, steps)
+        else:
+            bf16 = ours(preset(name, "bf16"), dim, 1, rounds=1) if name == "qr_sac" else None
+        b = tqc(preset(name), dim, steps)
+        best = max(fp32, bf16 or 0.0)  # what algo.precision=auto takes here
+        out[f"{name}_fp32_updates_per_s"] = round(fp32, 2)
+        out[f"{name}_bf16_updates_per_s"] = None if bf16 is None else round(bf16, 3)
+        out[f"{name}_bf16_vs_fp32"] = None if bf16 is None else round(bf16 / fp32, 3)
+        out[f"{name}_updates_per_s"] = round(best, 2)
         out[f"{name}_tqc_updates_per_s"] = None if b is None else round(b, 2)
-        out[f"{name}_ratio_vs_tqc"] = None if b is None else round(a / b, 2)
+        out[f"{name}_ratio_vs_tqc"] = None if b is None else round(best / b, 2)
         print(name, out, flush=True)
-    out["goal_ratio"] = 1.5
-    out["goal_met"] = out["qr_sac_ratio_vs_tqc"] is not None and out["qr_sac_ratio_vs_tqc"] >= 1.5
+    out["goal_ratio_vs_tqc"] = 3.0
+    out["goal_bf16_vs_fp32"] = 2.5
+    out["goal_met"] = (out["qr_sac_ratio_vs_tqc"] is not None and out["qr_sac_ratio_vs_tqc"] >= 3.0
+                       and out["qr_sac_bf16_vs_fp32"] >= 2.5)
     if args.in_training > 0:
         before = out["qr_sac_updates_per_s"]
         trainings = in_training(args.in_training, overrides)
-        after = ours(preset("qr_sac"), dim, 100)
+        after = max(ours(preset("qr_sac", "fp32"), dim, 100), ours(preset("qr_sac", "bf16"), dim, 100) if amx else 0.0)
         standalone = (before + after) / 2
         out["in_training"] = {"minutes": args.in_training, "overrides": overrides,
                               "standalone_updates_per_s": [round(before, 2), round(after, 2)], **trainings}

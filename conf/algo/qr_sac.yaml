@@ -22,5 +22,6 @@ policy_ema_tau: 0.002      # the acting policy: an EMA of the trained one (0: th
 bc_weight: 0.2             # behaviour cloning on the demo rows, x mean|Q| (0: off)
 bc_q_filter: true          # ... only where Q(s, a_demo) > Q(s, a_policy)
 batch_size: 256
+precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
 threads: 0
 seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -20,5 +20,6 @@ critic_layer_norm: false   # LayerNorm in the critic MLPs (BRO / SimBa)
 policy_ema_tau: 0.0        # the acting policy: an EMA of the trained one (0: the policy itself)
 bc_weight: 0.0             # the paper learns without demonstrations
 batch_size: 1024
+precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
 threads: 0
 seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -54,6 +54,10 @@ class QRSACConfig:
     bc_q_filter: bool = True
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
+    #: The hidden layers' matmul dtype: ``auto`` (bf16 where the CPU has bf16 matrix units,
+    #: AMX; else fp32), ``fp32`` or ``bf16`` (sophy/agent/precision.py). Weights, optimiser
+    #: state, output layers, losses and checkpoints stay float32 in every case.
+    precision: str = "auto"
     #: Torch intra-op threads for the learner; 0 keeps torch's default.
     threads: int = 0
     seed: int = 0
@@ -80,6 +84,7 @@ class QRSACConfig:
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
+            (self.precision in ("auto", "fp32", "bf16"), f"precision must be auto, fp32 or bf16, got {self.precision!r}"),
         ]
         for ok, message in checks:
             if not ok:

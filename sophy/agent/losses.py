@@ -50,16 +50,40 @@ class _QuantileHuber(torch.autograd.Function):
         return grad_pred, grad_target, None
 
 
+class _QuantileHuberCompiled(torch.autograd.Function):
+    """The same loss from one compiled pass (:mod:`sophy.agent.kernels`), for a constant target
+    ``[B, N]`` (the critic update's): the kernel returns the gradient in ``pred`` with the loss,
+    so nothing of size ``N x M`` is built or kept."""
+
+    @staticmethod
+    def forward(ctx, pred, target, kappa):
+        from sophy.agent.kernels import quantile_huber_forward
+
+        m = pred.shape[-1]
+        rows = pred.detach().contiguous().reshape(-1, m)
+        loss, grad = quantile_huber_forward(rows.numpy(), target.detach().contiguous().numpy(), kappa)
+        ctx.save_for_backward(torch.from_numpy(grad).reshape(pred.shape))
+        return torch.from_numpy(loss).reshape(pred.shape[:-1])
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        (grad,) = ctx.saved_tensors
+        return grad * grad_out.unsqueeze(-1), None, None
+
+
 def quantile_huber_loss(pred: torch.Tensor, target: torch.Tensor, kappa: float = 1.0) -> torch.Tensor:
     """Per-sample quantile Huber loss of ``pred [..., B, M]`` against ``target [..., B, N]``.
 
     ``rho_i(u) = |tau_hat_i - 1{u < 0}| * huber_kappa(u)`` with ``u = y_j - Z_i``; ``tau_hat``
     belongs to the predicted index i. Summed over i, averaged over j; returns ``[..., B]``.
     Leading dimensions broadcast, so all critics run in one call against one target.
+    A constant float32 target ``[B, N]`` on the CPU takes the compiled one-pass kernel.
     """
     if pred.dim() < 2 or target.dim() < 2 or pred.shape[-2] != target.shape[-2]:
         raise ValueError(f"expected pred [B, M] and target [B, N], got {tuple(pred.shape)} and {tuple(target.shape)}")
-    return _QuantileHuber.apply(pred, target, float(kappa))
+    compiled = (target.dim() == 2 and not target.requires_grad and pred.dtype == target.dtype == torch.float32
+                and pred.device.type == target.device.type == "cpu")
+    return (_QuantileHuberCompiled if compiled else _QuantileHuber).apply(pred, target, float(kappa))
 
 
 def minimum_quantile(quantiles: torch.Tensor) -> torch.Tensor:
@@ -130,6 +154,5 @@ def bc_loss(mean: torch.Tensor, demo_action: torch.Tensor, q_demo: torch.Tensor 
 
 @torch.no_grad()
 def polyak_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
-    """``target <- (1 - tau) target + tau online``, in place (one lerp per tensor)."""
-    for t, o in zip(target.parameters(), online.parameters()):
-        t.lerp_(o, tau)
+    """``target <- (1 - tau) target + tau online``, in place (one multi-tensor lerp)."""
+    torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)

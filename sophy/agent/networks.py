@@ -10,18 +10,55 @@
   (over the features, with a gain and bias per critic), ReLU: the critic regulariser of
   BRO / SimBa / RLPD, which keeps Q from running away on out-of-distribution actions and
   lets a small critic learn faster from few updates.
+
+Speed on a CPU (measured with ``bench/learner_throughput.py``; docs/learning.md):
+- in the policy's pass through the frozen critics the first layer is applied as
+  ``obs @ W_obs + act @ W_act``, so the backward computes the action's input gradient only,
+  never the large ``[K, B, obs_dim]`` one of the observations;
+- :class:`MaskDropout` draws its masks from a numpy bit generator when one is attached (the
+  learner attaches its own), 4-6x cheaper than torch's CPU ``bernoulli_``;
+- ``compute_dtype = torch.bfloat16`` runs the hidden layers' matmuls in bf16 (autocast) for a
+  CPU with bf16 matrix units (``sophy.agent.precision``); the output layers, and so Q and the
+  action distribution, stay float32: bf16 resolves steps of 0.25 at Q = 40.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
 LOG_STD_MIN = -40.0
 LOG_STD_MAX = 4.0
 LOG2 = math.log(2.0)
+
+
+class MaskDropout(nn.Module):
+    """Inverted dropout (``nn.Dropout``'s semantics). With a numpy ``Generator`` in ``rng``, a
+    mask is 16 random bits an element from that generator, kept where they reach
+    ``round(p * 2^16)``: one bulk draw instead of torch's per-element CPU ``bernoulli_``. Without
+    one it is ``nn.functional.dropout`` on torch's global generator."""
+
+    def __init__(self, p: float):
+        super().__init__()
+        self.p = float(p)
+        self.threshold = int(round(self.p * 65536))
+        self.rng: np.random.Generator | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        if self.rng is None:
+            return nn.functional.dropout(x, self.p, True)
+        bits = np.frombuffer(self.rng.bytes(2 * x.numel()), np.uint16)
+        keep = torch.from_numpy(bits >= self.threshold).reshape(x.shape)
+        return x * (keep.to(x.dtype) * (1.0 / (1.0 - self.p)))
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
 
 
 def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Sequential:
@@ -31,8 +68,15 @@ def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Sequential:
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
             if dropout > 0:
-                layers.append(nn.Dropout(dropout))
+                layers.append(MaskDropout(dropout))
     return nn.Sequential(*layers)
+
+
+def matmul_precision(dtype: torch.dtype | None):
+    """The context of a network's hidden layers: bf16 autocast on the CPU, or nothing."""
+    if dtype is None or dtype == torch.float32:
+        return contextlib.nullcontext()
+    return torch.autocast("cpu", dtype=dtype)
 
 
 def squashed_log_prob(u: torch.Tensor, eps: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -54,12 +98,22 @@ class SquashedGaussianPolicy(nn.Module):
         self.body = mlp([obs_dim, *hidden], dropout)
         self.body.append(nn.ReLU())
         if dropout > 0:
-            self.body.append(nn.Dropout(dropout))
+            self.body.append(MaskDropout(dropout))
         self.head = nn.Linear(hidden[-1], 2 * act_dim)
         self.act_dim = act_dim
+        #: the hidden layers' matmul dtype (None: float32); the head is always float32
+        self.compute_dtype: torch.dtype | None = None
+
+    def attach_mask_rng(self, rng: np.random.Generator | None) -> None:
+        """Draw this network's dropout masks from ``rng`` (see :class:`MaskDropout`)."""
+        for m in self.modules():
+            if isinstance(m, MaskDropout):
+                m.rng = rng
 
     def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, raw = self.head(self.body(obs)).chunk(2, dim=-1)
+        with matmul_precision(self.compute_dtype):
+            h = self.body(obs)
+        mean, raw = self.head(h.float()).chunk(2, dim=-1)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1.0)
         return mean, log_std
 
@@ -92,6 +146,8 @@ class QuantileCritics(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], n_quantiles: int = 32, n_critics: int = 2,
                  layer_norm: bool = False):
         super().__init__()
+        if not hidden:
+            raise ValueError("QuantileCritics needs at least one hidden layer")
         sizes = [obs_dim + act_dim, *hidden, n_quantiles]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -105,14 +161,26 @@ class QuantileCritics(nn.Module):
         self.layer_norm = layer_norm
         self.n_critics = n_critics
         self.n_quantiles = n_quantiles
+        self.obs_dim = obs_dim
+        #: the hidden layers' matmul dtype (None: float32); the output layer is always float32
+        self.compute_dtype: torch.dtype | None = None
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.n_critics, -1, -1)
+        k, d = self.n_critics, self.obs_dim
         last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)
-            if i < last:
+        with matmul_precision(self.compute_dtype):
+            w0, b0 = self.weights[0], self.biases[0]
+            if act.requires_grad and not obs.requires_grad:
+                # the policy's pass: obs @ W_obs + act @ W_act (row blocks of one weight), so the
+                # backward computes the action's input gradient only, not the observations'
+                x = torch.baddbmm(b0, obs.unsqueeze(0).expand(k, -1, -1), w0[:, :d])
+                x = torch.baddbmm(x, act.unsqueeze(0).expand(k, -1, -1), w0[:, d:])
+            else:  # one matmul; the weight's gradient in one piece
+                x = torch.baddbmm(b0, torch.cat([obs, act], dim=-1).unsqueeze(0).expand(k, -1, -1), w0)
+            for i in range(last):
+                if i > 0:
+                    x = torch.baddbmm(self.biases[i], x, self.weights[i])
                 if self.layer_norm:
                     x = nn.functional.layer_norm(x, x.shape[-1:]) * self.norm_gains[i] + self.norm_biases[i]
                 x = torch.relu(x)
-        return x
+        return torch.baddbmm(self.biases[last], x.float(), self.weights[last])

@@ -15,6 +15,7 @@ import torch
 from sophy.agent.config import QRSACConfig
 from sophy.agent.qr_sac import load_checkpoint
 from sophy.agent.networks import SquashedGaussianPolicy
+from sophy.agent.precision import compute_dtype, resolve_precision
 
 
 class Policy:
@@ -22,6 +23,10 @@ class Policy:
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.config = config
         self.net = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
+        # the forward's matmuls in bf16 only where the CPU has bf16 matrix units: a checkpoint
+        # trained with a forced bf16 still drives at full speed (fp32) on a machine without them
+        requested = "auto" if config.precision == "bf16" else config.precision
+        self.net.compute_dtype = compute_dtype(resolve_precision(requested))
         self.generator = torch.Generator().manual_seed(seed)
         self.version = 0
 

@@ -170,7 +170,10 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
     if resume_dir is None:  # written once; a resume appends a record instead
         (run_dir / "run.json").write_text(json.dumps({"mlflow_run_id": run_id, "experiment_id": experiment_id, "tracking_uri": uri}))
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-        sink.log_params(flat_params(container))
+        from sophy.agent.precision import precision_label, resolve_precision
+
+        precision = resolve_precision(str(container.get("algo", {}).get("precision", "auto")), warn=lambda m: None)
+        sink.log_params({**flat_params(container), "learner.precision": precision_label(precision)})
     else:
         with open(run_dir / "resumes.jsonl", "a") as f:
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
