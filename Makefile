@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q torch==2.13.0
 	$(BIN)/python -m pip install -q -e '.[test]'
 	$(BIN)/python -c "from sophy.env.batched_race import warm_up; print(f'sophy: simulator and env kernels compiled in {warm_up():.1f} s (cached on disk)')"
+	$(BIN)/python -c "from sophy.agent.kernels import warm_up; print(f'sophy: learner loss kernel compiled in {warm_up():.1f} s (cached on disk)')"
 	touch $(STAMP)
 
 # The layer contract of DESIGN.md first (pyproject.toml [tool.importlinter]): an upward import,

@@ -17,7 +17,12 @@ run's ``summary.json``. Per seed and as the median:
 - ``consistency``: the mean share of eval cars with a clean lap over the last 5 evals, and
   ``consistency_cars``, how many eval cars that mean pools (an eval's share alone, 20 cars,
   has a standard error of about 0.11; five of them about 0.05);
-- ``updates_per_s``: learner updates per second between the first and the last eval.
+- ``updates_per_s``: learner updates per second between the first and the last eval;
+- ``held``: the mean clean share of *every* eval from 1,000 updates on (how the run holds, not
+  only its end), and ``worst_after_1k``, the least clean share of those evals;
+- ``teacher_ratio`` (once, not per seed): the teacher's clean lap over the reference lap on that
+  track and car, the built-in AI at its fastest clean pace (``sophy/scenarios/teacher.py``): the
+  bar a learned driver must beat.
 
 ``--read`` takes run folders (``runs/.../train/<stamp>``) or folders holding them (a bench
 folder, a multirun) and reports the same figures, one seed per run found.
@@ -41,7 +46,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MARKS_MIN = (10.0, 20.0, 30.0)
-MARKS_UPDATES = (10_000, 20_000, 40_000)
+MARKS_UPDATES = (1_000, 10_000, 20_000, 40_000, 60_000)
 GOALS = {"first_clean_lap_updates": 3000, "ratio_at_10k": 1.08, "ratio_at_40k": 1.03, "consistency": 0.9}
 
 
@@ -57,6 +62,29 @@ def consistency(evals: list[dict], last: int = 5) -> tuple[float | None, int]:
     if not tail:
         return None, 0
     return round(statistics.fmean(e.get("clean_share", 0.0) for e in tail), 3), int(sum(e["cars"] for e in tail))
+
+
+def held(evals: list[dict], from_updates: int = 1000) -> tuple[float | None, float | None]:
+    """The mean and the least clean share of every eval from ``from_updates`` updates on."""
+    shares = [e.get("clean_share", 0.0) for e in evals
+              if e.get("cars") and e.get("policy_updates", e["updates"]) >= from_updates]
+    if not shares:
+        return None, None
+    return round(statistics.fmean(shares), 3), round(min(shares), 3)
+
+
+def teacher_ratio(track: str, extra: list[str]) -> float | None:
+    """The teacher's clean lap / the reference lap on ``track`` (with the ``car=`` of the
+    overrides, else the track's default car)."""
+    sys.path.insert(0, str(ROOT))
+    from sophy.scenarios.teacher import fastest_clean_pace
+    from sophy.sim.car import get_car
+    from sophy.sim.track_io import get_track
+
+    t = get_track(track)
+    car = next((e.split("=", 1)[1] for e in extra if e.startswith("car=")), t.default_car)
+    found = fastest_clean_pace(t, get_car(car))
+    return round(found.ratio, 4) if _finite(found.ratio) else None
 
 
 def first_clean(evals: list[dict]) -> dict | None:
@@ -78,8 +106,12 @@ def seed_figures(summary: dict) -> dict:
     best = summary["best_lap_s"]
     first = first_clean(evals)
     share, cars = consistency(evals)
+    kept, worst = held(evals)
     return {
-        "first_clean_lap_updates": None if first is None else int(first["updates"]),
+        # the updates of the weights that drove it (the eval reports once its lap is done), and
+        # the updates when the report came in
+        "first_clean_lap_updates": None if first is None else int(first.get("policy_updates", first["updates"])),
+        "first_clean_lap_reported_updates": None if first is None else int(first["updates"]),
         "first_clean_lap_min": None if summary["first_clean_lap_min"] is None else round(summary["first_clean_lap_min"], 2),
         # a mark past the run's end has no figure (a 10k-update run says nothing about 40k)
         **{f"ratio_at_{m // 1000}k": ratio_at(evals, ref, m, "updates") if summary["updates"] >= m * 0.99 else None
@@ -88,6 +120,8 @@ def seed_figures(summary: dict) -> dict:
         "best_ratio": round(best / ref, 4) if _finite(best) else None,
         "consistency": share,
         "consistency_cars": cars,
+        "held": kept,
+        "worst_after_1k": worst,
         "updates_per_s": updates_per_s(evals),
         "updates": summary["updates"],
         "minutes": round(summary["minutes"], 1),
@@ -192,17 +226,20 @@ def main() -> None:
         summaries = {f"seed {seed}": run_seed(args.track, limit, seed, extra, folder) for seed in range(args.seeds)}
     per_seed = {name: seed_figures(s) for name, s in summaries.items()}
     keys = ("first_clean_lap_updates", "first_clean_lap_min", *(f"ratio_at_{m // 1000}k" for m in MARKS_UPDATES),
-            *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "updates_per_s")
+            *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "held", "worst_after_1k",
+            "updates_per_s")
     med = {k: median([f[k] for f in per_seed.values()]) for k in keys}
-    # consistency: higher is better, so its median counts a missing figure as 0
-    med["consistency"] = median([f["consistency"] or 0.0 for f in per_seed.values()])
+    # the clean shares: higher is better, so their medians count a missing figure as 0
+    for key in ("consistency", "held", "worst_after_1k"):
+        med[key] = median([f[key] or 0.0 for f in per_seed.values()])
     reference_s = next(iter(summaries.values()))["reference_lap_s"]
     plot(summaries, reference_s, folder / "curves.png")
     for name, f in per_seed.items():
         print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in f.items()))
     print(json.dumps({
         "bench": "time_to_competence", "track": args.track, "minutes": args.minutes, "updates": args.updates,
-        "seeds": len(summaries), "extra": extra, "reference_lap_s": reference_s, "wall_s": round(time.time() - t0),
+        "seeds": len(summaries), "extra": extra, "reference_lap_s": reference_s,
+        "teacher_ratio": teacher_ratio(args.track, extra), "wall_s": round(time.time() - t0),
         "median": med, "per_seed": per_seed, "goals": GOALS, "goal_met": goal_met(med),
         "curves_png": str(folder / "curves.png"),
     }))

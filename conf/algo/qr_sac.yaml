@@ -21,6 +21,11 @@ critic_layer_norm: true    # LayerNorm in the critic MLPs (BRO / SimBa)
 policy_ema_tau: 0.002      # the acting policy: an EMA of the trained one (0: the policy itself)
 bc_weight: 0.2             # behaviour cloning on the demo rows, x mean|Q| (0: off)
 bc_q_filter: true          # ... only where Q(s, a_demo) > Q(s, a_policy)
+teacher_weight: 0.0        # imitation of the teacher's labels on the students' own states (0: off, no labels)
+teacher_q_filter: true     # ... only where Q(s, a_teacher) > Q(s, a_policy) ...
+teacher_q_filter_from: 0   # ... from this update on
+teacher_decay_updates: 0   # ... its weight decaying linearly over this many updates (0: constant) ...
+teacher_floor: 0.0         # ... to this share of teacher_weight
 batch_size: 256
 precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
 threads: 0

@@ -23,3 +23,4 @@ demo_floor: 0.2             # the demo table's share from then on (<= demo_share
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile
 init_from: null            # warm start: a checkpoint's networks (file, folder or models:/ URI); fresh counters
+teacher_pace: null          # the teacher's pace when algo.teacher_weight > 0 (null: the AI's fastest clean pace, found and cached)

@@ -52,6 +52,20 @@ class QRSACConfig:
     #: critics rate its action above the policy's (Nair et al. 2018).
     bc_weight: float = 0.0
     bc_q_filter: bool = True
+    #: Imitation of the teacher's labels (0: off, and rollouts record none; the paper has none):
+    #: rows with a ``teacher_action`` (the built-in AI's action in that row's own state, DAgger)
+    #: add ``w(u) * max(mean|Q|, 1) * mean ||tanh(mu(s)) - a_teacher||^2`` to the policy loss,
+    #: where ``w(u) = teacher_weight * max(teacher_floor, 1 - u / teacher_decay_updates)`` at
+    #: update ``u`` (kickstarting, Schmitt et al. 2018; no decay when ``teacher_decay_updates``
+    #: is 0). With ``teacher_q_filter`` a row counts only where the critics rate the teacher's
+    #: action above the policy's, so RL stays free to go past the teacher; from update
+    #: ``teacher_q_filter_from`` on (young critics, trained on the student's own actions only,
+    #: misjudge the teacher's: at 1-3k updates they kept a quarter of its labels).
+    teacher_weight: float = 0.0
+    teacher_q_filter: bool = True
+    teacher_q_filter_from: int = 0
+    teacher_decay_updates: int = 0
+    teacher_floor: float = 0.0
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: The hidden layers' matmul dtype: ``auto`` (bf16 where the CPU has bf16 matrix units,
@@ -81,6 +95,10 @@ class QRSACConfig:
             (0.0 <= self.policy_ema_tau <= 1.0, "policy_ema_tau must be in [0, 1]"),
             (self.alpha >= 0.0, "alpha must be >= 0"),
             (self.bc_weight >= 0.0, "bc_weight must be >= 0"),
+            (self.teacher_weight >= 0.0, "teacher_weight must be >= 0"),
+            (self.teacher_decay_updates >= 0, "teacher_decay_updates must be >= 0"),
+            (self.teacher_q_filter_from >= 0, "teacher_q_filter_from must be >= 0"),
+            (0.0 <= self.teacher_floor <= 1.0, "teacher_floor must be in [0, 1]"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
@@ -107,6 +125,12 @@ class QRSACConfig:
         if not path.is_file():
             raise SophyInputError(f"algo: no preset {name!r} in {path.parent}")
         return cls.from_dict({**yaml.safe_load(path.read_text()), "seed": int(seed)})
+
+    def teacher_weight_at(self, updates: int) -> float:
+        """The imitation weight at update ``updates`` (see ``teacher_weight``)."""
+        if self.teacher_weight == 0.0 or self.teacher_decay_updates == 0:
+            return self.teacher_weight
+        return self.teacher_weight * max(self.teacher_floor, 1.0 - updates / self.teacher_decay_updates)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

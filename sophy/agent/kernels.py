@@ -48,3 +48,13 @@ def quantile_huber_forward(pred: np.ndarray, target: np.ndarray, kappa: float) -
     grad = np.empty(pred.shape, np.float32)
     quantile_huber_rows(pred, target, tau, float(kappa), loss, grad)
     return loss, grad
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's on-disk cache) the loss kernel; the seconds it took.
+    ``make install`` runs it beside the simulator's warm-up."""
+    import time
+
+    t0 = time.perf_counter()
+    quantile_huber_forward(np.zeros((2, 4), np.float32), np.zeros((2, 4), np.float32), 1.0)
+    return time.perf_counter() - t0

@@ -130,11 +130,24 @@ class QRSACLearner:
             obs, act, reward, next_obs, done, discount, alpha)
         t1 = time.perf_counter()
         metrics: dict[str, float] = {}
-        bc = None
+        imitation = []  # (name, rows, target actions, their Q or None, weight)
         if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
             rows = torch.as_tensor(np.asarray(demo_rows, bool))
-            bc = (rows, act[rows], critic_value(quantiles.detach()[:, rows]))
-        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, bc, metrics)
+            q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
+            imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight))
+        weight = cfg.teacher_weight_at(self.updates)
+        if weight > 0 and batch.teacher_action is not None:
+            labelled = ~np.isnan(batch.teacher_action[:, 0])
+            if labelled.any():
+                rows = torch.as_tensor(labelled)
+                a_teacher = torch.as_tensor(batch.teacher_action[labelled], dtype=torch.float32)
+                q_teacher = None
+                if cfg.teacher_q_filter and self.updates >= cfg.teacher_q_filter_from:
+                    with torch.no_grad():  # the critics just updated, as the policy pass sees them
+                        q_teacher = critic_value(self.critics(obs[rows], a_teacher))
+                imitation.append(("teacher", rows, a_teacher, q_teacher, weight))
+                metrics.update(teacher_weight=weight, teacher_rows=float(labelled.mean()))
+        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics)
         if self.alpha_opt is not None:
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
@@ -201,26 +214,28 @@ class QRSACLearner:
         self.critic_opt.step()
         return loss_critic, critic_grad_norm, quantiles, target
 
-    def _policy_step(self, obs, alpha: float, bc=None, metrics: dict[str, float] | None = None):
+    def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None):
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
         are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
 
-        ``bc``: ``(rows, demo actions, Q(s, a_demo))`` adds the behaviour-cloning term on those
-        rows, from the same forward pass (its mean), scaled by ``bc_weight * max(mean|Q(s, a_pi)|, 1)``."""
-        cfg = self.config
+        ``imitation``: ``(name, rows, target actions, Q(s, a_target) or None, weight)`` terms,
+        each adding ``weight * max(mean|Q(s, a_pi)|, 1) * bc_loss`` on its rows from the same
+        forward pass (its mean), Q-filtered where a Q is given (:func:`losses.bc_loss`). ``bc``
+        clones the demo rows' actions; ``teacher`` the teacher's labels."""
         self.critics.requires_grad_(False)
         mean, log_std = self.policy.distribution(obs)
         action, log_prob = self.policy.draw(mean, log_std)
         q_pi = self.critics(obs, action)
         loss_policy = policy_loss(log_prob, q_pi, alpha)
-        if bc is not None:
-            rows, demo_action, q_demo = bc
+        if imitation:
             value = critic_value(q_pi.detach())
-            filtered = (q_demo, value[rows]) if cfg.bc_q_filter else (None, None)
-            loss_bc, kept = bc_loss(mean[rows], demo_action, *filtered)
-            # at least 1: with fresh critics (Q near 0) the term still acts from the first update
-            loss_policy = loss_policy + cfg.bc_weight * value.abs().mean().clamp_min(1.0) * loss_bc
-            metrics.update(loss_bc=float(loss_bc.detach()), bc_kept=float(kept))
+            # at least 1: with fresh critics (Q near 0) the terms still act from the first update
+            scale = value.abs().mean().clamp_min(1.0)
+            for name, rows, target, q_target, weight in imitation:
+                filtered = (q_target, value[rows]) if q_target is not None else (None, None)
+                loss, kept = bc_loss(mean[rows], target, *filtered)
+                loss_policy = loss_policy + weight * scale * loss
+                metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
         self.policy_opt.zero_grad(set_to_none=True)
         loss_policy.backward()
         self.critics.requires_grad_(True)

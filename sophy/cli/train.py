@@ -127,6 +127,7 @@ def run_job(cfg) -> float:
                                reopen=resume_run) as tracked:
         run_id, sink = tracked.run_id, tracked.sink
         _record_run(run_dir, hc, cfg, container, sink, run_id, experiment_id, uri, ckpt, resume_dir, tracked.status_before)
+        _teacher(spec, sink)
         _interrupt_on_signals()
         result, session = _train(spec, sink, uri)
         tracked.started = True
@@ -179,6 +180,22 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),
                                 "overrides": [o for o in hc.overrides.task if override_key(o) != "resume"],
                                 "mlflow_status_before": status_before}) + "\n")
+
+
+def _teacher(spec, sink) -> None:
+    """With a teacher (algo.teacher_weight > 0): its pace, found once for the track and car and
+    written into the spec before any worker starts; printed and logged as params."""
+    if spec.algo.teacher_weight <= 0:
+        return
+    from sophy.scenarios.teacher import fastest_clean_pace
+
+    found = fastest_clean_pace(spec.track, spec.car)
+    if spec.trainer.teacher_pace is None:
+        spec.trainer.teacher_pace = found.pace
+    pace = spec.trainer.teacher_pace
+    lap = f", its clean lap {found.ratio:.3f}x the reference" if pace == found.pace and found.lap_s == found.lap_s else ""
+    print(f"teacher: the built-in AI at pace {pace:.2f}{lap}", file=sys.stderr)
+    sink.log_params({"teacher.pace": f"{pace:g}", "teacher.clean_lap_ratio": f"{found.ratio:.4f}"})
 
 
 def _interrupt_on_signals() -> None:

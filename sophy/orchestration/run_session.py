@@ -77,10 +77,22 @@ def build_worker(spec: RunSpec, population: Population, worker_id: int) -> Rollo
         worker_id, spec.track, spec.car, spec.reward, spec.env, spec.mix, population, spec.algo,
         c.worlds_per_worker, c.cars_per_world, ai_pace=tuple(spec.opponents.builtin_ai.pace),
         mistake_lookback_s=spec.trainer.mistake_lookback_s, warmup_speed_mph=tuple(spec.trainer.warmup_speed_mph),
-        demo_pace=tuple(spec.trainer.demo_pace),
+        demo_pace=tuple(spec.trainer.demo_pace), teacher_pace=resolve_teacher(spec),
         stuck_reset_s=spec.trainer.stuck_reset_s, eval_laps=spec.trainer.eval_laps,
         seed=spec.seed * 1000 + worker_id * 97,
     )
+
+
+def resolve_teacher(spec: RunSpec) -> float | None:
+    """The teacher's pace (``trainer.teacher_pace``, found once and written into the spec when
+    null), or None without a teacher (``algo.teacher_weight == 0``)."""
+    if spec.algo.teacher_weight <= 0:
+        return None
+    if spec.trainer.teacher_pace is None:
+        from sophy.scenarios.teacher import fastest_clean_pace
+
+        spec.trainer.teacher_pace = fastest_clean_pace(spec.track, spec.car).pace
+    return spec.trainer.teacher_pace
 
 
 def build_task_factory(spec: RunSpec, eval_time_limit_s: float) -> TaskFactory:
@@ -208,7 +220,9 @@ class RunSession:
         out["eval/minutes"] = self.wall_s / 60.0
         out["time/minutes"] = self.wall_s / 60.0
         self.sink(out, step)
-        self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step, **m})
+        # "updates" when the report came in; "policy_updates" those of the weights that drove it
+        self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step,
+                           "policy_updates": int(r.policy_version), **m})
 
     def add_timers(self, timers: dict[str, float]) -> None:
         for k, v in timers.items():

@@ -31,6 +31,7 @@ class NStepWriter:
         self._obs = np.zeros((s, n, obs_dim), np.float32)
         self._act = np.zeros((s, n, act_dim), np.float32)
         self._rew = np.zeros((s, n), np.float64)
+        self._teacher: np.ndarray | None = None  # the teacher's action per step, once one is given
         self._head = np.zeros(s, np.int64)  # slot of the next write, per stream (ring of N)
         self._count = np.zeros(s, np.int64)  # steps held, <= N
         self._powers = self.gamma ** np.arange(n + 1)
@@ -54,10 +55,12 @@ class NStepWriter:
         terminated: np.ndarray,
         truncated: np.ndarray,
         active: np.ndarray | None = None,
+        teacher_action: np.ndarray | None = None,
     ) -> TransitionBatch:
         """Write one step for every active stream; return the transitions completed by it.
 
-        Arrays are ``[n_streams, ...]``; rows of inactive streams are ignored.
+        Arrays are ``[n_streams, ...]``; rows of inactive streams are ignored. ``teacher_action``
+        (NaN rows: no label) is the label of ``obs``; a window carries its first step's.
         """
         s, n = self.n_streams, self.n_step
         active = np.ones(s, bool) if active is None else np.asarray(active, bool)
@@ -68,6 +71,10 @@ class NStepWriter:
         self._obs[rows, slot] = obs[rows]
         self._act[rows, slot] = action[rows]
         self._rew[rows, slot] = reward[rows]
+        if teacher_action is not None and self._teacher is None:
+            self._teacher = np.full(self._act.shape, np.nan, np.float32)
+        if self._teacher is not None:
+            self._teacher[rows, slot] = np.nan if teacher_action is None else teacher_action[rows]
         self._head[rows] = (slot + 1) % n
         self._count[rows] = np.minimum(self._count[rows] + 1, n)
 
@@ -103,4 +110,5 @@ class NStepWriter:
             next_obs=np.asarray(next_obs[stream], np.float32).copy(),
             done=terminated[stream].astype(np.float32)[:, None],
             discount=self._powers[length].astype(np.float32)[:, None],
+            teacher_action=None if self._teacher is None else self._teacher[stream, start].copy(),
         )

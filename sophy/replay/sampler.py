@@ -85,5 +85,4 @@ class StratifiedSampler:
                 parts.append(self.tables[name].sample(int(count), self.rng))
                 tags.append(np.full(count, i, np.int16))
         self.last_counts = {n: int(c) for n, c in zip(self.names, counts)}
-        fields = [np.concatenate([getattr(p, f) for p in parts]) for f in TransitionBatch._fields[:-1]]
-        return TransitionBatch(*fields, table=np.concatenate(tags))
+        return TransitionBatch.concat(parts, table=np.concatenate(tags))

@@ -29,6 +29,8 @@ class ReplayTable:
         self.reward = np.full((capacity, 1), UNWRITTEN, np.float32)
         self.done = np.full((capacity, 1), UNWRITTEN, np.float32)
         self.discount = np.full((capacity, 1), UNWRITTEN, np.float32)
+        # the teacher's action in each row's state (NaN: no label), allocated at the first label
+        self.teacher_action: np.ndarray | None = None
         self.inserted = 0  # transitions ever written
         self.sampled = 0  # transitions ever drawn
 
@@ -37,7 +39,8 @@ class ReplayTable:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.done, self.discount))
+        arrays = (self.obs, self.next_obs, self.action, self.reward, self.done, self.discount, self.teacher_action)
+        return sum(a.nbytes for a in arrays if a is not None)
 
     def add(self, batch: TransitionBatch) -> None:
         n = len(batch)
@@ -54,6 +57,10 @@ class ReplayTable:
         self.reward[idx] = batch.reward
         self.done[idx] = batch.done
         self.discount[idx] = batch.discount
+        if batch.teacher_action is not None and self.teacher_action is None:
+            self.teacher_action = np.full(self.action.shape, np.nan, np.float32)
+        if self.teacher_action is not None:
+            self.teacher_action[idx] = np.nan if batch.teacher_action is None else batch.teacher_action
         self.inserted += n
 
     def gather(self, idx: np.ndarray) -> TransitionBatch:
@@ -64,6 +71,7 @@ class ReplayTable:
             next_obs=self.next_obs[idx].astype(np.float32),
             done=self.done[idx],
             discount=self.discount[idx],
+            teacher_action=None if self.teacher_action is None else self.teacher_action[idx],
         )
 
     def sample(self, count: int, rng: np.random.Generator) -> TransitionBatch:

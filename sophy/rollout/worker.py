@@ -125,10 +125,6 @@ class Chunk:
     timers: dict[str, float]
 
 
-def _concat(batches: list[TransitionBatch]) -> TransitionBatch:
-    return TransitionBatch(*[np.concatenate([getattr(b, f) for b in batches]) for f in TransitionBatch._fields[:-1]])
-
-
 class RolloutWorker:
     def __init__(
         self,
@@ -149,6 +145,7 @@ class RolloutWorker:
         stuck_reset_s: float = 5.0,
         eval_laps: int = 1,
         demo_pace: tuple[float, float] = (0.9, 1.0),
+        teacher_pace: float | None = None,
         seed: int = 0,
     ):
         self.worker_id = worker_id
@@ -166,6 +163,16 @@ class RolloutWorker:
         # recorded like the policy's); a separate instance, so opponents keep their own paces.
         self.demo_ai = BuiltinAI(self.world, ref=self.ref, seed=seed + 19)
         self.demo_pace = demo_pace
+        # The teacher (algo.teacher_weight > 0): a noiseless AI that labels every learning car's
+        # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
+        self.teacher = None
+        if algo.teacher_weight > 0:
+            if teacher_pace is None:
+                from sophy.scenarios.teacher import fastest_clean_pace
+
+                teacher_pace = fastest_clean_pace(track, car).pace
+            self.teacher = BuiltinAI(self.world, pace=teacher_pace, skill_std=0.0, line_std_m=0.0, ref=self.ref,
+                                     seed=seed + 23)
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
@@ -269,7 +276,7 @@ class RolloutWorker:
     # ------------------------------------------------------------------ collect
     def collect(self, n_steps: int, next_task) -> Chunk:
         """Run ``n_steps`` steps of every world; ``next_task(worker_id)`` supplies new tasks."""
-        timers = {"rollout_policy": 0.0, "rollout_env": 0.0, "rollout_write": 0.0}
+        timers = {"rollout_policy": 0.0, "rollout_teacher": 0.0, "rollout_env": 0.0, "rollout_write": 0.0}
         out_batches: dict[str, list[TransitionBatch]] = {}
         reports: list[TaskReport] = []
         world = self.world
@@ -296,7 +303,14 @@ class RolloutWorker:
                 actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
             if demo.any():
                 actions[demo] = self.demo_ai.actions().reshape(-1, 2)[cars[demo]]
+            t_teacher = time.perf_counter()
+            labels = None
+            if self.teacher is not None and not (exploit.all()):
+                # the teacher's action in each car's present state: the label of this step's obs
+                labels = self.teacher.actions().reshape(-1, 2)[cars].astype(np.float32)
+                labels[exploit] = np.nan  # eval cars are never labelled (nor recorded)
             t1 = time.perf_counter()
+            timers["rollout_teacher"] += t1 - t_teacher
             step = self.race.step(actions)
             self.task_time += STEP_DT
             self.task_steps += 1
@@ -305,21 +319,21 @@ class RolloutWorker:
             done_world = self._task_done()
             truncated = done_world[cars // c]
             relaunch = self._relaunch_mask(cars, car_kind) & ~truncated
-            self._record(cars, car_kind, actions, step, truncated | relaunch, out_batches)
+            self._record(cars, car_kind, actions, step, truncated | relaunch, out_batches, labels)
             self._observe_eval(cars, car_kind, step)
             self.obs[cars] = step.obs
             if relaunch.any():
                 self._relaunch(cars[relaunch])
             car_steps += cars.size
             t3 = time.perf_counter()
-            timers["rollout_policy"] += t1 - t0
+            timers["rollout_policy"] += t_teacher - t0
             timers["rollout_env"] += t2 - t1
             timers["rollout_write"] += t3 - t2
             for w in np.flatnonzero(done_world):
                 reports.append(self._report(int(w)))
                 self._launch(int(w), next_task(self.worker_id))
         self.car_steps_total += car_steps
-        return Chunk({k: _concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
+        return Chunk({k: TransitionBatch.concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
 
     def _update_stuck(self, cars: np.ndarray) -> None:
         world = self.world
@@ -369,7 +383,7 @@ class RolloutWorker:
                 done[w] = bool(np.all(driven >= task.distance_limit_m))
         return done
 
-    def _record(self, cars, car_kind, actions, step, truncated, out_batches) -> None:
+    def _record(self, cars, car_kind, actions, step, truncated, out_batches, labels=None) -> None:
         world = self.world
         n = world.n
         training = np.isin(car_kind, LEARNING_KINDS)
@@ -385,15 +399,19 @@ class RolloutWorker:
         full = lambda rows: _scatter_rows(n, cars, rows)  # noqa: E731
         trunc = np.zeros(n, bool)
         trunc[cars] = truncated
+        teacher = None
+        if labels is not None:
+            teacher = np.full((n, 2), np.nan, np.float32)
+            teacher[cars] = labels
         batch = self.writer.add(full(self.obs[cars]), full(actions), _scatter(n, cars, step.reward),
-                                full(step.obs), np.zeros(n, bool), trunc, active)
+                                full(step.obs), np.zeros(n, bool), trunc, active, teacher_action=teacher)
         if len(batch) == 0:
             return
         streams = self.writer.last_streams
         tables = np.array([self.tasks[w].scenario for w in range(world.n_worlds)])[streams // world.n_cars]
         for name in np.unique(tables):
             rows = tables == name
-            out_batches.setdefault(str(name), []).append(TransitionBatch(*[getattr(batch, f)[rows] for f in TransitionBatch._fields[:-1]]))
+            out_batches.setdefault(str(name), []).append(batch.rows(rows))
         # reward components of training worlds, for the logs
         for w in np.unique(cars[training] // world.n_cars):
             sel = (cars // world.n_cars) == w

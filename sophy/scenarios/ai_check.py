@@ -45,16 +45,19 @@ class AILapCheck:
 
 
 def check_ai_laps(track: Track, car: CarParams | None = None, cars: int = 4, laps: int = 2,
-                  seed: int = 1) -> AILapCheck:
+                  seed: int = 1, pace: float | None = None, skill_std: float = 0.015,
+                  line_std_m: float = 0.3) -> AILapCheck:
+    """``pace`` (default: the track's ``ai_pace``) and the skill noise are :class:`BuiltinAI`'s."""
     car = car or get_car(track.default_car)
     ref = reference_lap(track, car)
     world = World(track, car, 1, cars, seed=seed)
     s, lateral = staggered_grid(track, cars, car_width_m=car.width_m)
     world.reset(np.ones((1, cars), bool), s=s[None], lateral=lateral[None], speed=0.0)
-    ai = BuiltinAI(world, seed=seed)
+    ai = BuiltinAI(world, pace=pace, skill_std=skill_std, line_std_m=line_std_m, seed=seed, ref=ref)
+    pace = ai.base_pace
     invalid = 0
     # The grid sits behind the line: the first crossing starts the clock, then `laps` more.
-    for _ in range(int(((laps + 0.3) * ref.lap_time_s / track.ai_pace + 30.0) / STEP_DT)):
+    for _ in range(int(((laps + 0.3) * ref.lap_time_s / pace + 30.0) / STEP_DT)):
         world.step(ai.actions())
         invalid += int((world.lap_completed & ~world.lap_valid).sum())
         if np.all(world.laps_completed >= laps):
@@ -64,5 +67,5 @@ def check_ai_laps(track: Track, car: CarParams | None = None, cars: int = 4, lap
         track.name, car.name, cars, laps, tuple(int(k) for k in world.laps_completed), invalid,
         float(world.wall_time.sum()), float(world.off_course_time.sum()),
         float(np.nanmin(best)) if np.isfinite(best).any() else float("nan"),
-        ref.lap_time_s, track.ai_pace,
+        ref.lap_time_s, pace,
     )

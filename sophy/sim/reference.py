@@ -183,14 +183,15 @@ def speed_profile(
 _MEMO: dict[str, ReferenceLap] = {}
 
 
-def _cache_key(track: Track, car: CarParams) -> str:
+def cache_key(track: Track, car: CarParams) -> str:
+    """The (track, car) key of the on-disk caches: names and a hash of the geometry and the car."""
     blob = json.dumps(dataclasses.asdict(car), sort_keys=True).encode() + track.fingerprint().encode()
     return f"{track.name}_{car.name}_{hashlib.sha1(blob + b'v2').hexdigest()[:12]}"
 
 
 def reference_lap(track: Track, car: CarParams, use_disk: bool = True) -> ReferenceLap:
     """The cached reference lap for a (track, car)."""
-    key = _cache_key(track, car)
+    key = cache_key(track, car)
     if key in _MEMO:
         return _MEMO[key]
     path = runs_dir() / "cache" / "reference" / f"{key}.npz"

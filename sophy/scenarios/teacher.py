@@ -1,0 +1,77 @@
+"""The teacher: the built-in AI at its fastest clean pace for a track and car.
+
+With ``algo.teacher_weight > 0`` the rollout workers ask a noiseless :class:`BuiltinAI` what it
+would do in the state of every learning car, every step, and store that as the transition's
+``teacher_action`` (DAgger, Ross et al. 2011): the student is taught on its own states, its
+recoveries included, which a table of the AI's own laps cannot show. The AI reacts to traffic
+(it brakes for a slower car, pulls out on a straight, never steers into a car alongside), so
+its labels in race scenarios carry those manners too.
+
+Its pace is the fastest of :data:`PACES` at which four noiseless AI cars lap the track
+cleanly twice from a standing grid (:func:`sophy.scenarios.ai_check.check_ai_laps`), cached on
+disk beside the reference lap (``runs/cache/teacher/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from sophy.core.paths import runs_dir
+from sophy.scenarios.ai_check import check_ai_laps
+from sophy.sim.car import CarParams
+from sophy.sim.reference import cache_key
+from sophy.sim.track import Track
+
+#: Paces tried, fastest first (fractions of the reference speed profile).
+PACES = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.94, 0.92, 0.90, 0.85, 0.80)
+_VERSION = 1  # part of the cache entry: a change to the check or the AI rebuilds it
+
+
+@dataclasses.dataclass(frozen=True)
+class TeacherPace:
+    track: str
+    car: str
+    pace: float  # fraction of the reference speed profile
+    lap_s: float  # the teacher's best clean lap at that pace (nan if no pace was clean)
+    reference_lap_s: float
+
+    @property
+    def ratio(self) -> float:
+        """The teacher's clean lap over the reference lap: the bar a learned driver must beat."""
+        return self.lap_s / self.reference_lap_s
+
+
+def fastest_clean_pace(track: Track, car: CarParams, use_disk: bool = True) -> TeacherPace:
+    """The teacher's pace for ``(track, car)``: the fastest of :data:`PACES` that laps cleanly
+    (the slowest tried if none does, with ``lap_s`` nan)."""
+    path = runs_dir() / "cache" / "teacher" / f"{cache_key(track, car)}.json"
+    if use_disk and path.is_file():
+        try:
+            entry = json.loads(path.read_text())
+            if entry.pop("version") == _VERSION:
+                return TeacherPace(**entry)
+        except (OSError, ValueError, KeyError, TypeError):
+            pass  # a stale or corrupt entry is rebuilt
+    found = None
+    for pace in PACES:
+        check = check_ai_laps(track, car, pace=pace, skill_std=0.0, line_std_m=0.0)
+        if check.ok:
+            found = TeacherPace(track.name, car.name, pace, check.best_lap_s, check.reference_lap_s)
+            break
+    if found is None:
+        found = TeacherPace(track.name, car.name, PACES[-1], float("nan"), check.reference_lap_s)
+    if use_disk:
+        _write(path, {"version": _VERSION, **dataclasses.asdict(found)})
+    return found
+
+
+def _write(path: Path, entry: dict) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(entry))
+        tmp.replace(path)
+    except OSError:
+        pass  # a read-only runs folder: found again next time

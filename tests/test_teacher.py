@@ -1,0 +1,168 @@
+"""The teacher: its labels on the students' own states, where they go and where they never go,
+the imitation term they feed, and its pace."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from sophy.agent.config import QRSACConfig
+from sophy.agent.qr_sac import QRSACLearner
+from sophy.core.batch import TransitionBatch
+from sophy.env.config import EnvConfig
+from sophy.env.rewards import RewardConfig
+from sophy.replay.nstep import NStepWriter
+from sophy.replay.table import ReplayTable
+from sophy.rollout.worker import RolloutWorker
+from sophy.scenarios.spec import ScenarioMix
+from sophy.scenarios.tasks import EVAL, TRAIN, Task
+from sophy.scenarios.teacher import fastest_clean_pace
+from sophy.sim.car import get_car
+from sophy.sim.drivers import BuiltinAI
+from sophy.sim.track_io import get_track
+
+
+def teaching_worker(n_worlds=1, n_step=1, pace=0.9):
+    mix = ScenarioMix.from_dict({"name": "tt", "scenarios": [{"name": "time_trial", "share": 1.0}]})
+    env = EnvConfig()
+    env.features.n_course_points, env.features.max_nearby = 10, 2
+    algo = QRSACConfig(hidden=[16, 16], n_step=n_step, teacher_weight=1.0)
+    return RolloutWorker(0, get_track("oval"), get_car("gt3"), RewardConfig(), env, mix, None, algo,
+                         n_worlds=n_worlds, n_cars=1, stuck_reset_s=0.0, teacher_pace=pace, seed=5)
+
+
+def test_the_label_is_the_ais_action_in_the_cars_own_state():
+    worker = teaching_worker()
+    task = lambda wid: Task(TRAIN, "time_trial", 7, 1e3)  # noqa: E731
+    worker.collect(3, task)  # the student drives off somewhere of its own
+    before = copy.deepcopy(worker.world)
+    chunk = worker.collect(1, task)
+    (batch,) = chunk.transitions.values()
+    expected = BuiltinAI(before, pace=0.9, skill_std=0.0, line_std_m=0.0, ref=worker.ref).actions().reshape(-1, 2)
+    np.testing.assert_allclose(batch.teacher_action, expected, rtol=1e-6)
+    assert not np.allclose(batch.teacher_action, batch.action)  # the student's action is its own
+
+
+def test_a_car_left_of_the_line_is_taught_to_steer_back_right():
+    worker = teaching_worker()
+    world = worker.world
+    ref = worker.ref
+    s = 50.0
+    idx = int(s / worker.track.ds_m)
+    world.reset(np.ones((1, 1), bool), s=np.array([[s]]), lateral=np.array([[ref.offset[idx] + 3.0]]),
+                speed=np.array([[30.0]]), heading_offset=0.0)
+    steer, pedal = worker.teacher.actions().reshape(-1, 2)[0]
+    assert steer < 0  # + is left: the teacher steers right, back toward its line
+
+
+def test_eval_cars_carry_no_label_and_record_nothing():
+    worker = teaching_worker(n_worlds=2)
+    tasks = iter([Task(EVAL, "", 1, 30.0), Task(TRAIN, "time_trial", 2, 1e3)])
+    chunk = worker.collect(5, lambda wid: next(tasks))
+    (batch,) = chunk.transitions.values()
+    assert len(batch) == 5  # the training world's car only, one window a step (N = 1)
+    assert np.isfinite(batch.teacher_action).all()
+    assert "rollout_teacher" in chunk.timers
+
+
+def test_a_window_carries_the_label_of_its_first_step_and_unlabelled_parts_read_nan():
+    writer = NStepWriter(1, 2, 2, n_step=2, gamma=0.5)
+    obs = lambda v: np.full((1, 2), v, np.float32)  # noqa: E731
+    act = np.zeros((1, 2), np.float32)
+    no = np.zeros(1, bool)
+    assert len(writer.add(obs(0), act, np.ones(1), obs(1), no, no, teacher_action=np.full((1, 2), 0.1, np.float32))) == 0
+    window = writer.add(obs(1), act, np.ones(1), obs(2), no, no, teacher_action=np.full((1, 2), 0.2, np.float32))
+    np.testing.assert_allclose(window.teacher_action, [[0.1, 0.1]])
+    table = ReplayTable("t", 4, 2, 2)
+    plain = TransitionBatch(*window[:6])
+    table.add(plain)
+    table.add(window)
+    got = table.gather(np.array([0, 1]))
+    assert np.isnan(got.teacher_action[0]).all() and np.allclose(got.teacher_action[1], 0.1)
+    both = TransitionBatch.concat([plain, window])
+    assert np.isnan(both.teacher_action[0]).all() and np.allclose(both.teacher_action[1], 0.1)
+
+
+def batch(seed=0, b=16, obs_dim=5, labelled=8):
+    r = np.random.default_rng(seed)
+    teacher = r.uniform(-1, 1, size=(b, 2)).astype(np.float32)
+    teacher[labelled:] = np.nan
+    return TransitionBatch(
+        obs=r.normal(size=(b, obs_dim)).astype(np.float32),
+        action=r.uniform(-1, 1, size=(b, 2)).astype(np.float32),
+        reward=r.normal(size=(b, 1)).astype(np.float32),
+        next_obs=r.normal(size=(b, obs_dim)).astype(np.float32),
+        done=np.zeros((b, 1), np.float32),
+        discount=np.full((b, 1), 0.97, np.float32),
+        teacher_action=teacher,
+    )
+
+
+def tiny(**kw):
+    return QRSACConfig(hidden=[32, 32], n_quantiles=8, batch_size=16, policy_dropout=0.0, **kw)
+
+
+def test_the_imitation_term_matches_a_loop_over_the_labelled_rows():
+    learner = QRSACLearner(5, 2, tiny(seed=1, teacher_weight=0.5, teacher_q_filter=False))
+    b = batch()
+    policy = copy.deepcopy(learner.policy)  # the critic step leaves the policy as it is
+    m = learner.update(b)
+    total = 0.0
+    for i in range(8):
+        mean, _ = policy.distribution(torch.as_tensor(b.obs[i : i + 1]))
+        total += sum((torch.tanh(mean[0, k]).item() - b.teacher_action[i, k]) ** 2 for k in range(2))
+    assert m["loss_teacher"] == pytest.approx(total / 8, rel=1e-5)
+    assert m["teacher_kept"] == 1.0 and m["teacher_rows"] == 0.5 and m["teacher_weight"] == 0.5
+
+
+def test_the_q_filter_keeps_only_rows_whose_teacher_action_the_critics_prefer():
+    learner = QRSACLearner(5, 2, tiny(seed=2, teacher_weight=0.5))
+    m = learner.update(batch())
+    assert 0.0 <= m["teacher_kept"] <= 1.0
+    # a teacher the critics rate far below the policy keeps no row: pull its Q down for its action
+    learner = QRSACLearner(5, 2, tiny(seed=2, teacher_weight=0.5))
+    b = batch()
+    critics = learner.critics
+    original = critics.forward
+
+    def pessimistic(obs, act):  # the teacher's rows are those evaluated outside the policy pass
+        out = original(obs, act)
+        return out - 1e3 if not act.requires_grad and len(obs) == 8 else out
+
+    critics.forward = pessimistic
+    assert learner.update(b)["teacher_kept"] == 0.0
+
+
+def test_teacher_weight_decays_to_its_floor():
+    cfg = tiny(teacher_weight=2.0, teacher_decay_updates=100, teacher_floor=0.25)
+    assert [cfg.teacher_weight_at(u) for u in (0, 50, 75, 100, 1000)] == [2.0, 1.0, 0.5, 0.5, 0.5]
+    assert tiny(teacher_weight=2.0).teacher_weight_at(10**6) == 2.0
+
+
+def test_without_the_teacher_labels_change_nothing_in_the_update():
+    a = QRSACLearner(5, 2, tiny(seed=3))
+    b = QRSACLearner(5, 2, tiny(seed=3))
+    labelled = batch()
+    plain = TransitionBatch(*labelled[:6])
+    for _ in range(3):
+        torch.manual_seed(0)
+        ma = a.update(labelled)
+        torch.manual_seed(0)
+        mb = b.update(plain)
+    assert "loss_teacher" not in ma
+    for pa, pb in zip(a.policy.parameters(), b.policy.parameters()):
+        assert torch.equal(pa, pb)
+    for pa, pb in zip(a.critics.parameters(), b.critics.parameters()):
+        assert torch.equal(pa, pb)
+
+
+def test_the_teacher_pace_is_the_fastest_clean_one_and_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    track, car = get_track("oval"), get_car("gt3")
+    found = fastest_clean_pace(track, car)
+    assert 0.8 <= found.pace <= 1.0 and np.isfinite(found.lap_s)
+    assert found.ratio == pytest.approx(found.lap_s / found.reference_lap_s)
+    cached = list((tmp_path / "cache" / "teacher").glob("*.json"))
+    assert len(cached) == 1
+    assert fastest_clean_pace(track, car) == found
