@@ -166,3 +166,16 @@ def test_the_teacher_pace_is_the_fastest_clean_one_and_is_cached(tmp_path, monke
     cached = list((tmp_path / "cache" / "teacher").glob("*.json"))
     assert len(cached) == 1
     assert fastest_clean_pace(track, car) == found
+
+
+def test_the_imitation_only_start_learns_the_labels_alone_then_hands_over_to_rl():
+    learner = QRSACLearner(5, 2, tiny(seed=4, teacher_weight=2.0, teacher_only_updates=2))
+    b = batch()
+    first = learner.update(b)
+    assert first["teacher_only"] == 1.0 and first["teacher_kept"] == 1.0
+    # no Q term: the imitation and the entropy term alone
+    assert first["loss_policy"] == pytest.approx(2.0 * first["loss_teacher"] + 0.01 * first["log_prob_mean"], rel=1e-5)
+    learner.update(b)
+    third = learner.update(b)
+    assert third["teacher_only"] == 0.0
+    assert third["loss_policy"] != pytest.approx(2.0 * third["loss_teacher"], rel=1e-3)

@@ -24,6 +24,7 @@ bc_q_filter: true          # ... only where Q(s, a_demo) > Q(s, a_policy)
 teacher_weight: 0.0        # imitation of the teacher's labels on the students' own states (0: off, no labels)
 teacher_q_filter: true     # ... only where Q(s, a_teacher) > Q(s, a_policy) ...
 teacher_q_filter_from: 0   # ... from this update on
+teacher_only_updates: 0    # an imitation-only start: the policy learns the labels alone for this many updates
 teacher_decay_updates: 0   # ... its weight decaying linearly over this many updates (0: constant) ...
 teacher_floor: 0.0         # ... to this share of teacher_weight
 batch_size: 256

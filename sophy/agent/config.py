@@ -64,6 +64,11 @@ class QRSACConfig:
     teacher_weight: float = 0.0
     teacher_q_filter: bool = True
     teacher_q_filter_from: int = 0
+    #: An imitation-only start: for this many updates (with labels in the batch) the policy
+    #: learns only ``teacher_weight * mean ||tanh(mu(s)) - a_teacher||^2`` on every labelled
+    #: row, and the entropy term ``alpha * log pi``; no Q term and no filter. The critics learn
+    #: from its data as usual.
+    teacher_only_updates: int = 0
     teacher_decay_updates: int = 0
     teacher_floor: float = 0.0
     #: Mini-batch size (paper: 1024).
@@ -98,6 +103,7 @@ class QRSACConfig:
             (self.teacher_weight >= 0.0, "teacher_weight must be >= 0"),
             (self.teacher_decay_updates >= 0, "teacher_decay_updates must be >= 0"),
             (self.teacher_q_filter_from >= 0, "teacher_q_filter_from must be >= 0"),
+            (self.teacher_only_updates >= 0, "teacher_only_updates must be >= 0"),
             (0.0 <= self.teacher_floor <= 1.0, "teacher_floor must be in [0, 1]"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),

@@ -136,18 +136,21 @@ class QRSACLearner:
             q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
             imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight))
         weight = cfg.teacher_weight_at(self.updates)
+        only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
         if weight > 0 and batch.teacher_action is not None:
             labelled = ~np.isnan(batch.teacher_action[:, 0])
             if labelled.any():
+                only = self.updates < cfg.teacher_only_updates
                 rows = torch.as_tensor(labelled)
                 a_teacher = torch.as_tensor(batch.teacher_action[labelled], dtype=torch.float32)
                 q_teacher = None
-                if cfg.teacher_q_filter and self.updates >= cfg.teacher_q_filter_from:
+                if cfg.teacher_q_filter and not only and self.updates >= cfg.teacher_q_filter_from:
                     with torch.no_grad():  # the critics just updated, as the policy pass sees them
                         q_teacher = critic_value(self.critics(obs[rows], a_teacher))
+                imitation = [] if only else imitation
                 imitation.append(("teacher", rows, a_teacher, q_teacher, weight))
-                metrics.update(teacher_weight=weight, teacher_rows=float(labelled.mean()))
-        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics)
+                metrics.update(teacher_weight=weight, teacher_rows=float(labelled.mean()), teacher_only=float(only))
+        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only)
         if self.alpha_opt is not None:
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
@@ -214,20 +217,29 @@ class QRSACLearner:
         self.critic_opt.step()
         return loss_critic, critic_grad_norm, quantiles, target
 
-    def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None):
+    def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None,
+                     imitation_only: bool = False):
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
         are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
 
         ``imitation``: ``(name, rows, target actions, Q(s, a_target) or None, weight)`` terms,
         each adding ``weight * max(mean|Q(s, a_pi)|, 1) * bc_loss`` on its rows from the same
         forward pass (its mean), Q-filtered where a Q is given (:func:`losses.bc_loss`). ``bc``
-        clones the demo rows' actions; ``teacher`` the teacher's labels."""
+        clones the demo rows' actions; ``teacher`` the teacher's labels. With ``imitation_only``
+        the loss is the terms, unscaled, and the entropy term alone; the critics are not run."""
         self.critics.requires_grad_(False)
         mean, log_std = self.policy.distribution(obs)
         action, log_prob = self.policy.draw(mean, log_std)
-        q_pi = self.critics(obs, action)
-        loss_policy = policy_loss(log_prob, q_pi, alpha)
-        if imitation:
+        if imitation_only:  # keep the entropy term: with the mean's loss alone the log-std drifts
+            loss_policy = alpha * log_prob.mean()
+            for name, rows, target, _, weight in imitation:
+                loss, kept = bc_loss(mean[rows], target)
+                loss_policy = loss_policy + weight * loss
+                metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
+        else:
+            q_pi = self.critics(obs, action)
+            loss_policy = policy_loss(log_prob, q_pi, alpha)
+        if imitation and not imitation_only:
             value = critic_value(q_pi.detach())
             # at least 1: with fresh critics (Q near 0) the terms still act from the first update
             scale = value.abs().mean().clamp_min(1.0)

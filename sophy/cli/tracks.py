@@ -78,6 +78,14 @@ def _show(console: Console, args) -> int:
         print(f"built-in AI ({c.cars} cars, {c.laps} laps, {default}, ai_pace {c.ai_pace}): {verdict}; laps "
               f"{min(c.laps_completed)}, invalid laps {c.invalid_laps}, wall contact {c.wall_contact_s:.1f} s, "
               f"off course {c.off_course_s:.1f} s, best AI lap {c.best_lap_s:.2f} s = {c.pace_ratio:.3f}x reference")
+    from sophy.scenarios.teacher import fastest_clean_pace
+
+    teacher = fastest_clean_pace(track, get_car(default))
+    if teacher.lap_s == teacher.lap_s:
+        print(f"teacher ({default}): the built-in AI at pace {teacher.pace:.2f}, its fastest clean pace: "
+              f"{teacher.lap_s:.2f} s = {teacher.ratio:.3f}x reference (the bar a learned driver must beat)")
+    else:
+        print(f"teacher ({default}): no pace down to {teacher.pace:.2f} laps cleanly")
     from sophy.reports.track_map import plot_track_map
 
     path = plot_track_map(track, ref_default, runs_dir() / "tracks" / f"{track.name}.png")

@@ -7,9 +7,12 @@ recoveries included, which a table of the AI's own laps cannot show. The AI reac
 (it brakes for a slower car, pulls out on a straight, never steers into a car alongside), so
 its labels in race scenarios carry those manners too.
 
-Its pace is the fastest of :data:`PACES` at which four noiseless AI cars lap the track
-cleanly twice from a standing grid (:func:`sophy.scenarios.ai_check.check_ai_laps`), cached on
-disk beside the reference lap (``runs/cache/teacher/``).
+Its pace is the fastest of :data:`PACES` at which four AI cars, with the AI's usual skill noise
+(pace and line), lap the track cleanly twice from a standing grid
+(:func:`sophy.scenarios.ai_check.check_ai_laps`); the teacher itself drives without noise. The
+noise buys a margin: a pace that is clean only when driven exactly leaves a student that imitates
+it a little off nothing to spare (at Maggiore's noiseless limit, pace 1.00, students grazed the
+edge once a lap). Cached on disk beside the reference lap (``runs/cache/teacher/``).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from sophy.sim.track import Track
 
 #: Paces tried, fastest first (fractions of the reference speed profile).
 PACES = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.94, 0.92, 0.90, 0.85, 0.80)
-_VERSION = 1  # part of the cache entry: a change to the check or the AI rebuilds it
+_VERSION = 2  # part of the cache entry: a change to the check or the AI rebuilds it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +48,8 @@ class TeacherPace:
 
 def fastest_clean_pace(track: Track, car: CarParams, use_disk: bool = True) -> TeacherPace:
     """The teacher's pace for ``(track, car)``: the fastest of :data:`PACES` that laps cleanly
-    (the slowest tried if none does, with ``lap_s`` nan)."""
+    with skill noise (the slowest tried if none does, with ``lap_s`` nan); ``lap_s`` is the best
+    clean lap of that check."""
     path = runs_dir() / "cache" / "teacher" / f"{cache_key(track, car)}.json"
     if use_disk and path.is_file():
         try:
@@ -56,7 +60,7 @@ def fastest_clean_pace(track: Track, car: CarParams, use_disk: bool = True) -> T
             pass  # a stale or corrupt entry is rebuilt
     found = None
     for pace in PACES:
-        check = check_ai_laps(track, car, pace=pace, skill_std=0.0, line_std_m=0.0)
+        check = check_ai_laps(track, car, pace=pace)  # the AI's default skill noise
         if check.ok:
             found = TeacherPace(track.name, car.name, pace, check.best_lap_s, check.reference_lap_s)
             break
