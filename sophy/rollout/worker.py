@@ -33,6 +33,7 @@ from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_
 from sophy.scenarios.opponents import MixedDriver, Population
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
+from sophy.scenarios.teacher import make_teacher
 from sophy.sim.car import CarParams
 from sophy.sim.drivers import BuiltinAI
 from sophy.sim.reference import reference_lap
@@ -165,14 +166,7 @@ class RolloutWorker:
         self.demo_pace = demo_pace
         # The teacher (algo.teacher_weight > 0): a noiseless AI that labels every learning car's
         # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
-        self.teacher = None
-        if algo.teacher_weight > 0:
-            if teacher_pace is None:
-                from sophy.scenarios.teacher import fastest_clean_pace
-
-                teacher_pace = fastest_clean_pace(track, car).pace
-            self.teacher = BuiltinAI(self.world, pace=teacher_pace, skill_std=0.0, line_std_m=0.0, ref=self.ref,
-                                     seed=seed + 23)
+        self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.teacher_weight > 0 else None
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)

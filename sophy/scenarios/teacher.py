@@ -24,8 +24,10 @@ from pathlib import Path
 from sophy.core.paths import runs_dir
 from sophy.scenarios.ai_check import check_ai_laps
 from sophy.sim.car import CarParams
-from sophy.sim.reference import cache_key
+from sophy.sim.drivers import BuiltinAI
+from sophy.sim.reference import ReferenceLap, cache_key
 from sophy.sim.track import Track
+from sophy.sim.world import World
 
 #: Paces tried, fastest first (fractions of the reference speed profile).
 PACES = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.94, 0.92, 0.90, 0.85, 0.80)
@@ -69,6 +71,14 @@ def fastest_clean_pace(track: Track, car: CarParams, use_disk: bool = True) -> T
     if use_disk:
         _write(path, {"version": _VERSION, **dataclasses.asdict(found)})
     return found
+
+
+def make_teacher(world: World, ref: ReferenceLap, pace: float | None = None) -> BuiltinAI:
+    """The teacher over every car of ``world``: the AI without skill noise, at ``pace`` (None:
+    :func:`fastest_clean_pace`). Its :meth:`~BuiltinAI.actions` are the labels; it drives nothing."""
+    if pace is None:
+        pace = fastest_clean_pace(world.track, world.car).pace
+    return BuiltinAI(world, pace=pace, skill_std=0.0, line_std_m=0.0, ref=ref)
 
 
 def _write(path: Path, entry: dict) -> None:
