@@ -1,10 +1,11 @@
 # QR-SAC, CPU default: sizes that learn in minutes on 2 cores (docs/paper.md §5 for the paper's).
-# auto-alpha, N 3, LayerNorm critics and an EMA acting policy: the README's study picked them.
+# auto-alpha, N 3, LayerNorm critics and an EMA acting policy: the README's study picked them;
+# the teacher (imitation of the built-in AI on the student's own states): docs/learning.md, issue 32.
 name: qr_sac
 hidden: [256, 256]
 n_quantiles: 32
 n_critics: 2
-policy_dropout: 0.1
+policy_dropout: 0.0        # the paper's 0.1 noised the imitation fit (docs/learning.md, issue 32)
 policy_lr: 3.0e-4
 critic_lr: 3.0e-4
 gamma: 0.99
@@ -21,12 +22,12 @@ critic_layer_norm: true    # LayerNorm in the critic MLPs (BRO / SimBa)
 policy_ema_tau: 0.002      # the acting policy: an EMA of the trained one (0: the policy itself)
 bc_weight: 0.2             # behaviour cloning on the demo rows, x mean|Q| (0: off)
 bc_q_filter: true          # ... only where Q(s, a_demo) > Q(s, a_policy)
-teacher_weight: 0.0        # imitation of the teacher's labels on the students' own states (0: off, no labels)
-teacher_q_filter: true     # ... only where Q(s, a_teacher) > Q(s, a_policy) ...
+teacher_weight: 5.0        # imitation of the teacher's labels on the students' own states (0: off, no labels)
+teacher_q_filter: false    # ... only where Q(s, a_teacher) > Q(s, a_policy) (young critics misjudge it) ...
 teacher_q_filter_from: 0   # ... from this update on
-teacher_only_updates: 0    # an imitation-only start: the policy learns the labels alone for this many updates
-teacher_decay_updates: 0   # ... its weight decaying linearly over this many updates (0: constant) ...
-teacher_floor: 0.0         # ... to this share of teacher_weight
+teacher_only_updates: 2000 # an imitation-only start: the policy learns the labels alone for this many updates
+teacher_decay_updates: 20000 # ... its weight decaying linearly over this many updates (0: constant) ...
+teacher_floor: 0.2         # ... to this share of teacher_weight
 batch_size: 256
 precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
 threads: 0

@@ -17,10 +17,11 @@ trainer:
   chunk_steps: 10
   car_steps_per_update: 8
   eval_every_epochs: 1
-  eval_time_limit_s: 20.0
+  eval_time_limit_s: 10.0    # an eval of a student that drives (the teacher) finishes within the run
   max_task_s: 15.0
   log_every_updates: 20
   demo_share: 0.0           # the pure-RL path (tests/test_demo.py runs the smoke with demonstrations)
+  teacher_pace: 0.9         # the teacher at a set pace: no pace search in every test's fresh runs folder
 cluster:
   rollout_workers: 1
   learner_threads: 1        # a 32x32 network gains nothing from a second thread

@@ -17,7 +17,7 @@ max_task_s: null            # caps every training task (s); null: each scenario'
 stuck_reset_s: 5.0          # a 1v0 training car off course or stopped this long restarts elsewhere
 log_every_updates: 100
 # Demonstration table (RLPD-style symmetric sampling; 0 = off, the paper's pure-RL path):
-demo_share: 0.5             # the demo table's share of every batch at the first update ...
+demo_share: 0.0             # the demo table's share of every batch at the first update (0: none; the teacher labels every row instead) ...
 demo_decay_updates: 20000   # ... decaying linearly to demo_floor over this many updates
 demo_floor: 0.2             # the demo table's share from then on (<= demo_share; demo tasks stop at the decay's end)
 demo_task_share: 0.34       # share of tasks driven by the built-in AI while it lasts
