@@ -102,6 +102,10 @@ def mlflow_runs(runs, experiment="oval"):
     (["trainer.eval_worlds=4"], "exceeds cluster.worlds_per_worker=3"),
     (["trainer.demo_floor=1.5"], "trainer.demo_floor must be in [0, 1)"),
     (["algo.bc_weight=-1"], "bc_weight must be >= 0"),
+    (["algo.precision=fp16"], "precision must be auto, fp32 or bf16"),
+    (["algo.teacher_weight=-1"], "teacher_weight must be >= 0"),
+    (["algo.teacher_floor=2"], "teacher_floor must be in [0, 1]"),
+    (["trainer.teacher_pace=2"], "trainer.teacher_pace must be within [0.1, 1.05]"),
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
     """In this process, through the same ``main`` the ``sophy`` script calls (tests/test_cli.py
