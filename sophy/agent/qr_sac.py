@@ -230,24 +230,21 @@ class QRSACLearner:
         self.critics.requires_grad_(False)
         mean, log_std = self.policy.distribution(obs)
         action, log_prob = self.policy.draw(mean, log_std)
+        value, scale = None, 1.0
         if imitation_only:  # keep the entropy term: with the mean's loss alone the log-std drifts
             loss_policy = alpha * log_prob.mean()
-            for name, rows, target, _, weight in imitation:
-                loss, kept = bc_loss(mean[rows], target)
-                loss_policy = loss_policy + weight * loss
-                metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
         else:
             q_pi = self.critics(obs, action)
             loss_policy = policy_loss(log_prob, q_pi, alpha)
-        if imitation and not imitation_only:
-            value = critic_value(q_pi.detach())
-            # at least 1: with fresh critics (Q near 0) the terms still act from the first update
-            scale = value.abs().mean().clamp_min(1.0)
-            for name, rows, target, q_target, weight in imitation:
-                filtered = (q_target, value[rows]) if q_target is not None else (None, None)
-                loss, kept = bc_loss(mean[rows], target, *filtered)
-                loss_policy = loss_policy + weight * scale * loss
-                metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
+            if imitation:
+                value = critic_value(q_pi.detach())
+                # at least 1: with fresh critics (Q near 0) the terms still act from the first update
+                scale = value.abs().mean().clamp_min(1.0)
+        for name, rows, target, q_target, weight in imitation:  # no Q target in the imitation-only start
+            filtered = (q_target, value[rows]) if q_target is not None else (None, None)
+            loss, kept = bc_loss(mean[rows], target, *filtered)
+            loss_policy = loss_policy + weight * scale * loss
+            metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
         self.policy_opt.zero_grad(set_to_none=True)
         loss_policy.backward()
         self.critics.requires_grad_(True)

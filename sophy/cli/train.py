@@ -185,14 +185,14 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
 def _teacher(spec, sink) -> None:
     """With a teacher (algo.teacher_weight > 0): its pace, found once for the track and car and
     written into the spec before any worker starts; printed and logged as params."""
-    if spec.algo.teacher_weight <= 0:
+    from sophy.orchestration.run_session import resolve_teacher
+
+    pace = resolve_teacher(spec)
+    if pace is None:
         return
     from sophy.scenarios.teacher import fastest_clean_pace
 
-    found = fastest_clean_pace(spec.track, spec.car)
-    if spec.trainer.teacher_pace is None:
-        spec.trainer.teacher_pace = found.pace
-    pace = spec.trainer.teacher_pace
+    found = fastest_clean_pace(spec.track, spec.car)  # cached on disk by resolve_teacher
     lap = f", its clean lap {found.ratio:.3f}x the reference" if pace == found.pace and found.lap_s == found.lap_s else ""
     print(f"teacher: the built-in AI at pace {pace:.2f}{lap}", file=sys.stderr)
     sink.log_params({"teacher.pace": f"{pace:g}", "teacher.clean_lap_ratio": f"{found.ratio:.4f}"})
