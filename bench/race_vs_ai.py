@@ -10,8 +10,12 @@ Team points are 10-8-6-5-4-3-2-1 (double at Sarthe), by the places after the ste
 penalties (:mod:`sophy.selection.stewards`, the defaults of ``conf/select.yaml``; ``--no-stewards``
 races without). Per race it reports the places, collisions and at-fault collisions of the agent
 team, its penalties and warnings, how many of its at-fault collisions were on team-mates (from
-the stewards' log), clean passes, off-course seconds and unfinished cars; then the totals. The 1 v 7 races start the agent last on the grid and report
-its place and passes. Statistics are :mod:`sophy.env.race_stats`'s. Prints one JSON line last.
+the stewards' log), clean passes, off-course seconds and unfinished cars; then the totals. The 1 v 7
+races start the agent last on the grid and report its place and passes. Statistics are
+:mod:`sophy.env.race_stats`'s. Race k takes seed ``--seed + k`` (the 1 v 7 races ``--seed + 100 + k``),
+and every race draws its own AI skill and launch from it (:mod:`sophy.selection.race`), so no two
+races repeat; ``spread`` gives each headline figure's mean, sd, least and most over the races.
+Prints one JSON line last.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -71,6 +77,8 @@ def team_race(track, car, policy, features, laps: int, seed: int, pace: float | 
         "off_course_s": round(float(agents["off_course_s"].sum()), 2),
         "unfinished": int((~agents["finished"]).sum()),
         "ai_unfinished": int((~cars[cars["entry"] == AI]["finished"]).sum()),
+        # each car's total time after penalties (finishers; null otherwise), in grid order
+        "total_time_s": [round(float(t), 2) if np.isfinite(t) else None for t in cars["total_time_s"]],
     }
 
 
@@ -82,6 +90,26 @@ def from_the_back(track, car, policy, features, laps: int, seed: int, pace: floa
     return {"place": int(me["place"]), "road_place": int(me["road_place"]), "passes": int(me["passes"]),
             "clean_passes": int(me["clean_passes"]), "at_fault_collisions": int(me["at_fault_collisions"]),
             "penalties": int(me["penalties"]), "warnings": int(me["warnings"]), "finished": bool(me["finished"])}
+
+
+def spread(values: list[float]) -> dict:
+    """A figure over the races: mean, standard deviation, least and most."""
+    v = np.asarray(values, float)
+    return {"mean": round(float(v.mean()), 3), "sd": round(float(v.std(ddof=1)) if v.size > 1 else 0.0, 3),
+            "min": round(float(v.min()), 3), "max": round(float(v.max()), 3)}
+
+
+def per_race_spread(races: list[dict], back: list[dict]) -> dict:
+    """Each headline figure's spread over the races (every race draws its own randomness)."""
+    out = {
+        "points_ratio": spread([r["points"][AGENT] / max(r["points"][AI], 1) for r in races]),
+        "at_fault": spread([r["at_fault_collisions"] for r in races]),
+        "penalties": spread([r["penalties"] for r in races]),
+        "unfinished": spread([r["unfinished"] for r in races]),
+    }
+    if back:
+        out["from_the_back_place"] = spread([b["place"] for b in back])
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         "clean_passes": sum(r["clean_passes"] for r in races),
         "off_course_s": round(sum(r["off_course_s"] for r in races), 2),
         "agent_unfinished": sum(r["unfinished"] for r in races),
+        "spread": per_race_spread(races, back),
         "per_race": races,
         "from_the_back": {"median_place": statistics.median(b["place"] for b in back) if back else None, "races": back},
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -11,7 +11,7 @@ from reference_env import features_raw, reward_components
 
 from sophy.env.batched_race import BatchedRace
 from sophy.env.features import FeatureConfig
-from sophy.env.rewards import COMPONENTS, RaceSnapshot, load_reward
+from sophy.env.rewards import KERNEL_COMPONENTS, RaceSnapshot, load_reward
 from sophy.sim.car import get_car
 from sophy.sim.drivers import BuiltinAI
 
@@ -42,7 +42,7 @@ def test_features_and_rewards_match_their_references(tracks, name, features, sim
     race = _race(tracks[name], features)
     f, rc, cars = race.features, race.rewards, race.agent_cars
     ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)
-    nonzero = dict.fromkeys(COMPONENTS, 0)
+    nonzero = dict.fromkeys(KERNEL_COMPONENTS, 0)
     for _ in range(40):
         before = RaceSnapshot.take(race.world)
         race.world.step(np.clip(ai.actions() + rng.normal(0, 0.3, (3, 20, 2)), -1, 1))
@@ -73,7 +73,7 @@ def test_one_car_worlds_have_no_pair_components(tracks):
     before = RaceSnapshot.take(race.world)
     race.world.step(np.tile([0.0, 1.0], (2, 1, 1)))
     fast, slow = race.rewards.components(before, race.agent_cars), reward_components(race.rewards, before, race.agent_cars)
-    for k in COMPONENTS:
+    for k in KERNEL_COMPONENTS:
         np.testing.assert_allclose(fast[k], slow[k], rtol=0, atol=1e-9, err_msg=k)
     assert fast["progress"].min() > 2.0 and not fast["collision"].any()
 

@@ -124,10 +124,10 @@ def test_sarthe_chicane_masks(tracks):
 
 def test_weights_come_from_config_and_total_is_the_weighted_sum(tracks):
     table = {
-        "seaside": (1, 0.01, 0, 0.01, 0.25, 0.5, 5, 0.1, 0),
-        "maggiore_paper": (1, 0.01, 0, 0.01, 0.25, 0.5, 4, 0.1, 0),  # Extended Data Table 1
-        "maggiore": (1, 0.1, 0, 0.1, 0.25, 0.5, 4, 0.1, 0),  # the CPU default: excursions 10x
-        "sarthe": (1, 0, 5, 0.01, 0, 0.5, 5, 0.1, 5),
+        "seaside": (1, 0.01, 0, 0.01, 0.25, 0.5, 5, 0.1, 0, 0),
+        "maggiore_paper": (1, 0.01, 0, 0.01, 0.25, 0.5, 4, 0.1, 0, 0),  # Extended Data Table 1
+        "maggiore": (1, 0.1, 0, 0.1, 0.25, 0.5, 4, 0.1, 0, 0),  # the CPU default: excursions 10x
+        "sarthe": (1, 0, 5, 0.01, 0, 0.5, 5, 0.1, 5, 0),
     }
     for name, weights in table.items():
         cfg = load_reward(name)

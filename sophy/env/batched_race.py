@@ -9,8 +9,12 @@ by world or car. Each world keeps its own clock and truncates at ``time_limit_s`
 
 One step::
 
-    before = snapshot; world.step(all actions, with delays); features(agent cars);
-    reward components(before -> now, agent cars); flags and lap times for the info.
+    before = snapshot; world.step(all actions, with delays); race statistics;
+    features(agent cars); reward components(before -> now, agent cars); flags and lap times.
+
+The race keeps the statistics of every car (:class:`~sophy.env.race_stats.RaceStats`, as
+``stats``): collisions, fouls and their price, passes. The reward's ``foul`` component reads the
+price from them, and rollout evals, selection races and the stewards count with them.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 
 from sophy.env.delay import ActionDelay, DelayConfig
 from sophy.env.features import FeatureComputer, FeatureConfig
+from sophy.env.race_stats import RaceStats
 from sophy.env.rewards import RaceSnapshot, RewardComputer, RewardConfig
 from sophy.sim.car import CarParams
 from sophy.sim.track import Track
@@ -67,6 +72,7 @@ class BatchedRace:
         self.world = World(track, car, n_worlds, n_cars, seed=seed)
         self.features = FeatureComputer(self.world, features)
         self.rewards = RewardComputer(self.world, reward)
+        self.stats = RaceStats(self.world)
         self.delay = ActionDelay(self.world.n, delay or DelayConfig(), seed=seed + 1)
         self.time_limit_s = float(time_limit_s)
         self.world_time = np.zeros(n_worlds)
@@ -76,7 +82,7 @@ class BatchedRace:
 
             opponents = BuiltinAI(self.world, seed=seed + 2)
         self.opponents = opponents
-        self.timers = {"env_sim": 0.0, "env_features": 0.0, "env_rewards": 0.0}
+        self.timers = {"env_sim": 0.0, "env_stats": 0.0, "env_features": 0.0, "env_rewards": 0.0}
 
     # ------------------------------------------------------------------ set-up
     @property
@@ -101,6 +107,7 @@ class BatchedRace:
         mask = np.asarray(mask, bool).reshape(self.world.n_worlds, self.world.n_cars)
         self.world.reset(mask, s, lateral, speed, heading_offset)
         self.delay.reset(mask)
+        self.stats.reset(mask)
         self.world_time[mask.any(axis=1)] = 0.0
         return self.features(self.agent_cars)
 
@@ -127,14 +134,17 @@ class BatchedRace:
         else:
             w.step(actions)
         self.world_time += STEP_DT
+        ts = time.perf_counter()
+        self.stats.update()
         t1 = time.perf_counter()
         obs = self.features(self.agent_cars)
         t2 = time.perf_counter()
         cars = self.agent_cars
-        components = self.rewards.components(before, cars)
+        components = self.rewards.components(before, cars, self.stats)
         reward = self.rewards.total(components)
         t3 = time.perf_counter()
-        self.timers["env_sim"] += t1 - t0
+        self.timers["env_sim"] += ts - t0
+        self.timers["env_stats"] += t1 - ts
         self.timers["env_features"] += t2 - t1
         self.timers["env_rewards"] += t3 - t2
         truncated = self.world_time[self.agent_world] >= self.time_limit_s - 1e-9
@@ -164,7 +174,6 @@ def warm_up() -> float:
     the race statistics', with one step of a two-car race on a small ring; the seconds it took.
     ``make install`` runs it, so the compile is paid once, at install."""
 
-    from sophy.env.race_stats import RaceStats
     from sophy.env.rewards import load_reward
     from sophy.sim.car import get_car
 
@@ -173,7 +182,5 @@ def warm_up() -> float:
     ring = Track("warm-up ring", 100 * np.cos(angle), 100 * np.sin(angle), np.full(64, 6.0), np.full(64, 6.0))
     race = BatchedRace(ring, get_car("gt3"), 1, 2, np.ones((1, 2), bool), load_reward("maggiore"), seed=0)
     race.reset(np.ones((1, 2), bool), np.array([[0.0, 8.0]]), speed=10.0)
-    stats = RaceStats(race.world)
     race.step(np.zeros((2, 2)))
-    stats.update()
     return time.perf_counter() - t0

@@ -195,7 +195,7 @@ def _own_rewards(out, r, k, st, own, before, off_double, section):
 @njit(**JIT)
 def rewards(out, cars, n_cars, st, own, before, active, contact, kind, straight, masks, section, lateral, window,
             length):
-    """The nine components of ``cars`` into ``out[:, 0..8]`` in ``rewards.COMPONENTS`` order
+    """The nine kernel components of ``cars`` into ``out[:, 0..8]`` in ``rewards.KERNEL_COMPONENTS`` order
     (signed as the components), as ``rewards.py`` defines them. ``st`` =
     (vx, vy, yaw, track_heading) of every car; ``own``/``before``: see :func:`_own_rewards`;
     ``window`` = (behind_m, ahead_m); ``straight`` and ``masks`` (off_course_double,

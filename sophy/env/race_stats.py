@@ -18,6 +18,12 @@ benches count.
   car passed back before ``hold_s`` was not passed, nor did it pass on taking its place back.
 - ``off_course_s`` and ``wall_s``: time off course and against a wall.
 
+The price of a foul is defined here too, so the stewards' decision and the reward's ``foul``
+component are one rule: at the onset of a collision the statistics record its closing speed (the
+relative velocity of the two cars along the line between their centres, in the step before
+they touched) and the car it is with, and when the collision becomes the car's fault
+``last_fault_charge_s`` holds what :class:`FoulPrice` charges for it, once.
+
 Cars that are not active (parked, finished, retired) and cars of ghost worlds (time trials)
 take no part in passes. :func:`standings`
 ranks a race (finishers by time, then the rest by distance) and :func:`gaps_s` gives each car's
@@ -29,12 +35,44 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from dataclasses import dataclass
+
+from sophy.sim.dynamics import rotate
 from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, STEP_DT, World
 
 QUIET_S = 1.0
 HOLD_S = 2.0
 FAULT_WINDOW_S = 0.3
 NEVER = -(10**9)
+
+#: The stewards' verdicts on an at-fault collision, by its closing speed.
+LIGHT_CONTACT, COLLISION, HEAVY_COLLISION = "light_contact", "collision", "heavy_collision"
+
+
+@dataclass(frozen=True)
+class FoulPrice:
+    """What an at-fault collision costs, by its closing speed: under ``warn_below_mps`` a light
+    contact (a warning, no time); from ``heavy_mps`` a heavy collision (``heavy_s``); in between
+    a collision (``collision_s``). The stewards serve it as race time; the reward's ``foul``
+    component charges the same seconds."""
+
+    warn_below_mps: float = 1.0
+    heavy_mps: float = 4.0
+    collision_s: float = 2.0
+    heavy_s: float = 5.0
+
+    def verdict(self, closing_mps: float) -> tuple[str, float]:
+        """The verdict and its penalty (s) for one at-fault collision."""
+        if closing_mps < self.warn_below_mps:
+            return LIGHT_CONTACT, 0.0
+        if closing_mps >= self.heavy_mps:
+            return HEAVY_COLLISION, self.heavy_s
+        return COLLISION, self.collision_s
+
+    def charge_s(self, closing_mps: np.ndarray) -> np.ndarray:
+        """:meth:`verdict`'s penalty, elementwise."""
+        v = np.asarray(closing_mps, float)
+        return np.where(v < self.warn_below_mps, 0.0, np.where(v >= self.heavy_mps, self.heavy_s, self.collision_s))
 
 
 @njit(cache=True, nogil=True)
@@ -97,8 +135,9 @@ class RaceStats:
     FIELDS = ("collisions", "at_fault_collisions", "passes", "clean_passes", "off_course_s", "wall_s")
 
     def __init__(self, world: World, quiet_s: float = QUIET_S, hold_s: float = HOLD_S,
-                 fault_window_s: float = FAULT_WINDOW_S):
+                 fault_window_s: float = FAULT_WINDOW_S, price: FoulPrice | None = None):
         self.world = world
+        self.price = price or FoulPrice()
         self.quiet = max(1, int(round(quiet_s / STEP_DT)))
         self.fault_window = max(1, int(round(fault_window_s / STEP_DT)))
         self.hold = max(1, int(round(hold_s / STEP_DT)))
@@ -112,6 +151,11 @@ class RaceStats:
         self.episode_fault = np.zeros(n, bool)
         self.last_onset = np.zeros(n, bool)  # the last step counted: a collision started...
         self.last_new_fault = np.zeros(n, bool)  # ...a collision became the car's fault
+        self.last_fault_charge_s = np.zeros(n)  # ...and what it costs (FoulPrice), else 0
+        self.onset_closing = np.zeros(n)  # closing speed at the onset of the car's current collision (m/s)
+        self.onset_other = np.full(n, -1)  # the other car of that onset (flat index), -1 if none
+        self.prev_pos = np.zeros((n, 2))  # world-frame position and velocity after the step before
+        self.prev_vel = np.zeros((n, 2))
         self.prev_off = world.off_course_time.copy()
         self.prev_wall = world.wall_time.copy()
         self.settled = np.zeros((w, c, c), bool)  # [w, i, j]: i ahead of j in the order held
@@ -130,11 +174,39 @@ class RaceStats:
         self.episode_fault[sel] = False
         self.prev_off[sel] = self.world.off_course_time[sel]
         self.prev_wall[sel] = self.world.wall_time[sel]
+        self.onset_closing[sel] = 0.0
+        self.onset_other[sel] = -1
+        self.last_fault_charge_s[sel] = 0.0
+        self._remember(sel)
         grid = self.world.grid(sel)
         pair = grid[:, :, None] | grid[:, None, :]
         self.settled[pair] = self._ahead_now()[pair]
         self.pass_start[pair] = NEVER
         self.pass_fault[pair] = False
+
+    def _remember(self, sel: np.ndarray) -> None:
+        """The world-frame position and velocity of the selected cars: the step before the next."""
+        st = self.world.state
+        self.prev_pos[sel] = np.stack([st.x[sel], st.y[sel]], axis=1)
+        self.prev_vel[sel] = np.stack(rotate(st.vx[sel], st.vy[sel], np.cos(st.yaw[sel]), np.sin(st.yaw[sel])), axis=1)
+
+    def closing_speed(self, i: int, j: int) -> float:
+        """How fast flat cars i and j closed on each other in the step before the last one counted
+        (m/s, > 0 closing): their relative velocity along the line between their centres."""
+        gap = self.prev_pos[j] - self.prev_pos[i]
+        rel = self.prev_vel[i] - self.prev_vel[j]
+        return float(rel @ gap / max(float(np.hypot(*gap)), 1e-6))
+
+    def _onsets(self, onset: np.ndarray) -> None:
+        """Each new collision's closing speed, with the car it closed on fastest."""
+        w = self.world
+        for i in np.flatnonzero(onset):
+            base = (i // w.n_cars) * w.n_cars
+            others = base + np.flatnonzero(w.contact[i // w.n_cars, i % w.n_cars])
+            closing = [self.closing_speed(int(i), int(j)) for j in others]
+            best = int(np.argmax(closing)) if closing else -1
+            self.onset_closing[i] = closing[best] if closing else 0.0
+            self.onset_other[i] = others[best] if closing else -1
 
     def _ahead_now(self) -> np.ndarray:
         d = self.world.grid(self.world.distance_m)
@@ -153,6 +225,9 @@ class RaceStats:
         new_fault = fouled & ~self.episode_fault & (t - self.onset_step < self.fault_window)
         self.at_fault_collisions += new_fault
         self.last_onset, self.last_new_fault = onset, new_fault
+        if onset.any():
+            self._onsets(onset)
+        self.last_fault_charge_s = np.where(new_fault, self.price.charge_s(self.onset_closing), 0.0)
         self.episode_fault |= fouled
         self.last_contact[touching] = t
         self.last_foul[fouled] = t
@@ -161,6 +236,7 @@ class RaceStats:
         self.prev_off[:] = w.off_course_time
         self.prev_wall[:] = w.wall_time
         self._passes(t)
+        self._remember(np.ones(w.n, bool))
         self.t += 1
 
     def _passes(self, t: int) -> None:

@@ -1,5 +1,6 @@
 """The reward components, on the transition (s, s'): GT Sophy's eight (docs/paper.md §4), with the
-off-course penalty in both its paper forms (squared and linear in speed), so nine arrays.
+off-course penalty in both its paper forms (squared and linear in speed), and the stewards'
+price of a foul, so ten arrays.
 
 Each component is returned as its own named array over the agent cars, signed as in the paper
 (penalties are negative); the reward is ``sum_k weight_k * component_k``. Units: speeds in
@@ -22,6 +23,14 @@ difference in m/s.
   or chicane, u fires on any contact except one where the agent was rear-ended (its rear
   touched by a car behind).
 
+- ``foul`` (sophy's, not the paper's): ``-`` the seconds the stewards charge for an at-fault
+  collision (:class:`~sophy.env.race_stats.FoulPrice`, by its closing speed), once, in the step
+  the collision becomes the car's fault: the race's cost of the foul, where ``unsporting`` is a
+  flag on every step of contact. Its weight is in metres of progress per penalty second (about
+  the race speed prices a penalty as the distance it costs). It needs the race's statistics
+  (:class:`~sophy.env.race_stats.RaceStats`), which :class:`~sophy.env.batched_race.BatchedRace`
+  keeps; without them it is 0.
+
 The section of the agent at s' decides the masks and the straight/curve rule. Masks are data:
 ``masks:`` in the track YAML (``off_course_double``, ``passing_off``: lists of section names),
 which a reward table may replace with its own ``masks:``.
@@ -40,8 +49,11 @@ from sophy.sim.world import World
 
 COMPONENTS = (
     "progress", "off_course", "off_course_linear", "wall", "tyre_slip",
-    "passing", "collision", "rear_end", "unsporting",
+    "passing", "collision", "rear_end", "unsporting", "foul",
 )
+#: The components of the reward kernel (:func:`sophy.env.kernels.rewards`), in its column order;
+#: ``foul`` comes from the race's statistics.
+KERNEL_COMPONENTS = COMPONENTS[:9]
 MASK_KINDS = ("off_course_double", "passing_off")
 
 
@@ -56,6 +68,7 @@ class RewardWeights:
     collision: float = 4.0
     rear_end: float = 0.1
     unsporting: float = 0.0
+    foul: float = 0.0
 
     def as_array(self) -> np.ndarray:
         return np.array([getattr(self, k) for k in COMPONENTS])
@@ -155,16 +168,17 @@ class RewardComputer:
             (float(cfg.behind_m), float(cfg.ahead_m)), float(w.track.length_m),
         )
 
-    def components(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
-        """Each component for the flat car indices ``cars``, from ``before`` to the world now."""
-        return self._components_kernel(before, cars)
-
-    def _components_kernel(self, before: RaceSnapshot, cars: np.ndarray) -> dict[str, np.ndarray]:
+    def components(self, before: RaceSnapshot, cars: np.ndarray, stats=None) -> dict[str, np.ndarray]:
+        """Each component for the flat car indices ``cars``, from ``before`` to the world now;
+        ``foul`` from ``stats`` (the race's :class:`~sophy.env.race_stats.RaceStats`, updated
+        for this step), 0 without them."""
         kernel, (st, own), rest = self._packs
-        res = np.empty((len(cars), len(COMPONENTS)))
+        res = np.empty((len(cars), len(KERNEL_COMPONENTS)))
         kernel(res, np.ascontiguousarray(cars, np.int64), self.world.n_cars, st, own,
                (before.distance_m, before.off_course_time, before.wall_time), *rest)
-        return dict(zip(COMPONENTS, res.T))
+        out = dict(zip(KERNEL_COMPONENTS, res.T))
+        out["foul"] = -stats.last_fault_charge_s[cars] if stats is not None else np.zeros(len(cars))
+        return out
 
     def total(self, components: dict[str, np.ndarray]) -> np.ndarray:
         return sum(self.weights[i] * components[k] for i, k in enumerate(COMPONENTS))

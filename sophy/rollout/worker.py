@@ -26,7 +26,6 @@ from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.config import EnvConfig
-from sophy.env.race_stats import RaceStats
 from sophy.env.rewards import COMPONENTS, RewardConfig
 from sophy.replay.nstep import NStepWriter
 from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_points, plan_scenario, plan_warmup
@@ -186,7 +185,7 @@ class RolloutWorker:
         self.car_steps_total = 0
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
-        self.race_stats = RaceStats(self.world)  # collisions, fouls, passes of eval cars
+        self.race_stats = self.race.stats  # collisions, fouls, passes (the race counts every step)
 
     # ------------------------------------------------------------------ control
     def set_weights(self, weights: dict, version: int) -> None:
@@ -245,6 +244,7 @@ class RolloutWorker:
         opp = cars[plan.active & ~plan.agent]
         if opp.size:
             kind = "ai" if (task.kind == EVAL or spec is None) else spec.opponent_kind
+            pace = spec.ai_pace if (spec is not None and spec.ai_pace is not None) else self.ai_pace
             if kind == "pid":
                 offsets = rng.choice(np.asarray(spec.pid_offsets_m, float), size=opp.size)
                 idx = (world.s[opp] / self.track.ds_m).astype(int) % self.track.n_points
@@ -254,11 +254,11 @@ class RolloutWorker:
                 draws = rng.choice(len(keys), size=opp.size, p=probs)
                 ai = opp[np.array([keys[d] == "ai" for d in draws])]
                 if ai.size:
-                    self.driver.assign_ai(ai, rng.uniform(*self.ai_pace, ai.size))
+                    self.driver.assign_ai(ai, rng.uniform(*pace, ai.size))
                 for d in set(draws.tolist()) - {keys.index("ai")}:
                     self.driver.assign_policy(opp[draws == d], self.population.policy(keys[d], seed=task.seed))
             else:
-                self.driver.assign_ai(opp, rng.uniform(*self.ai_pace, opp.size))
+                self.driver.assign_ai(opp, rng.uniform(*pace, opp.size))
         self.obs[cars] = 0.0
         self.race_stats.reset(np.isin(np.arange(world.n), cars))
         agents = cars[plan.agent]
@@ -418,7 +418,6 @@ class RolloutWorker:
         ev = car_kind == EVAL
         if not ev.any():
             return  # the lookback ring only serves evals; a launch fills it for the new cars
-        self.race_stats.update()
         world = self.world
         c = world.n_cars
         state = np.stack([world.s, world.lateral, world.speed(),

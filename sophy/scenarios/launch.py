@@ -63,7 +63,8 @@ def staggered_grid(track: Track, n: int, spacing_m: float = 8.0, start_s: float 
 
 def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: int, rng: np.random.Generator) -> WorldLaunch:
     """Groups of ``spec.agents`` agents and ``spec.opponents`` opponents, spread over the lap or at
-    a section; the agents take random places in their group."""
+    a section; the agents take random places in their group, its back places (``formation:
+    behind``), or one side of the centre line beside their opponent (``abreast``)."""
     plan = WorldLaunch.empty(n_cars)
     g = spec.group_size
     groups = 1 if spec.section is not None else spec.groups_in(n_cars)
@@ -78,7 +79,14 @@ def plan_scenario(spec: ScenarioSpec, track: Track, ref: ReferenceLap, n_cars: i
         cars = np.arange(slot, slot + g)
         slot += g
         agent_pos = rng.choice(g, size=spec.agents, replace=False)  # places in the group, front to back
-        if spec.grid:
+        if spec.formation == "behind":
+            agent_pos = np.arange(g - spec.agents, g)
+        if spec.formation == "abreast":
+            s = np.full(2, anchor)
+            side = rng.choice([-1.0, 1.0])
+            lateral = side * np.array([1.0, -1.0]) * rng.uniform(1.3, 1.8)  # about the centre line: room both sides
+            speed = np.full(2, rng.uniform(spec.speed_frac[0], spec.speed_frac[1]) * ref.speed[_index(track, s)][0])
+        elif spec.grid:
             s, lateral = staggered_grid(track, g, spec.grid_spacing_m, anchor)
             lateral = lateral + rng.normal(0, 0.1, g)
             speed = np.zeros(g)

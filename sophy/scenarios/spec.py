@@ -14,6 +14,9 @@ from typing import Any
 from sophy.core.errors import SophyInputError
 
 OPPONENT_KINDS = ("population", "ai", "pid")
+#: Where a group's agents start: anywhere in it, at its back (behind every opponent: they have to
+#: pass), or abreast of its one opponent (a group of two, side by side).
+FORMATIONS = ("random", "behind", "abreast")
 #: What a scenario may name instead of a section, resolved on each track by :meth:`ScenarioMix.for_track`:
 #: its longest straight, its slowest curve (lowest reference speed; a chicane only if it has no
 #: curve) and its tightest chicane (highest curvature).
@@ -52,6 +55,11 @@ class ScenarioSpec:
     #: PID opponents hold one of these lateral offsets (m, + left), at this share of the reference speed.
     pid_offsets_m: list[float] = field(default_factory=lambda: [0.0])
     pid_speed_frac: float = 0.85
+    #: Where the agents start in their group (:data:`FORMATIONS`).
+    formation: str = "random"
+    #: The built-in AI opponents' pace range [lo, hi] in this scenario (default: the trainer's
+    #: ``ai_pace``): a range below the agent's own pace launches it behind slower cars.
+    ai_pace: list[float] | None = None
 
     def __post_init__(self) -> None:
         where = f"scenario {self.name!r}"
@@ -69,6 +77,12 @@ class ScenarioSpec:
                 raise SophyInputError(f"{where}: {key} must be [lo, hi] with 0 <= lo <= hi")
         if self.time_limit_s <= 0:
             raise SophyInputError(f"{where}: time_limit_s must be > 0")
+        if self.formation not in FORMATIONS:
+            raise SophyInputError(f"{where}: formation must be one of {', '.join(FORMATIONS)}")
+        if self.formation == "abreast" and (self.group_size != 2 or self.grid):
+            raise SophyInputError(f"{where}: an abreast launch is one agent beside one opponent, not a grid")
+        if self.ai_pace is not None and (len(self.ai_pace) != 2 or not 0.1 <= self.ai_pace[0] <= self.ai_pace[1] <= 1.05):
+            raise SophyInputError(f"{where}: ai_pace must be [lo, hi] with 0.1 <= lo <= hi <= 1.05")
 
     @property
     def group_size(self) -> int:

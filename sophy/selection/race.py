@@ -10,6 +10,12 @@ judge every step; the places are after their penalties (finishers by race time p
 the rest by distance), and ``road_place`` is the order as driven. Every policy drives its own
 cars with one batched exploit pass per step; AI entries use the built-in AI at its track pace.
 The statistics are :mod:`sophy.env.race_stats`'s.
+
+Every race draws its own randomness from its ``seed``, so the races of a bench, of selection
+and of the round robin differ while one seed replays one race exactly: each AI car's skill (its
+pace, ``skill_std`` about the entry's, and its line bias), and on a grid start each car's
+launch (``LAUNCH_JITTER_M`` along and across the track). The policies drive their mean action,
+as in the paper's races, so what differs for them is the field they meet.
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ class RaceResult:
 
 
 RETIRE_M = 10.0
+#: Grid-start jitter (m): uniform along the track, and across it, per car and race.
+LAUNCH_JITTER_M = (0.5, 0.2)
 
 
 def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
@@ -109,7 +117,7 @@ def run_race(
     ref = reference_lap(track, car)
     race = _start(track, car, entries, ref, reward, features, seed, launch, start_distance_m, rolling_start)
     world = race.world
-    stats = RaceStats(world)
+    stats = race.stats
     judges = Stewards(world, stats, ref, stewards, [f"{e.name}@{k + 1}" for k, e in enumerate(entries)])
     start_dist = world.distance_m.copy()
     limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
@@ -122,7 +130,6 @@ def run_race(
     holders = {"state": world.state, "world": world, "stewards": judges}
     for t in range(int(limit / STEP_DT)):
         obs = race.step(drive.actions(obs)).obs
-        stats.update()
         judges.update()
         for k in np.flatnonzero(stats.passes > passes_before):
             section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
@@ -182,17 +189,22 @@ def _start(track: Track, car: CarParams, entries: list[Entry], ref, reward: Rewa
                        opponents=IdleDriver(1, n), time_limit_s=1e9, seed=seed)
     driver = MixedDriver(race.world, ref, race.features, seed=seed)
     race.opponents = driver
+    rng = np.random.default_rng([seed, 1])  # the race's own draws: launch jitter, AI skill
     pid = np.array([e.policy is None and e.pid_offset_m is not None for e in entries])
     ai = np.flatnonzero(~agents[0] & ~pid)
     if launch is None:
         start = -10.0 if start_distance_m is None else start_distance_m
         s, lateral = grid_positions(track, n, start_s=start, car_width_m=car.width_m)
+        along, across = LAUNCH_JITTER_M
+        s = np.mod(s + rng.uniform(-along, along, n), track.length_m)
+        lateral = lateral + rng.uniform(-across, across, n)
         speed = rolling_start * track.interp(ref.speed, s)
     else:
         s, lateral, speed = (np.asarray(a, float) for a in (launch.s, launch.lateral, launch.speed))
     race.reset(np.ones((1, n), bool), s[None], lateral[None], speed[None], 0.0)
     if ai.size:
-        driver.assign_ai(ai, np.array([e.pace or track.ai_pace for e in np.array(entries)[ai]]))
+        pace = np.array([e.pace or track.ai_pace for e in np.array(entries)[ai]])
+        driver.assign_ai(ai, np.clip(pace + driver.ai.skill_std * rng.standard_normal(ai.size), 0.1, 1.05))
     if pid.any():
         k = np.flatnonzero(pid)
         driver.assign_pid(k, np.array([entries[i].pid_offset_m for i in k]), np.array([entries[i].pid_speed_mps for i in k]))

@@ -10,7 +10,9 @@ spirit of Gran Turismo's penalty system:
   closing speed of the two cars in the step before they touched (the relative velocity along
   the line between their centres): below ``warn_below_mps`` a warning; from ``heavy_mps`` the
   heavy penalty ``heavy_penalty_s``; in between ``collision_penalty_s``. The car that was hit
-  is judged on its own fault, so a victim gets nothing.
+  is judged on its own fault, so a victim gets nothing. The rule and its closing speed are
+  :class:`~sophy.env.race_stats.FoulPrice` and ``RaceStats``'s, which the reward's ``foul``
+  component charges in training too.
 - **An excursion** (three tyres out, the simulator's off-course flag) **with a gain**: the car
   covered the stretch of track from where it was ``LEAD_S`` before it left (a cut starts with
   the braking it saves) to where it came back in less time than it would have taken on the
@@ -42,8 +44,7 @@ import numpy as np
 import pandas as pd
 
 from sophy.core.errors import SophyInputError
-from sophy.env.race_stats import RaceStats
-from sophy.sim.dynamics import rotate
+from sophy.env.race_stats import COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, FoulPrice, RaceStats
 from sophy.sim.reference import ReferenceLap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT, World
@@ -53,8 +54,9 @@ LEAD_S = 2.0
 PACE_WINDOW_S = 5.0
 PACE_CAP = 1.1
 
-COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, CUT, TRACK_LIMITS, PUSHED_OFF = (
-    "collision", "heavy_collision", "light_contact", "cut", "track_limits", "pushed_off")
+CUT, TRACK_LIMITS, PUSHED_OFF = "cut", "track_limits", "pushed_off"
+__all__ = ["COLLISION", "HEAVY_COLLISION", "LIGHT_CONTACT", "CUT", "TRACK_LIMITS", "PUSHED_OFF",
+           "Stewards", "StewardsConfig", "adjusted_standings", "reference_clock"]
 
 
 @dataclass
@@ -76,6 +78,11 @@ class StewardsConfig:
                   self.cut_penalty_s, self.cut_gain_factor, self.cut_tolerance_s, self.victim_window_s]
         if min(values) < 0 or self.heavy_mps < self.warn_below_mps:
             raise SophyInputError("select.stewards: every value must be >= 0 and heavy_mps >= warn_below_mps")
+
+    @property
+    def price(self) -> FoulPrice:
+        """The collision part of this scale."""
+        return FoulPrice(self.warn_below_mps, self.heavy_mps, self.collision_penalty_s, self.heavy_penalty_s)
 
 
 def reference_clock(track: Track, ref: ReferenceLap):
@@ -108,8 +115,6 @@ class Stewards:
         self.penalties = np.zeros(n, np.int64)
         self.penalty_s = np.zeros(n)
         self.warnings = np.zeros(n, np.int64)
-        self.onset_closing = np.zeros(n)  # closing speed at the current collision's onset
-        self.onset_other = np.full(n, -1)
         self.out = np.zeros(n, bool)  # in an excursion
         self.out_step = np.zeros(n, np.int64)
         self.out_from_m = np.zeros(n)
@@ -124,10 +129,7 @@ class Stewards:
         self._remember()
 
     def _remember(self) -> None:
-        """The pose and world-frame velocity of every car, and its distance: the step before."""
-        st = self.world.state
-        self.prev_pos = np.stack([st.x, st.y], axis=1)
-        self.prev_vel = np.stack(rotate(st.vx, st.vy, np.cos(st.yaw), np.sin(st.yaw)), axis=1)
+        """Every car's distance: the step before."""
         self.prev_distance = self.world.distance_m.copy()
 
     def update(self) -> None:
@@ -146,31 +148,12 @@ class Stewards:
             self.out[:] = False
 
     # ------------------------------------------------------------------ collisions
-    def closing_speed(self, i: int, j: int) -> float:
-        """How fast cars i and j closed on each other in the step before this one (m/s, > 0
-        closing): their relative velocity along the line between their centres."""
-        gap = self.prev_pos[j] - self.prev_pos[i]
-        rel = self.prev_vel[i] - self.prev_vel[j]
-        return float(rel @ gap / max(float(np.hypot(*gap)), 1e-6))
-
     def _collisions(self, t: int) -> None:
-        st = self.stats
-        contact = self.world.contact[0]
-        for i in np.flatnonzero(st.last_onset):
-            others = np.flatnonzero(contact[i])
-            closing = [self.closing_speed(int(i), int(j)) for j in others]
-            best = int(np.argmax(closing)) if closing else -1
-            self.onset_closing[i] = closing[best] if closing else 0.0
-            self.onset_other[i] = others[best] if closing else -1
+        st, price = self.stats, self.cfg.price
         for i in np.flatnonzero(st.last_new_fault):
-            v, cfg = float(self.onset_closing[i]), self.cfg
-            if v < cfg.warn_below_mps:
-                kind, pen = LIGHT_CONTACT, 0.0
-            elif v >= cfg.heavy_mps:
-                kind, pen = HEAVY_COLLISION, cfg.heavy_penalty_s
-            else:
-                kind, pen = COLLISION, cfg.collision_penalty_s
-            other = int(self.onset_other[i])
+            v = float(st.onset_closing[i])
+            kind, pen = price.verdict(v)
+            other = int(st.onset_other[i])
             self._decide(int(i), t, kind, pen, closing_mps=v,
                          other=self.names[other] if other >= 0 else "")
 
