@@ -111,7 +111,13 @@ def test_eight_builtin_ai_cars_start_without_contact(name):
     assert apart[~np.eye(8, dtype=bool)].all()
     res = run_race(track, car, [Entry("builtin_ai") for _ in range(8)], time_limit_s=10.0)
     assert res.cars["collisions"].sum() == 0, res.cars
-    assert res.cars["distance_m"].max() > 20.0  # the grid got going
+    assert res.cars["distance_driven_m"].min() > 5.0  # the whole grid got going, not one car at a time
+
+
+def test_a_full_grid_of_builtin_ai_cars_gets_away_together(tracks):
+    # Every car but the first has a car alongside half a row ahead: it holds its lane and goes.
+    res = run_race(tracks["maggiore"], get_car("gt3"), [Entry("builtin_ai") for _ in range(20)], time_limit_s=15.0)
+    assert res.cars["distance_driven_m"].min() > 50.0 and res.cars["collisions"].sum() == 0, res.cars
 
 
 def test_cars_leave_the_field_at_the_flag_and_a_stuck_car_retires(tracks):
@@ -124,6 +130,13 @@ def test_cars_leave_the_field_at_the_flag_and_a_stuck_car_retires(tracks):
     assert stuck["retired"] and not stuck["finished"] and stuck["place"] == 5
     assert cars.iloc[:4]["finished"].all() and not cars.iloc[:4]["retired"].any()
     assert (cars.iloc[:4]["laps"] == 1).all()  # nobody drives on after the flag
+    # Distance driven is each car's own: every finisher drove a lap, the last one too; the stuck
+    # car drove nothing, and the gap to the leader says how far behind it stopped.
+    assert (cars.iloc[:4]["distance_driven_m"] > oval.length_m).all()
+    assert stuck["distance_driven_m"] == pytest.approx(0.0, abs=0.5)
+    lead = cars["gap_to_leader_m"].idxmin()
+    assert cars.loc[lead, "gap_to_leader_m"] == 0.0
+    assert stuck["gap_to_leader_m"] > oval.length_m * 0.9
     # the race ended when the last finisher took the flag, not at the time limit
     assert len(res.gap_s) * 0.1 == pytest.approx(cars["race_time_s"].max(), abs=0.11)
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from sophy.reports.race_render import BOARD_AT_PX, BOARD_PX, SIZE_PX, _Scene, parse_follow, render_race
+from sophy.reports.race_render import (BOARD_AT_PX, BOARD_MAX_PX, CLASSIFICATION_S, INSET_AT_PX, MAIN_W_PX, SIZE_PX,
+                                       TITLE_S, _Scene, parse_follow, render_race, short_name)
 from sophy.selection.race import Entry, run_race
 from sophy.sim.car import get_car
 from sophy.sim.track_io import get_track
@@ -47,7 +48,8 @@ def test_a_frame_shows_every_car_the_leaderboard_and_the_clock(race):
     assert board[1].split()[1] == str(order[0] + 1)  # the leader's grid number heads the table
     assert scene.clock.get_text().strip().startswith("4.0 s")
     y0, x0 = BOARD_AT_PX
-    assert rgb[y0:y0 + BOARD_PX[1], x0:x0 + BOARD_PX[0]].min() < 100  # the pasted table has ink
+    w, h = scene.board.size_px
+    assert rgb[y0:y0 + h, x0:x0 + w].min() < 100  # the pasted table has ink
 
 
 def test_the_camera_choice_is_checked():
@@ -69,3 +71,63 @@ def test_the_leaderboard_shows_each_cars_penalties_and_warnings(race):
     rows = {line.split()[1]: line for line in scene.rows.get_text().splitlines()[1:]}
     assert rows["3"].split()[-1] == "5s" and rows["2"].split()[-1] == "2" and rows["1"].split()[-1] != "5s"
     assert "pen" in scene.rows.get_text().splitlines()[0]
+
+
+LONG_LABELS = ["models:/sophy-maggiore@champion", "runs/train/2026-12-17_09-00-00/checkpoints/epoch_0123/checkpoint.pt",
+               "builtin_ai", "a_very_long_candidate_name_indeed"]
+
+
+@pytest.mark.parametrize("n", [4, 20])
+def test_every_leaderboard_column_fits_the_frame(n):
+    from PIL import Image, ImageDraw
+
+    track = get_track("oval")
+    res = run_race(track, get_car("gt3"), [Entry("builtin_ai") for _ in range(n)], laps=1, time_limit_s=3.0,
+                   record=True)
+    trace = dict(res.trace)
+    trace["penalty_s"] = np.full_like(trace["distance"], 15.0)  # the widest entries every column can hold
+    trace["warnings"] = np.full_like(trace["distance"], 9, dtype=np.int64)
+    trace["last_lap"] = np.full_like(trace["distance"], 129.99)
+    labels = (LONG_LABELS * 5)[:n]
+    scene = _Scene(track, trace, labels, "leader", res.gap_s * 100.0, (4.6, 2.0))
+    rgb = scene.frame(len(trace["x"]) - 1)
+    assert scene.board.fits
+    w, h = scene.board.size_px
+    y0, x0 = BOARD_AT_PX
+    assert x0 >= MAIN_W_PX and x0 + w <= SIZE_PX[0] and y0 + h <= min(SIZE_PX[1], INSET_AT_PX[0])
+    assert w <= BOARD_MAX_PX[0] and h <= BOARD_MAX_PX[1]
+    lines = scene.rows.get_text().splitlines()
+    assert len(lines) == n + 1 and all(len(line.split()) == 8 for line in lines[1:])  # every column has its value
+    # What was drawn: the text's own box, at the board's offsets, inside the board, so inside the frame.
+    box = ImageDraw.Draw(Image.new("RGB", (1, 1))).multiline_textbbox((18, 4), scene.rows.get_text(),
+                                                                      font=scene.rows.font, spacing=4)
+    assert box[2] <= w and box[3] <= h
+    assert rgb[y0:y0 + h, x0 + w - 12:x0 + w - 2].min() < 160  # the last column ('w') has ink at the right edge
+
+
+def test_names_fit_their_column():
+    assert [short_name(x) for x in LONG_LABELS] == ["champion", "ep123", "AI", "a_very_l~"]
+    assert all(len(short_name(x)) <= 9 for x in LONG_LABELS)
+
+
+def test_the_video_opens_on_its_title_and_holds_the_classification_at_the_end(race, tmp_path):
+    from PIL import Image, ImageSequence
+
+    track, res = race
+    fps = 5
+    gif = render_race(track, res.trace, ["ai"] * 3, tmp_path / "race.gif", "gif", every=6, fps=fps, gap_s=res.gap_s,
+                      title={"track": "oval", "car": "gt3", "laps": 1}, results=res.cars)
+    opening, closing = int(TITLE_S * fps), int(CLASSIFICATION_S * fps)
+    assert gif.frames == opening + 10 + closing
+    frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(Image.open(gif.path))]
+    # GIF writers merge identical frames into one longer frame: count the time each picture is shown.
+    shown = [f.info.get("duration", 0) for f in ImageSequence.Iterator(Image.open(gif.path))]
+    assert sum(shown) == pytest.approx(gif.frames * 1000 / fps, abs=gif.frames)
+    last = frames[-1]
+    held = 0.0
+    for frame, ms in zip(frames[::-1], shown[::-1]):
+        if not np.array_equal(frame, last):
+            break
+        held += ms / 1000
+    assert held >= CLASSIFICATION_S - 1e-6  # the last 3 s are the classification...
+    assert not np.array_equal(frames[0], last) and frames[0].mean() < 60  # ...and the first, the (dark) title card

@@ -106,6 +106,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["algo.teacher_weight=-1"], "teacher_weight must be >= 0"),
     (["algo.teacher_floor=2"], "teacher_floor must be in [0, 1]"),
     (["trainer.teacher_pace=2"], "trainer.teacher_pace must be within [0.1, 1.05]"),
+    (["track=monza"], "sophy tracks fetch monza"),  # a real circuit not fetched yet
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
     """In this process, through the same ``main`` the ``sophy`` script calls (tests/test_cli.py
@@ -114,6 +115,7 @@ def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, ca
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.delenv("SOPHY_CIRCUITS_DIR", raising=False)
     code = main(["train", *args])
     err = capfd.readouterr().err
     assert code == 2, err

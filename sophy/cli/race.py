@@ -68,14 +68,33 @@ def run(argv: list[str]) -> int:
     res.incidents.to_csv(out / "incidents.csv", index=False)
     save_replay(out / "replay.npz", res.trace, labels, track.name)
     gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
+    video = None
     if args.video != "none" and not args.no_video:
         stats = render_race(track, res.trace, [e.name for e in entries], out / f"race.{args.video}", args.video,
                             follow, every=1 if args.video == "mp4" else 2, fps=10 if args.video == "mp4" else 5,
-                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m))
+                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m),
+                            line_m=reference_lap(track, car).offset,
+                            title={"track": track.name, "car": car.name, "laps": args.laps}, results=res.cars)
         print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
+        video = stats.path
     _print_results(res, entries, labels, reference_lap(track, car).lap_time_s)
     print(f"race files: {out}")
+    _print_next(track.name, args.entries, video)
     return 0
+
+
+def _print_next(track: str, names: list[str], video) -> None:
+    """Where the race's video, the champion and the run store are, and what to try next."""
+    print("\nwhere things are:")
+    if video is not None:
+        print(f"  race video:  {video}")
+    if "champion" in names:
+        print(f"  champion:    models:/sophy-{track}@champion (MLflow model registry)")
+    print("  runs:        sophy ui  (MLflow at http://127.0.0.1:5000: every run, its metrics, the champion)")
+    print("next:")
+    print(f"  sophy race --track {track} --laps 2 ai ai ai champion --video mp4   (the champion from the back)")
+    print(f"  sophy tracks show {track}                                       (the track, its AI and teacher)")
+    print("  sophy train -m seed=0,1 trainer.max_minutes=10                    (a sweep of two seeds)")
 
 
 def _print_results(res, entries: list, labels: list[str], ref_s: float) -> None:

@@ -1,24 +1,41 @@
-"""``sophy tracks list|show``: track layouts, sections, reference laps and maps."""
+"""``sophy tracks list|show|fetch``: track layouts, sections, reference laps and maps, and the
+real circuits' centre lines (the TUM racetrack-database, LGPL-3.0), which ``fetch`` downloads
+into :func:`~sophy.core.paths.circuits_dir` (docs/tracks.md)."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
-from sophy.core.paths import runs_dir
+from sophy.cli.args import Parser as _Parser
+from sophy.core.errors import SophyInputError
+from sophy.core.paths import CIRCUITS_URL, circuits_dir, runs_dir
 from sophy.sim.car import car_names, get_car
 from sophy.sim.reference import reference_lap
-from sophy.sim.track_io import get_track, track_names
+from sophy.sim.track_io import circuit_names, circuit_of, get_track, load_csv, track_names
 
+NOTICE = """# Real circuits
 
-from sophy.cli.args import Parser as _Parser
+These centre lines and widths are from the TUM racetrack-database
+(https://github.com/TUMFTM/racetrack-database), licensed LGPL-3.0: centre lines from
+OpenStreetMap, widths from satellite images. `sophy tracks fetch` put them here; they are not
+part of sophy's repository.
+"""
 
 
 def run(argv: list[str]) -> int:
     parser = _Parser(prog="sophy tracks")
     sub = parser.add_subparsers(dest="action", required=True)
     sub.add_parser("list", help="list the tracks")
+    fetch = sub.add_parser("fetch", help="download the real circuits' centre lines (TUM racetrack-database, LGPL-3.0)")
+    fetch.add_argument("circuits", nargs="*", help=f"which (default: all of {', '.join(circuit_names())})")
+    fetch.add_argument("--from", dest="source", default=None, metavar="DIR",
+                       help="copy them from a folder (a clone's tracks/) instead of downloading")
     show = sub.add_parser("show", help="show one track")
     show.add_argument("track", help="a track name or a .csv/.yaml file")
     show.add_argument("--car", action="append", help="cars to time (default: all)")
@@ -26,14 +43,61 @@ def run(argv: list[str]) -> int:
                       help="also race 4 built-in AI cars for 2 laps: valid laps, wall contact, best AI lap / reference")
     args = parser.parse_args(argv)
     console = Console(width=max(100, Console().width))
+    if args.action == "fetch":
+        return _fetch(args.circuits or circuit_names(), args.source)
     return _list(console) if args.action == "list" else _show(console, args)
+
+
+def _fetch(names: list[str], source: str | None) -> int:
+    """Each circuit's CSV into the circuits folder, checked as a track before it lands there."""
+    unknown = [n for n in names if n not in circuit_names()]
+    if unknown:
+        raise SophyInputError(f"not a real circuit: {', '.join(unknown)}; real circuits: {', '.join(circuit_names())}")
+    if source is not None and not Path(source).is_dir():
+        raise SophyInputError(f"--from {source}: not a folder")
+    out = circuits_dir()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "NOTICE.md").write_text(NOTICE)
+    for name in names:
+        tum = circuit_of(name)
+        dest = out / f"{tum}.csv"
+        with tempfile.TemporaryDirectory() as tmp:
+            part = Path(tmp) / f"{tum}.csv"
+            if source is not None:
+                if not (Path(source) / f"{tum}.csv").is_file():
+                    raise SophyInputError(f"--from {source}: no {tum}.csv there")
+                shutil.copyfile(Path(source) / f"{tum}.csv", part)
+            else:
+                _download(os.environ.get("SOPHY_CIRCUITS_URL", CIRCUITS_URL).format(name=tum), part)
+            load_csv(part, name=name)  # a broken file is an error here, not a half-made track
+            shutil.copyfile(part, dest)
+        print(f"{name}: {dest}")
+    print(f"licence and source: {out / 'NOTICE.md'}")
+    return 0
+
+
+def _download(url: str, path: Path) -> None:
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=30) as resp:
+            path.write_bytes(resp.read())
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise SophyInputError(f"cannot download {url} ({reason}); or copy a clone's tracks/ with --from DIR") from None
 
 
 def _list(console: Console) -> int:
     table = Table(title="tracks")
     for col in ("track", "length (km)", "sections", "default car", "reference lap (s)"):
         table.add_column(col)
-    for name in track_names():
+    missing = []
+    for name in track_names() + circuit_names():
+        if circuit_of(name) is not None and not (circuits_dir() / f"{circuit_of(name)}.csv").is_file():
+            missing.append(name)
+            table.add_row(name, "-", "-", "gt3", "not fetched")
+            continue
         track = get_track(name)
         ref = reference_lap(track, get_car(track.default_car))
         table.add_row(
@@ -41,6 +105,8 @@ def _list(console: Console) -> int:
             track.default_car, f"{ref.lap_time_s:.2f}",
         )
     console.print(table)
+    if missing:
+        print(f"real circuits not fetched yet: {', '.join(missing)} (sophy tracks fetch)")
     return 0
 
 

@@ -35,3 +35,15 @@ def writable_runs_dir() -> Path:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise SophyInputError(f"runs directory {root}: {existing} is not writable (set SOPHY_RUNS_DIR)")
     return root
+
+
+#: The real circuits' centre lines (the TUM racetrack-database, LGPL-3.0): not part of the
+#: repository, downloaded by ``sophy tracks fetch`` (docs/tracks.md).
+CIRCUITS_URL = "https://raw.githubusercontent.com/TUMFTM/racetrack-database/master/tracks/{name}.csv"
+
+
+def circuits_dir() -> Path:
+    """Where the real circuits' CSVs are kept: ``$SOPHY_CIRCUITS_DIR``, else ``circuits/`` under
+    :func:`runs_dir`. Always absolute."""
+    env = os.environ.get("SOPHY_CIRCUITS_DIR")
+    return Path(env).expanduser().resolve() if env else runs_dir() / "circuits"

@@ -105,5 +105,6 @@ def selection_plots(sel, tests: list[str], out_dir: Path, track) -> list[Path]:
               passes_by_section(rr["passes"], out_dir / "passes_by_section.png")]
     save_replay(out_dir / "final_race.npz", last.trace, labels, track.name)
     paths.append(render_race(track, last.trace, list(last.cars["entry"]), out_dir / "final_race.gif", "gif",
-                             every=10, fps=5, gap_s=last.gap_s).path)
+                             every=10, fps=5, gap_s=last.gap_s, title={"track": track.name, "laps": rr.get("laps")},
+                             results=last.cars).path)
     return paths

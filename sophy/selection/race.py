@@ -257,6 +257,8 @@ def _result_table(entries: list[Entry], world, stats: RaceStats, judges: Steward
             "best_lap_s": float(world.best_lap_time[k]), "off_course_s": float(counts["off_course_s"][k]),
             "wall_s": float(counts["wall_s"][k]), "collisions": int(counts["collisions"][k]),
             "at_fault_collisions": int(counts["at_fault_collisions"][k]), "passes": int(counts["passes"][k]),
-            "clean_passes": int(counts["clean_passes"][k]), "distance_m": float(final_dist[k] - final_dist.min()),
+            "clean_passes": int(counts["clean_passes"][k]),
+            "distance_driven_m": float(final_dist[k] - start_dist[k]),  # what the car drove, retired or not
+            "gap_to_leader_m": float(final_dist.max() - final_dist[k]),  # where it ended, behind the car furthest on
         })
     return pd.DataFrame(rows)

@@ -145,7 +145,7 @@ def skill_score(arena: Arena, cand: Candidate, test: SkillTest, seed: int) -> fl
         pid = Entry("pid", pid_offset_m=side, pid_speed_mps=float(speed[0]))
         res = arena.race([pid, me], laps=1, seed=seed, time_limit_s=max(5.0, length / max(speed[0], 10.0)),
                          launch=Launch(s, np.array([side, side + rng.uniform(-0.5, 0.5)]), speed))
-        gained = res.cars.iloc[1]["distance_m"] - res.cars.iloc[0]["distance_m"]
+        gained = res.cars.iloc[0]["gap_to_leader_m"] - res.cars.iloc[1]["gap_to_leader_m"]
         return float((1.0 if _place(res, 1) == 1 else 0.0) + (gained + 20.0) / 50.0 - res.cars.iloc[1]["collisions"])
     if test.kind == "chicane_traffic":
         sec = arena.section(test, "chicane")

@@ -264,8 +264,12 @@ class Track:
     # ------------------------------------------------------------------ helpers
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
         """Left and right edge polylines, each ``[n_points, 2]``."""
-        c = self._xy
-        return c + self.normal * self.width_left[:, None], c - self.normal * self.width_right[:, None]
+        return self.lateral_xy(self.width_left), self.lateral_xy(-self.width_right)
+
+    def lateral_xy(self, offset_m: np.ndarray) -> np.ndarray:
+        """The points ``offset_m`` to the left of the centre line (one per track point, + left),
+        ``[n_points, 2]``: a racing line from its offsets, or a kerb's inner edge."""
+        return self._xy + self.normal * np.asarray(offset_m, float)[:, None]
 
     def fingerprint(self) -> str:
         h = hashlib.sha1()

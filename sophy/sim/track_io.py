@@ -157,8 +157,18 @@ def _sidecar_sections(track: Track, side: dict[str, Any], where: str) -> list[Se
 TEMPLATES = ("csv",)
 
 
-def track_names() -> list[str]:
+def _named() -> list[str]:
     return sorted(p.stem for p in (CONF_DIR / "track").glob("*.yaml") if p.stem not in TEMPLATES)
+
+
+def track_names() -> list[str]:
+    """The tracks the repository defines whole (segments, or a CSV of its own)."""
+    return [n for n in _named() if circuit_of(n) is None]
+
+
+def circuit_names() -> list[str]:
+    """The real circuits: named here, their centre lines fetched (``sophy tracks fetch``)."""
+    return [n for n in _named() if circuit_of(n) is not None]
 
 
 _CACHE: dict[str, Track] = {}
@@ -167,7 +177,7 @@ _CACHE: dict[str, Track] = {}
 def load_track_spec(name: str) -> dict[str, Any]:
     path = CONF_DIR / "track" / f"{name}.yaml"
     if not path.is_file():
-        raise TrackError(f"unknown track {name!r}; known tracks: {', '.join(track_names())}")
+        raise TrackError(f"unknown track {name!r}; known tracks: {', '.join(_named())}")
     return _read_yaml(path)
 
 
@@ -189,14 +199,36 @@ def build_track(spec: dict[str, Any], name: str | None = None) -> Track:
     if not isinstance(geom, dict):
         raise TrackError(f"track {name!r}: 'geometry' must be a mapping")
     merged = {**{k: v for k, v in spec.items() if k != "geometry"}, **geom}
-    if "csv" in geom:
-        csv = Path(str(geom["csv"]))
+    if "csv" in geom or "circuit" in geom:
+        csv = circuit_path(name, str(geom["circuit"])) if "circuit" in geom else Path(str(geom["csv"]))
         if not csv.is_absolute():
             csv = CONF_DIR / "track" / csv
         keys = ("description", "kerb_m", "wall_offset_m", "width_m", "width_left_m", "width_right_m",
                 "elevation", "ai_pace", "grass_grip")
-        return load_csv(csv, name=name, car=spec.get("car"), **{k: geom.get(k) for k in keys})
+        return load_csv(csv, name=name, car=spec.get("car"), **{k: merged.get(k) for k in keys})
     return build_from_segments(merged, name)
+
+
+def circuit_path(track: str, circuit: str) -> Path:
+    """The CSV of a real circuit (``geometry.circuit``: its name in the TUM racetrack-database),
+    where ``sophy tracks fetch`` puts it; a missing one is a one-line TrackError that says how
+    to get it."""
+    from sophy.core.paths import circuits_dir
+
+    path = circuits_dir() / f"{circuit}.csv"
+    if not path.is_file():
+        raise TrackError(f"track {track!r}: its centre line {path} is not here (the TUM racetrack-database, "
+                         f"LGPL-3.0, is not part of the repository); `sophy tracks fetch {track}` downloads it")
+    return path
+
+
+def circuit_of(name: str) -> str | None:
+    """The TUM circuit a named track is built from, or None for the tracks defined here."""
+    path = CONF_DIR / "track" / f"{name}.yaml"
+    if not path.is_file():
+        return None
+    geom = _read_yaml(path).get("geometry") or {}
+    return str(geom["circuit"]) if isinstance(geom, dict) and "circuit" in geom else None
 
 
 def get_track(name_or_path: str) -> Track:

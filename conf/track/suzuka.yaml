@@ -1,0 +1,17 @@
+# Suzuka: a real circuit, its centre line and widths from the TUM racetrack-database
+# (https://github.com/TUMFTM/racetrack-database, LGPL-3.0; centre lines from OpenStreetMap,
+# widths from satellite images). The data is not part of this repository:
+# `sophy tracks fetch suzuka` downloads it (docs/tracks.md). It drives the GT3 with Maggiore's
+# reward table on a racing mix from its own sections, like any CSV track (conf/track/csv.yaml).
+defaults:
+  - /car@_global_.car: gt3
+  - /reward@_global_.reward: maggiore
+  - /scenarios@_global_.scenarios: generic
+  - _self_
+name: suzuka
+car: gt3
+reward: maggiore
+scenarios: generic
+description: "Suzuka, 5.8 km figure-eight (a bridge crosses the track): the Esses, Degner, the hairpin, 130R; real GT3 laps about 2:00"
+geometry:
+  circuit: Suzuka
