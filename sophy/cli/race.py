@@ -23,7 +23,7 @@ from sophy.core.paths import runs_dir
 
 def run(argv: list[str]) -> int:
     from sophy.env.rewards import load_reward
-    from sophy.reports.race_render import FORMATS, parse_follow, render_race
+    from sophy.reports.race_render import FORMATS, parse_follow, render_race, render_still
     from sophy.reports.race_video import save_replay
     from sophy.reports.selection_report import gap_to_leader
     from sophy.selection.race import run_race
@@ -45,12 +45,16 @@ def run(argv: list[str]) -> int:
     p.add_argument("--follow", default="leader", metavar="leader|all|N",
                    help="the video's camera: the leader, the whole track, or car N (its grid slot)")
     p.add_argument("--no-video", action="store_true", help="the same as --video none")
+    p.add_argument("--still", type=float, action="append", default=[], metavar="SECONDS",
+                   help="also save the frame this far into the race as a PNG (repeatable)")
     p.add_argument("--no-stewards", action="store_true", help="race without penalties or warnings")
     args = p.parse_args(argv)
     if not 1 <= len(args.entries) <= 20:
         raise SophyInputError("a race takes 1 to 20 entries")
     if not 0.0 <= args.rolling_start <= 1.0:
         raise SophyInputError("--rolling-start must be in [0, 1]")
+    if any(not t > 0 for t in args.still):
+        raise SophyInputError("--still must be a time into the race (s), > 0")
     try:
         follow = parse_follow(args.follow, len(args.entries))
     except ValueError as exc:
@@ -68,12 +72,17 @@ def run(argv: list[str]) -> int:
     res.incidents.to_csv(out / "incidents.csv", index=False)
     save_replay(out / "replay.npz", res.trace, labels, track.name)
     gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
+    line_m = reference_lap(track, car).offset
+    for at in args.still:
+        path = render_still(track, res.trace, [e.name for e in entries], out / f"still_{at:g}s.png", at, follow,
+                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m), line_m=line_m)
+        print(f"still: {path}")
     video = None
     if args.video != "none" and not args.no_video:
         stats = render_race(track, res.trace, [e.name for e in entries], out / f"race.{args.video}", args.video,
                             follow, every=1 if args.video == "mp4" else 2, fps=10 if args.video == "mp4" else 5,
                             gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m),
-                            line_m=reference_lap(track, car).offset,
+                            line_m=line_m,
                             title={"track": track.name, "car": car.name, "laps": args.laps}, results=res.cars)
         print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
         video = stats.path

@@ -101,6 +101,21 @@ def render_race(track: Track, trace: dict[str, np.ndarray], labels: list[str], p
     return RenderStats(path, count, time.perf_counter() - t0)
 
 
+def render_still(track: Track, trace: dict[str, np.ndarray], labels: list[str], path: Path, at_s: float,
+                 follow: str | int = "leader", gap_s: np.ndarray | None = None,
+                 car_size_m: tuple[float, float] = (4.6, 2.0), line_m: np.ndarray | None = None) -> Path:
+    """One frame of the race, ``at_s`` into it (the last step if the race is shorter), as a PNG."""
+    from PIL import Image
+
+    scene = _Scene(track, trace, labels, follow, gap_s, car_size_m, line_m)
+    t = min(max(int(round(at_s / STEP_DT)) - 1, 0), len(trace["x"]) - 1)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(scene.frame(t)).save(path)
+    plt.close(scene.fig)
+    return path
+
+
 def _write_mp4(path: Path, frames, fps: int) -> int:
     import imageio_ffmpeg
 
@@ -219,7 +234,7 @@ class _Scene:
 
     def _draw_inset(self) -> tuple[np.ndarray, object]:
         """The whole track once, as an image, and the map from world (x, y) to its pixels."""
-        fig = plt.figure(figsize=(INSET_PX[0] / 100, INSET_PX[1] / 100), dpi=100)
+        fig = plt.figure(figsize=(INSET_PX[0] / 100, INSET_PX[1] / 100), dpi=100, facecolor="#f7f7f2")
         ax = fig.add_axes([0.0, 0.0, 1.0, 1.0])
         _bare(ax)
         ax.set_facecolor("#f7f7f2")
@@ -263,7 +278,7 @@ class _Scene:
                 add(np.stack([edge[kerb], edge[nxt[kerb]], inner[nxt[kerb]], inner[kerb]], axis=1),
                     np.where(stripe[kerb], KERB_RED, "white"))
         self._lines = []  # (artist, its points)
-        for edge, colour, lw, alpha in ((left, LIMITS, 1.0, 1.0), (right, LIMITS, 1.0, 1.0)) + (
+        for edge, colour, lw, alpha in ((left, LIMITS, 1.6, 1.0), (right, LIMITS, 1.6, 1.0)) + (
                 ((tr.lateral_xy(line_m), LINE, 1.0, 0.45),) if line_m is not None else ()):
             closed = np.vstack([edge, edge[:1]])
             (art,) = ax.plot(closed[:, 0], closed[:, 1], color=colour, lw=lw, alpha=alpha, zorder=2)
