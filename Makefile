@@ -41,13 +41,13 @@ bench: install
 
 # The main job on the embedded defaults: a short training (local Ray cluster, SQLite MLflow
 # under runs/), selection with a round robin (the champion alias), a race of the champion
-# against the built-in AI (GIF under runs/race/; it prints the champion's lap against the
-# reference), then the track report.
+# from the back of a grid of three built-in AI cars, 2 laps (a GIF under runs/race/; it ends
+# with where the video, the champion and the MLflow UI are).
 demo: install
 	$(BIN)/sophy train trainer.max_minutes=8
 	$(BIN)/sophy select --round-robin
-	$(BIN)/sophy race --track maggiore champion ai ai ai
 	$(BIN)/sophy tracks show maggiore
+	$(BIN)/sophy race --track maggiore --laps 2 ai ai ai champion
 
 clean:
 	rm -rf $(VENV) runs/cache

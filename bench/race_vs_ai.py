@@ -77,6 +77,8 @@ def team_race(track, car, policy, features, laps: int, seed: int, pace: float | 
         "off_course_s": round(float(agents["off_course_s"].sum()), 2),
         "unfinished": int((~agents["finished"]).sum()),
         "ai_unfinished": int((~cars[cars["entry"] == AI]["finished"]).sum()),
+        "distance_driven_m": round(float(agents["distance_driven_m"].mean()), 1),  # per agent car
+        "gap_to_leader_m": round(float(agents["gap_to_leader_m"].mean()), 1),
         # each car's total time after penalties (finishers; null otherwise), in grid order
         "total_time_s": [round(float(t), 2) if np.isfinite(t) else None for t in cars["total_time_s"]],
     }
@@ -89,6 +91,7 @@ def from_the_back(track, car, policy, features, laps: int, seed: int, pace: floa
     me = res.cars.iloc[7]
     return {"place": int(me["place"]), "road_place": int(me["road_place"]), "passes": int(me["passes"]),
             "clean_passes": int(me["clean_passes"]), "at_fault_collisions": int(me["at_fault_collisions"]),
+            "distance_driven_m": round(float(me["distance_driven_m"]), 1), "gap_to_leader_m": round(float(me["gap_to_leader_m"]), 1),
             "penalties": int(me["penalties"]), "warnings": int(me["warnings"]), "finished": bool(me["finished"])}
 
 

@@ -29,14 +29,14 @@ def test_agents_race_together_and_truncate_at_the_time_limit():
     assert progress > 20.0  # half throttle from a flying start: it drove on
 
 
-def test_the_readme_example_runs():
-    """The README's random-policy loop, as printed there (a whole 150 s race)."""
+def test_the_documented_example_runs():
+    """docs/internals.md's random-policy loop, as printed there (a whole 150 s race)."""
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "internals.md").read_text()
     block = next(b for b in readme.split("```python")[1:] if "from sophy.env import RaceParallelEnv" in b)
     code = "\n".join(line[2:] if line.startswith("  ") else line for line in block.split("```")[0].splitlines())
     scope: dict = {}
-    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102
+    exec(compile(code, "docs/internals.md", "exec"), scope)  # noqa: S102
     env = scope["env"]
     assert env.agents == [] and len(scope["rewards"]) == 4 and all(scope["truncations"].values())

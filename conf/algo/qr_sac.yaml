@@ -1,5 +1,5 @@
 # QR-SAC, CPU default: sizes that learn in minutes on 2 cores (docs/paper.md §5 for the paper's).
-# auto-alpha, N 3, LayerNorm critics and an EMA acting policy: the README's study picked them;
+# auto-alpha, N 3, LayerNorm critics and an EMA acting policy: docs/learning.md's studies picked them;
 # the teacher (imitation of the built-in AI on the student's own states): docs/learning.md, issue 32.
 name: qr_sac
 hidden: [256, 256]

@@ -221,7 +221,8 @@ def round_robin_stage(arena: Arena, cands: dict[str, Candidate], names: list[str
     ratings = {n: model.rating(name=n) for n in names}
     points = {n: 0 for n in names}
     cross = pd.DataFrame(0, index=names, columns=names, dtype=int)
-    counted = ("collisions", "at_fault_collisions", "penalties", "penalty_s", "warnings")
+    counted = ("collisions", "at_fault_collisions", "penalties", "penalty_s", "warnings", "distance_driven_m",
+               "gap_to_leader_m")  # summed over the candidate's cars and races
     totals = {n: dict.fromkeys(counted, 0) for n in names}
     races = []
     last = None
