@@ -36,8 +36,16 @@ def ring_csv(path):
 
 
 @pytest.mark.parametrize("group", GROUPS)
-def test_every_config_group_option_composes_and_builds(group, tmp_path):
+def test_every_config_group_option_composes_and_builds(group, tmp_path, monkeypatch):
+    from sophy.sim import track_io
+
     assert options(group), group
+    # the real circuits build from their fetched files: here stand-ins in a circuits folder of the test's own
+    monkeypatch.setenv("SOPHY_CIRCUITS_DIR", str(tmp_path / "circuits"))
+    monkeypatch.setattr(track_io, "_CACHE", {})
+    (tmp_path / "circuits").mkdir()
+    for name in track_io.circuit_names():
+        ring_csv(tmp_path / "circuits" / f"{track_io.circuit_of(name)}.csv")
     for option in options(group):
         # a section-based mix needs its own track (a mix naming another track's sections is an error)
         track = [f"track={option}"] if group == "scenarios" and option in options("track") else []

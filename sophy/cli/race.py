@@ -23,7 +23,7 @@ from sophy.core.paths import runs_dir
 
 def run(argv: list[str]) -> int:
     from sophy.env.rewards import load_reward
-    from sophy.reports.race_render import FORMATS, parse_follow, render_race, render_still
+    from sophy.reports.race_render import FORMATS, parse_follow
     from sophy.reports.race_video import save_replay
     from sophy.reports.selection_report import gap_to_leader
     from sophy.selection.race import run_race
@@ -72,24 +72,33 @@ def run(argv: list[str]) -> int:
     res.incidents.to_csv(out / "incidents.csv", index=False)
     save_replay(out / "replay.npz", res.trace, labels, track.name)
     gap_to_leader(res.gap_s, labels, out / "gap_to_leader.png")
-    line_m = reference_lap(track, car).offset
-    for at in args.still:
-        path = render_still(track, res.trace, [e.name for e in entries], out / f"still_{at:g}s.png", at, follow,
-                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m), line_m=line_m)
-        print(f"still: {path}")
-    video = None
-    if args.video != "none" and not args.no_video:
-        stats = render_race(track, res.trace, [e.name for e in entries], out / f"race.{args.video}", args.video,
-                            follow, every=1 if args.video == "mp4" else 2, fps=10 if args.video == "mp4" else 5,
-                            gap_s=res.gap_s, car_size_m=(car.length_m, car.width_m),
-                            line_m=line_m,
-                            title={"track": track.name, "car": car.name, "laps": args.laps}, results=res.cars)
-        print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
-        video = stats.path
+    video = _pictures(args, track, car, res, [e.name for e in entries], follow, out)
     _print_results(res, entries, labels, reference_lap(track, car).lap_time_s)
     print(f"race files: {out}")
     _print_next(track.name, args.entries, video)
     return 0
+
+
+def _pictures(args, track, car, res, names: list[str], follow, out: Path):
+    """The stills (``--still``) and the video the arguments ask for; the video's path, or None."""
+    from sophy.reports.race_render import render_race, render_still
+    from sophy.sim.reference import reference_lap
+
+    line_m = reference_lap(track, car).offset
+    size = (car.length_m, car.width_m)
+    for at in args.still:
+        path = render_still(track, res.trace, names, out / f"still_{at:g}s.png", at, follow, gap_s=res.gap_s,
+                            car_size_m=size, line_m=line_m)
+        print(f"still: {path}")
+    if args.video == "none" or args.no_video:
+        return None
+    mp4 = args.video == "mp4"
+    stats = render_race(track, res.trace, names, out / f"race.{args.video}", args.video, follow,
+                        every=1 if mp4 else 2, fps=10 if mp4 else 5, gap_s=res.gap_s, car_size_m=size,
+                        line_m=line_m, title={"track": track.name, "car": car.name, "laps": args.laps},
+                        results=res.cars)
+    print(f"video: {stats.path} ({stats.frames} frames, {stats.frames_per_s:.0f} frames/s to render)")
+    return stats.path
 
 
 def _print_next(track: str, names: list[str], video) -> None:

@@ -37,9 +37,6 @@ PASS_MAX_CURVATURE = 1 / 250  # the AI pulls out to pass only where the next 2 s
 LANE_GAP_M = 1.0  # the clearance the AI keeps to a car alongside
 AI_EDGE_EXTRA_M = 0.5  # the AI keeps this much further from the edges than the racing line does
 YIELD_MPS = 2.0  # a car whose line is blocked by a car alongside and ahead drops this far below its speed
-#: ...but never under this: in its held lane it cannot touch that car, and a standing grid (every
-#: car alongside one half a row ahead of it, at 0 m/s) would otherwise start one car at a time.
-CREEP_MPS = 10.0
 
 
 def follow_path(
@@ -227,9 +224,7 @@ class BuiltinAI:
         nj = np.take_along_axis(n[:, None, :].repeat(w.n_cars, 1), j[..., None], 2)[..., 0]
         tv = w.grid(target_v.copy())
         tn = w.grid(target_n.copy())
-        # The gap it keeps, bumper to bumper: a second and a bit at speed, and under a grid
-        # slot's 3.4 m when standing, so a grid gets away together.
-        safe = 2.5 + 0.29 * v
+        safe = 4.0 + 0.25 * v
         follow = vj + 0.6 * (g - safe)
         tv = np.where(has, np.minimum(tv, follow), tv)
         # Pull out to the side with more room when the car ahead is slower than our target.
@@ -271,7 +266,7 @@ class BuiltinAI:
         # Blocked by a car ahead (its centre in front): give the corner up.
         blocked_by = near & (centre_gap > 0) & ((side > 0) == (tn > held)[:, :, None])
         blocked = (np.abs(held - tn) > 0.5) & blocked_by.any(axis=2)
-        slower = np.maximum(np.where(blocked_by, v[:, None, :], np.inf).min(axis=2) - YIELD_MPS, CREEP_MPS)
+        slower = np.where(blocked_by, v[:, None, :], np.inf).min(axis=2) - YIELD_MPS
         return held, np.where(blocked, np.minimum(tv, slower), tv)
 
 
