@@ -72,7 +72,7 @@ class FoulPrice:
     def charge_s(self, closing_mps: np.ndarray) -> np.ndarray:
         """:meth:`verdict`'s penalty, elementwise."""
         v = np.asarray(closing_mps, float)
-        return np.where(v < self.warn_below_mps, 0.0, np.where(v >= self.heavy_mps, self.heavy_s, self.collision_s))
+        return np.array([self.verdict(float(x))[1] for x in v.ravel()]).reshape(v.shape)
 
 
 @njit(cache=True, nogil=True)
@@ -227,7 +227,9 @@ class RaceStats:
         self.last_onset, self.last_new_fault = onset, new_fault
         if onset.any():
             self._onsets(onset)
-        self.last_fault_charge_s = np.where(new_fault, self.price.charge_s(self.onset_closing), 0.0)
+        self.last_fault_charge_s = np.zeros(w.n)
+        for i in np.flatnonzero(new_fault):  # a few cars a race: the rule once, in FoulPrice.verdict
+            self.last_fault_charge_s[i] = self.price.verdict(float(self.onset_closing[i]))[1]
         self.episode_fault |= fouled
         self.last_contact[touching] = t
         self.last_foul[fouled] = t
