@@ -1,0 +1,85 @@
+"""Recorded simulator trajectories: the check that the physics (and the built-in AI's decisions)
+stay what they were when the simulator had two paths (recorded on commit 601b5ca).
+
+Each shipped track: two worlds of 20 cars on a tight, staggered grid, 10 s (100 agent steps).
+World 1 is a ghost world (no contacts, no slipstream), one car retires at 3 s, and every car's
+action reaches it after a random input delay (held actions for 0-6 frames). Two drivers:
+
+- ``ai``: the built-in AI drives every car, exactly its actions (they are recorded too, so its
+  decisions are checked as well as the physics);
+- ``random``: smoothed random actions with a forward bias, so cars touch, hit walls and leave
+  the track.
+
+Only the simulator's public API is used (``World``, ``reset``, ``deactivate``, ``step``,
+``BuiltinAI.actions``), so the same code records on the old commit and replays on the new one:
+``python tests/trajectories.py OUT.npz`` writes the file.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+STEPS = 100
+EVERY = 10  # the states recorded every this many steps
+FLOATS = ("x", "y", "yaw", "vx", "vy", "yaw_rate", "steer", "ax", "ay", "s", "lateral", "distance_m", "slipstream",
+          "off_course_time", "wall_time")
+TYRES = ("tyre_load", "slip_angle", "slip_ratio")  # recorded in the last step only
+EXACT = ("track_index", "tyre_out", "off_course", "wall_contact", "contact", "contact_kind", "laps_completed")
+DRIVERS = ("ai", "random")
+
+
+def _field(world, name):
+    return getattr(world.state, name) if hasattr(world.state, name) else getattr(world, name)
+
+
+def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]:
+    """The arrays of one run, keyed ``NAME@STEP`` (and ``actions`` for every step)."""
+    from sophy.sim.car import get_car
+    from sophy.sim.drivers import BuiltinAI
+    from sophy.sim.track_io import get_track
+    from sophy.sim.world import World
+
+    track = get_track(track_name)
+    world = World(track, get_car(track.default_car), 2, 20, seed=seed)
+    rng = np.random.default_rng(seed)
+    i = np.arange(20)
+    s = np.stack([-8.0 * i - 30.0, -8.0 * i - 34.0])
+    lateral = np.tile(np.where(i % 2 == 0, 1.8, -1.8), (2, 1))
+    speed = np.tile(np.linspace(45.0, 25.0, 20), (2, 1))
+    world.ghost[1] = True
+    world.reset(np.ones((2, 20), bool), s, lateral, speed)
+    ai = BuiltinAI(world, seed=seed)
+    out: dict[str, np.ndarray] = {}
+    actions_seen = []
+    held = np.zeros((2, 20, 2))
+    noise = np.zeros((2, 20, 2))
+    for step in range(STEPS):
+        if step == 30:
+            world.deactivate(np.eye(2, 20, 5, dtype=bool))
+        if driver == "ai":
+            actions = np.asarray(ai.actions(), np.float64).copy()
+        else:
+            noise = 0.7 * noise + 0.3 * rng.uniform(-1.0, 1.0, (2, 20, 2))
+            actions = np.clip(noise + np.array([0.0, 0.5]), -1.0, 1.0)
+        hold = rng.integers(0, 7, 40)
+        world.step(actions, held_actions=held, hold_frames=hold)
+        held = actions
+        actions_seen.append(actions)
+        if (step + 1) % EVERY == 0:
+            for name in FLOATS + EXACT + (TYRES if step + 1 == STEPS else ()):
+                out[f"{name}@{step + 1}"] = np.array(_field(world, name))
+    out["actions"] = np.stack(actions_seen)
+    out["energy_gaining_contacts"] = np.array(world.energy_gaining_contacts)
+    return out
+
+
+def record_all() -> dict[str, np.ndarray]:
+    from sophy.sim.track_io import track_names
+
+    return {f"{t}/{d}/{k}": v for t in track_names() for d in DRIVERS for k, v in record(t, d).items()}
+
+
+if __name__ == "__main__":
+    np.savez_compressed(sys.argv[1], **record_all())
