@@ -4,9 +4,8 @@ Run: ``python bench/sim_throughput.py``. Prints a table, then one JSON line of f
 A car-step is one car advanced by one agent step (0.1 s, 6 physics frames). The real-time factor
 compares against a 20-car game at 10 Hz (200 car-steps/s).
 
-Both simulator paths run in the same process, interleaved, best of two: the compiled one
-(``numba``, the default) and the numpy reference; ``ratio_*`` is compiled over numpy. The
-first-step latency is a fresh process's time from import to its first env step done, once with
+Each figure is the best of two runs. To compare commits, run this file in a checkout of each,
+interleaved, in the same hour (the host's speed varies from hour to hour). The first-step latency is a fresh process's time from import to its first env step done, once with
 an empty numba cache (the compile, as on a fresh install) and once with the cache it left.
 """
 
@@ -17,7 +16,6 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import contextlib  # noqa: E402
 import json  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -29,18 +27,16 @@ import numpy as np  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.drivers import BuiltinAI  # noqa: E402
 from sophy.sim.track_io import get_track  # noqa: E402
-from sophy.sim.world import BACKEND_ENV, World  # noqa: E402
+from sophy.sim.world import World  # noqa: E402
 
 GOAL_SIM = 200_000
 GOAL_ENV = 100_000
-BACKENDS = ("numba", "numpy")
 REAL_TIME_CAR_STEPS = 200.0  # 20 cars at 10 Hz
 
 
-def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "maggiore",
-            backend: str = "numba") -> dict:
+def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "maggiore") -> dict:
     tr = get_track(track)
-    world = World(tr, get_car(tr.default_car), n_worlds, n_cars, seed=0, backend=backend)
+    world = World(tr, get_car(tr.default_car), n_worlds, n_cars, seed=0)
     s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
     world.reset(np.ones((n_worlds, n_cars), bool), s=s, speed=30.0)
     ai = BuiltinAI(world, seed=0)
@@ -67,20 +63,6 @@ def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "mag
     }
 
 
-@contextlib.contextmanager
-def _simulator(backend: str):
-    """Worlds built inside take ``backend``."""
-    old = os.environ.get(BACKEND_ENV)
-    os.environ[BACKEND_ENV] = backend
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(BACKEND_ENV)
-        else:
-            os.environ[BACKEND_ENV] = old
-
-
 class _Idle:
     """Opponent driver for a field of agent cars only (its actions are all overridden)."""
 
@@ -91,16 +73,14 @@ class _Idle:
         return self.zeros
 
 
-def measure_env(n_worlds: int = 16, n_cars: int = 20, steps: int = 100, track: str = "maggiore",
-                backend: str = "numba") -> dict:
+def measure_env(n_worlds: int = 16, n_cars: int = 20, steps: int = 100, track: str = "maggiore") -> dict:
     """The full env step (simulator, features and rewards) with every car an agent car."""
     from sophy.env.batched_race import BatchedRace
     from sophy.env.rewards import load_reward
 
     tr = get_track(track)
-    with _simulator(backend):  # the env never names a backend; its world reads $SOPHY_SIM_BACKEND
-        race = BatchedRace(tr, get_car(tr.default_car), n_worlds, n_cars, np.ones((n_worlds, n_cars), bool),
-                           load_reward(tr.default_reward), opponents=_Idle((n_worlds, n_cars, 2)), seed=0)
+    race = BatchedRace(tr, get_car(tr.default_car), n_worlds, n_cars, np.ones((n_worlds, n_cars), bool),
+                       load_reward(tr.default_reward), opponents=_Idle((n_worlds, n_cars, 2)), seed=0)
     s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
     race.reset(np.ones((n_worlds, n_cars), bool), s, speed=30.0)
     driver = BuiltinAI(race.world, seed=0)  # agent actions that drive like a racer; not timed
@@ -162,41 +142,33 @@ def main() -> None:
     latency = first_step_latency()
     print(f"first env step in a fresh process: {latency['first_step_s_cold']:.2f} s compiling (empty cache), "
           f"{latency['first_step_s_warm']:.2f} s from the cache")
-    env, sims = {}, {}
-    for b in BACKENDS:
-        env[b] = best_of(measure_env, "env_car_steps_per_s", backend=b)
-        e = env[b]
-        print(f"{b:>5} 16x20 env step: {e['env_car_steps_per_s']:.0f} car-steps/s, {e['ms_per_step']:.2f} ms/step "
-              f"(sim {e['ms_per_step_env_sim']:.2f}, features {e['ms_per_step_env_features']:.2f}, "
-              f"rewards {e['ms_per_step_env_rewards']:.2f})")
+    e = best_of(measure_env, "env_car_steps_per_s")
+    print(f"16x20 env step: {e['env_car_steps_per_s']:.0f} car-steps/s, {e['ms_per_step']:.2f} ms/step "
+          f"(sim {e['ms_per_step_env_sim']:.2f}, features {e['ms_per_step_env_features']:.2f}, "
+          f"rewards {e['ms_per_step_env_rewards']:.2f})")
+    sims = {}
     for n in (1, 16, 64):
-        for b in BACKENDS:
-            r = sims[b, n] = best_of(measure, "sim_car_steps_per_s", n_worlds=n, steps=200 if n < 64 else 60, backend=b)
-            print(f"{b:>5} {r['worlds']:>2}x{r['cars']}: sim {r['sim_car_steps_per_s']:>9.0f} car-steps/s, "
-                  f"sim+AI {r['sim_plus_ai_car_steps_per_s']:>9.0f}, {r['ms_per_step_sim']:.2f} ms/step, "
-                  f"real-time x{r['real_time_factor']:.0f}")
-    big = sims["numba", 16]
+        r = sims[n] = best_of(measure, "sim_car_steps_per_s", n_worlds=n, steps=200 if n < 64 else 60)
+        print(f"{r['worlds']:>2}x{r['cars']}: sim {r['sim_car_steps_per_s']:>9.0f} car-steps/s, "
+              f"sim+AI {r['sim_plus_ai_car_steps_per_s']:>9.0f}, {r['ms_per_step_sim']:.2f} ms/step sim, "
+              f"{r['ms_per_step_ai']:.2f} ms/step AI, real-time x{r['real_time_factor']:.0f}")
+    big = sims[16]
     out = {
         "bench": "sim_throughput",
         "track": "maggiore",
         "threads": 1,
-        "backend": "numba",
-        "car_steps_per_s_1x20": round(sims["numba", 1]["sim_plus_ai_car_steps_per_s"]),
+        "car_steps_per_s_1x20": round(sims[1]["sim_plus_ai_car_steps_per_s"]),
         "car_steps_per_s_16x20": round(big["sim_plus_ai_car_steps_per_s"]),
         "sim_only_car_steps_per_s_16x20": round(big["sim_car_steps_per_s"]),
         "real_time_factor_16x20": round(big["real_time_factor"], 1),
-        **{f"sim_only_car_steps_per_s_{n}x20_{b}": round(sims[b, n]["sim_car_steps_per_s"]) for b in BACKENDS for n in (1, 16, 64)},
-        **{f"ratio_sim_{n}x20": round(sims["numba", n]["sim_car_steps_per_s"] / sims["numpy", n]["sim_car_steps_per_s"], 2)
-           for n in (1, 16, 64)},
+        **{f"sim_only_car_steps_per_s_{n}x20": round(sims[n]["sim_car_steps_per_s"]) for n in (1, 16, 64)},
+        **{f"ms_per_step_ai_{n}x20": round(sims[n]["ms_per_step_ai"], 3) for n in (1, 16, 64)},
         "goal_sim_16x20": GOAL_SIM,
         "goal_met": big["sim_car_steps_per_s"] >= GOAL_SIM,
-        "env_car_steps_per_s_16x20": round(env["numba"]["env_car_steps_per_s"]),
-        "env_car_steps_per_s_16x20_numpy": round(env["numpy"]["env_car_steps_per_s"]),
-        "ratio_env_16x20": round(env["numba"]["env_car_steps_per_s"] / env["numpy"]["env_car_steps_per_s"], 2),
-        "env_ms_per_step_16x20": {k.removeprefix("ms_per_step_"): round(v, 2) for k, v in env["numba"].items() if k.startswith("ms_per_step_")},
-        "env_ms_per_step_16x20_numpy": {k.removeprefix("ms_per_step_"): round(v, 2) for k, v in env["numpy"].items() if k.startswith("ms_per_step_")},
+        "env_car_steps_per_s_16x20": round(e["env_car_steps_per_s"]),
+        "env_ms_per_step_16x20": {k.removeprefix("ms_per_step_"): round(v, 2) for k, v in e.items() if k.startswith("ms_per_step_")},
         "goal_env_16x20": GOAL_ENV,
-        "env_goal_met": env["numba"]["env_car_steps_per_s"] >= GOAL_ENV,
+        "env_goal_met": e["env_car_steps_per_s"] >= GOAL_ENV,
         **latency,
     }
     print(json.dumps(out))

@@ -6,7 +6,9 @@ import pytest
 from sophy.sim.car import car_names, get_car
 from sophy.sim.fuzz import fuzz
 from sophy.sim.track_io import get_track, track_names
-from sophy.sim.world import CONTACT_FRICTION, CONTACT_RESTITUTION, World
+from sophy.sim import kernel
+from sophy.sim.kernel import CONTACT_FRICTION, CONTACT_RESTITUTION
+from sophy.sim.world import World
 
 
 def pair(track, s, lateral, speed, heading=(0.0, 0.0)):
@@ -36,25 +38,27 @@ def test_one_impulse_conserves_momentum_loses_energy_and_obeys_restitution(track
     dx, dy = st.x[1] - st.x[0], st.y[1] - st.y[0]
     d = np.hypot(dx, dy)
     nx, ny = dx / d, dy / d
-    r = np.array([dx / 2]), np.array([dy / 2])
+    rx, ry = dx / 2, dy / 2
+    vel = np.zeros((2, 5))  # the kernel's rows: world vx, vy, yaw rate
+    vel[:, :2], vel[:, 2] = world_velocity(w), st.yaw_rate
+    ck = w.dyn.consts
 
     def closing():  # relative normal velocity of the contact points (j against i)
-        v = world_velocity(w)
-        om = st.yaw_rate
-        pi = v[0] + om[0] * np.array([-r[1][0], r[0][0]])
-        pj = v[1] + om[1] * np.array([r[1][0], -r[0][0]])
+        pi = vel[0, :2] + vel[0, 2] * np.array([-ry, rx])
+        pj = vel[1, :2] + vel[1, 2] * np.array([ry, -rx])
         return float((pj - pi) @ np.array([nx, ny]))
 
-    before_v, before_e, before_n = world_velocity(w).sum(0), w.kinetic_energy().sum(), closing()
+    def energy():
+        return sum(kernel._energy(vel[k, 0], vel[k, 1], vel[k, 2], ck) for k in range(2))
+
+    before_v, before_e, before_n = vel[:, :2].sum(0), energy(), closing()
     assert before_n < 0  # the cars close in
-    w._impulses(np.array([0]), np.array([1]), np.array([nx]), np.array([ny]), *r)
-    assert w.kinetic_energy().sum() <= before_e * (1 + 1e-12)
-    assert w.energy_gaining_contacts == 0
+    kernel._impulse(vel, 0, 1, nx, ny, rx, ry, ck)
+    assert energy() <= before_e * (1 + 1e-12)
     after_n = closing()
     assert -1e-9 <= after_n <= CONTACT_RESTITUTION * -before_n + 1e-9  # parting, at most e times as fast
-    if case != "head_on":  # head-on, the floor on forward speed (no reverse gear) takes more
-        np.testing.assert_allclose(world_velocity(w).sum(0), before_v, atol=1e-9 * abs(before_v).max())
-        assert after_n == pytest.approx(-CONTACT_RESTITUTION * before_n, abs=1e-6)
+    np.testing.assert_allclose(vel[:, :2].sum(0), before_v, atol=1e-9 * np.abs(vel[:, :2]).max())
+    assert after_n == pytest.approx(-CONTACT_RESTITUTION * before_n, abs=1e-6)
 
 
 @pytest.mark.parametrize("case", ["head_on", "rear_end", "side_swipe"])

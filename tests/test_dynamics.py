@@ -1,11 +1,12 @@
-"""The batched dynamics against the slow reference, and against physical limits."""
+"""The car's compiled dynamics (``sim/kernel.py``, driven off any track) against the slow
+reference, and against physical limits."""
 
 import numpy as np
 import pytest
 
 from reference_dynamics import ReferenceCar
 from sophy.sim.car import AIR_DENSITY, GRAVITY, get_car
-from sophy.sim.dynamics import FRAME_DT, CarState, Dynamics
+from sophy.sim.dynamics import FRAME_DT, LooseCars
 
 
 def scripted(k: int) -> tuple[float, float]:
@@ -21,12 +22,9 @@ def scripted(k: int) -> tuple[float, float]:
 
 
 def launched(car, n, vx):
-    """Dynamics for ``car`` and ``n`` cars rolling straight at ``vx`` (m/s or an array)."""
-    dyn = Dynamics(car)
-    st = CarState.zeros(n)
-    st.vx[:] = vx
-    st.tyre_load[:] = dyn.nominal_load
-    return dyn, st
+    """``n`` cars of ``car`` rolling straight at ``vx`` (m/s or an array), and their state."""
+    cars = LooseCars(car, n, vx)
+    return cars, cars.state
 
 
 @pytest.mark.parametrize("car_name", ["gt3", "road", "x2019"])
@@ -34,10 +32,9 @@ def test_batched_matches_reference(car_name):
     car = get_car(car_name)
     dyn, st = launched(car, 3, 30.0)
     ref = ReferenceCar(car, 30.0)
-    grip = np.ones((3, 4))
     for k in range(480):
         steer, pedal = scripted(k)
-        dyn.integrate_frame(st, np.full(3, steer), np.full(3, pedal), grip, np.ones(3), np.zeros(3))
+        dyn.frames(steer, pedal)
         ref.frame(steer, pedal)
     got = np.array([st.x[0], st.y[0], st.yaw[0], st.vx[0], st.vy[0], st.yaw_rate[0]])
     want = np.array([ref.x, ref.y, ref.yaw, ref.vx, ref.vy, ref.r])
@@ -48,9 +45,11 @@ def test_batched_matches_reference(car_name):
 
 
 def run_until(dyn, st, steer, pedal, seconds, stop=None):
-    grip = np.ones((len(st.x), 4))
+    if stop is None:
+        dyn.frames(steer, pedal, int(seconds / FRAME_DT))
+        return seconds
     for k in range(int(seconds / FRAME_DT)):
-        dyn.integrate_frame(st, np.full(len(st.x), steer), np.full(len(st.x), pedal), grip, np.ones(len(st.x)), np.zeros(len(st.x)))
+        dyn.frames(steer, pedal)
         if stop is not None and stop(st):
             return k * FRAME_DT
     return seconds
@@ -82,12 +81,11 @@ def test_steady_state_lateral_acceleration_within_grip(car_name):
     car = get_car(car_name)
     speeds = np.array([20.0, 30.0, 40.0])
     dyn, st = launched(car, 3, speeds)
-    grip = np.ones((3, 4))
     peak_ay = np.zeros(3)
     for _ in range(int(6 / FRAME_DT)):
         # hold speed roughly with a P-controller, full lock turn
         pedal = np.clip(0.5 * (speeds - st.vx), -1, 1)
-        dyn.integrate_frame(st, np.ones(3), pedal, grip, np.ones(3), np.zeros(3))
+        dyn.frames(1.0, pedal)
         peak_ay = np.maximum(peak_ay, np.abs(st.ay))
     v = st.speed()
     limit = car.tyre_mu * (1 + car.tyre_load_sensitivity) * (GRAVITY + 0.5 * AIR_DENSITY * car.lift_area_m2 * v**2 / car.mass_kg)
@@ -126,10 +124,11 @@ def test_slip_ratio_estimate_inverts_the_longitudinal_curve():
     assert 0 < kappa < car.long_peak_slip_ratio
     # The magic formula at that slip gives back the force the tyre transmits: the pedal's demand
     # (here below the grip, so nothing is capped) over the tyre's peak force, on the rising branch.
+    dyn = dyn.dyn
     use = np.sin(dyn.long_c * np.arctan(dyn.long_b * kappa))
     load = st.tyre_load[0, 2]
-    fmax = dyn.peak_friction(np.array([load]), np.array([1.0]))[0] * load
-    demand = dyn.long_demand(np.array([0.3]), np.array([0.0]), st.vx[:1])[0, 2]
+    fmax = dyn.peak_friction(load) * load
+    demand = 0.3 * min(car.max_drive_force_n, car.power_w / max(st.vx[0], 1.0)) * dyn.drive_share[2]
     assert 0 < demand < fmax
     assert use == pytest.approx(demand / fmax, rel=1e-6)
     assert dyn.long_b * kappa < np.tan(np.pi / (2 * dyn.long_c))  # before the peak

@@ -36,9 +36,7 @@ def _race(track, features=None):
 
 @pytest.mark.parametrize("name", ["maggiore", "seaside", "sarthe"])
 @pytest.mark.parametrize("features", [None, FeatureConfig(n_course_points=20, max_nearby=2)])
-@pytest.mark.parametrize("sim", ["numba", "numpy"])
-def test_features_and_rewards_match_their_references(tracks, name, features, sim, monkeypatch):
-    monkeypatch.setenv("SOPHY_SIM_BACKEND", sim)  # the env's kernels read either path's arrays
+def test_features_and_rewards_match_their_references(tracks, name, features):
     race = _race(tracks[name], features)
     f, rc, cars = race.features, race.rewards, race.agent_cars
     ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from sophy.core.errors import TrackError
+from sophy.sim.car import get_car
 from sophy.sim.track_io import build_track, get_track, load_csv
+from sophy.sim.world import World
 
 MONZA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Monza.csv"
 
@@ -47,31 +49,44 @@ def test_centre_line_is_closed_and_smooth(tracks):
         assert np.all(np.abs(t.curvature) < 0.1)  # no kinks tighter than R10
 
 
+def _placed(track, s, n):
+    """A world whose cars were launched at arc lengths ``s`` and offsets ``n`` (20 a world)."""
+    w = World(track, get_car(track.default_car), len(s) // 20, 20)
+    w.reset(np.ones((len(s) // 20, 20), bool), s.reshape(-1, 20), n.reshape(-1, 20))
+    return w
+
+
 def test_projection_recovers_s_and_offset(tracks):
     t = tracks["maggiore"]
     rng = np.random.default_rng(0)
     s = rng.uniform(0, t.length_m, 500)
     n = rng.uniform(-5, 5, 500)
-    x, y = t.position(s, n)
-    p = t.project(np.stack([x, y], 1))
-    ds = np.mod(p.s - s + t.length_m / 2, t.length_m) - t.length_m / 2
+    w = _placed(t, s, n)
+    ds = np.mod(w.s - s + t.length_m / 2, t.length_m) - t.length_m / 2
     assert np.abs(ds).max() < 0.5
-    assert np.abs(p.n - n).max() < 0.3
-    # local search from a hint gives the same answer, and a bad hint falls back to global
-    hint = (p.index + 3) % t.n_points
-    q = t.project(np.stack([x, y], 1), hint)
-    np.testing.assert_array_equal(q.index, p.index)
-    far = t.project(np.stack([x, y], 1), (p.index + t.n_points // 2) % t.n_points)
-    np.testing.assert_array_equal(far.index, p.index)
+    assert np.abs(w.lateral - n).max() < 0.3
+    # the nearest point is the brute-force nearest
+    d2 = (w.state.x[:, None] - t.x[None, :]) ** 2 + (w.state.y[:, None] - t.y[None, :]) ** 2
+    np.testing.assert_array_equal(w.track_index, np.argmin(d2, axis=1))
+
+
+def test_a_car_moved_beyond_the_local_search_is_found_by_the_global_one(tracks):
+    t = tracks["maggiore"]
+    w = World(t, get_car("gt3"), 1, 2)
+    w.reset(np.ones((1, 2), bool), np.array([[100.0, 110.0]]), speed=20.0)
+    x, y = t.position(np.array([900.0]), np.array([0.0]))
+    w.state.x[0], w.state.y[0] = x[0], y[0]  # teleported far beyond the local search window
+    w.step(np.zeros((1, 2, 2)))
+    assert abs(w.s[0] - 902.0) < 5.0
+    assert abs(w.s[1] - 112.0) < 5.0
 
 
 def test_projection_reports_sections(tracks):
     t = tracks["sarthe"]
     sec = t.sections[t.section_index("mulsanne_2")]
     mid = (sec.s_start + sec.s_end) / 2
-    x, y = t.position(np.array([mid]), np.array([0.0]))
-    p = t.project(np.stack([x, y], 1))
-    assert t.sections[p.section[0]].name == "mulsanne_2"
+    w = _placed(t, np.full(20, mid), np.zeros(20))
+    assert t.sections[w.section[0]].name == "mulsanne_2"
 
 
 @pytest.mark.skipif(not MONZA.is_file(), reason="shared/tracks/Monza.csv absent")

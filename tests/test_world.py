@@ -100,16 +100,15 @@ def test_slipstream_behind_not_beside(tracks):
     w = make(t, n_cars=3)
     # car 1 leads; car 0 is 15 m behind it on the same line; car 2 is beside car 1
     w.reset(np.ones((1, 3), bool), s=np.array([[600.0 - 15.0, 600.0, 600.0]]), lateral=np.array([[0.0, 0.0, 4.0]]), speed=60.0)
-    w._slipstream()
+    lone = make(t, n_cars=1)
+    lone.reset(np.ones((1, 1), bool), s=585.0, speed=60.0)
+    v0 = w.state.vx[0]
+    w.step(np.array([[[0, 0], [0, 0], [0, 0]]]))  # the step's slipstream is the one of its start
+    lone.step(np.zeros((1, 1, 2)))
     assert w.slipstream[0] > 0.2
     assert w.slipstream[2] == 0.0
     assert w.slipstream[1] == 0.0
     # and it lowers drag: the follower accelerates harder than an identical lone car
-    lone = make(t, n_cars=1)
-    lone.reset(np.ones((1, 1), bool), s=585.0, speed=60.0)
-    v0 = w.state.vx[0]
-    w.step(np.array([[[0, 0], [0, 0], [0, 0]]]))
-    lone.step(np.zeros((1, 1, 2)))
     assert (w.state.vx[0] - v0) > (lone.state.vx[0] - v0) + 0.01
 
 

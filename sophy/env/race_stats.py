@@ -244,7 +244,7 @@ class RaceStats:
     def _passes(self, t: int) -> None:
         w = self.world
         act = w.grid(w.active)
-        live = act[:, :, None] & act[:, None, :] & w._pair_mask & ~w.ghost[:, None, None]  # ghosts do not race
+        live = act[:, :, None] & act[:, None, :] & w.pair_mask & ~w.ghost[:, None, None]  # ghosts do not race
         changed = live & self._ahead_now() & ~self.settled  # i is ahead of j, the order says behind
         self.pass_start[~changed] = NEVER
         new = changed & (self.pass_start == NEVER)

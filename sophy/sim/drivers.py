@@ -92,7 +92,7 @@ def follow_line(
     fade = np.minimum(1.0, FADE_SPEED / v)
     # The front tyres' slip at the line's lateral acceleration, as a share of the peak slip.
     load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
-    grip_share = np.clip(v * v * path_curvature * dyn.m / (dyn.peak_friction(load, 1.0) * 4 * load), -1.0, 1.0)
+    grip_share = np.clip(v * v * path_curvature * dyn.m / (dyn.peak_friction(load) * 4 * load), -1.0, 1.0)
     slip = UNDERSTEER_SHARE * grip_share * np.deg2rad(dyn.car.lat_peak_slip_deg)
     delta = np.arctan(dyn.L * path_curvature) + slip - fade * HEADING_GAIN * heading_error - lateral
     delta -= fade * YAW_RATE_GAIN * (st.yaw_rate - v * path_curvature)
@@ -108,7 +108,7 @@ def _controls(world: World, delta: np.ndarray, target_speed: np.ndarray) -> np.n
     dyn = world.dyn
     v = np.maximum(st.speed(), 1.0)
     load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
-    kappa_max = 0.95 * dyn.peak_friction(load, 1.0) * 4 * load / dyn.m / (v * v)
+    kappa_max = 0.95 * dyn.peak_friction(load) * 4 * load / dyn.m / (v * v)
     limit = np.arctan(dyn.L * kappa_max) + np.clip(25.0 / v, 0.35, 1.0) * np.deg2rad(dyn.car.lat_peak_slip_deg)
     steer = np.clip(np.clip(delta, -limit, limit) / dyn.max_steer, -1.0, 1.0)
     pedal = np.clip(SPEED_GAIN * (target_speed - st.speed()), -1.0, 1.0)
@@ -213,7 +213,7 @@ class BuiltinAI:
         side = n[:, None, :] - n[:, :, None]
         act = w.grid(w.active)
         ahead = (gap > -1.0) & (gap < 40.0) & (np.abs(side) < w.car.width_m + 0.6)
-        ahead &= act[:, None, :] & w._pair_mask
+        ahead &= act[:, None, :] & w.pair_mask
         if not ahead.any():
             return target_n, target_v
         gap_m = np.where(ahead, gap, np.inf)
@@ -255,7 +255,7 @@ class BuiltinAI:
         side = n[:, None, :] - n[:, :, None]
         beside = (np.abs(side) > w.car.width_m + 0.2) & (np.abs(side) < 2 * w.car.width_m + 2 * LANE_GAP_M)
         near = (np.abs(centre_gap) < w.car.length_m + ALONGSIDE_M) & beside
-        near &= act[:, None, :] & w._pair_mask
+        near &= act[:, None, :] & w.pair_mask
         if not near.any():
             return tn, tv
         keep = w.car.width_m + LANE_GAP_M

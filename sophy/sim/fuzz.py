@@ -25,15 +25,11 @@ WALL_TOLERANCE_M = 0.05
 
 def top_speed_mps(track: Track, car: CarParams, seconds: float = 120.0) -> float:
     """A lone car's top speed at full throttle on a flat, straight road (m/s)."""
-    from sophy.sim.dynamics import FRAME_DT, CarState, Dynamics
+    from sophy.sim.dynamics import FRAME_DT, LooseCars
 
-    dyn = Dynamics(car)
-    st = CarState.zeros(1)
-    st.vx[:] = 1.0
-    grip, drag, slope = np.ones((1, 4)), np.ones(1), np.zeros(1)
-    for _ in range(int(seconds / FRAME_DT)):
-        dyn.integrate_frame(st, np.zeros(1), np.ones(1), grip, drag, slope, report_slip_ratio=False)
-    return float(st.vx[0])
+    cars = LooseCars(car, 1, 1.0)
+    cars.frames(0.0, 1.0, int(seconds / FRAME_DT))
+    return float(cars.state.vx[0])
 
 
 def fuzz(track: Track, car: CarParams, car_steps: int, seed: int = 0, n_worlds: int = 4, n_cars: int = 20,

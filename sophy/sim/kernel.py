@@ -1,23 +1,54 @@
-"""The compiled frame loop of :class:`sophy.sim.world.World` (numba, cached on disk).
+"""The simulator's physics: one compiled, per-car source (numba, cached on disk).
 
-This is the same physics as the numpy path (``dynamics.py``, ``world.py``, ``walls.py``,
-``contacts.py``, ``slipstream.py``), written car by car instead of array by array: the numpy
-path spends its time dispatching a few hundred small calls a frame, this one in arithmetic.
-Every formula keeps the numpy path's order of operations, so the two agree to rounding
-(``tests/test_sim_kernel.py`` holds them together over 10 s of a 20-car race on every shipped
-track). The numpy path stays the readable reference and the one the dynamics tests check
-against the slow single-car model.
+``step_frames`` advances every world by one agent step (0.1 s) as ``FRAMES_PER_STEP`` physics
+frames of ``FRAME_DT``. Per world, each frame runs each car's dynamics, parks inactive cars,
+projects every car onto the centre line (relative heading included) and applies the walls; then
+the world's car-car contacts; then each car's surface and its off-course and wall timers. Once
+per step, before the frames: each car's slipstream and the contacts' broad phase. Worlds are
+independent. ``NUMBA_DISABLE_JIT=1`` runs all of it as plain Python, for a debugger.
 
-Order within a frame, per world: each car's dynamics, parking of inactive cars, projection
-onto the centre line, relative heading and walls; then the world's car-car contacts; then each
-car's surface and its off-course and wall timers. Worlds are independent, so doing one world
-after another is the numpy path's order.
+**The car** (one frame, :func:`_integrate_car`):
+
+- *Chassis*: a planar rigid body (x, y, yaw) with body-frame velocities ``vx, vy`` and yaw rate
+  ``r``. The axles' forces act on a single-track layout; each axle's force is the sum of its
+  left and right tyre, so each tyre has its own load and slip angle.
+- *Loads*: static split by the CG's place, aero downforce split by ``aero_front_share``, and
+  quasi-static longitudinal (``m ax h / L``) and lateral (``m ay h / track``) load transfer from
+  the last frame's filtered accelerations.
+- *Tyres*: Pacejka's magic formula ``D sin(C atan(B x))`` per tyre, with a load-sensitive peak
+  friction ``mu(Fz) = mu0 (1 - q (Fz/Fz0 - 1))`` and a surface grip factor (grass, run-off).
+  Combined slip on a friction ellipse: the resultant of ``Fx`` and ``Fy`` stays within ``Fmax``;
+  the lateral force gets what the transmitted ``Fx`` leaves.
+- *Powertrain*: throttle ``u > 0`` asks for ``u * min(F_max, P / v)``; brake ``u < 0`` for
+  ``|u| * F_brake`` with a fixed front share. Traction control and ABS cap each tyre's driven or
+  braking force at ``aid_level`` times the grip its lateral force leaves, ``sqrt(Fmax^2 - Fy^2)``.
+  Without aids the tyre saturates and its lateral grip collapses (a spin under full throttle).
+- *Resistances*: aero drag (cut by slipstream), rolling resistance, gravity along the slope and,
+  on banked road, across it.
+- *Steering*: the wheel angle follows the command at a bounded rate.
+- *Low speed*: below ``BLEND_LO`` the yaw rate and side slip blend into the kinematic bicycle
+  model, which keeps the explicit integration stable where slip angles are ill-defined.
+- *Slip ratio*: the model has no wheel-spin state, so the ratio is *estimated*: the slip at which
+  the longitudinal magic formula gives the force the tyre transmits, ``kappa = tan(asin(Fx /
+  Fx_max) / Cx) / Bx`` on the rising branch. A demand beyond the grip (possible only with the aids
+  off) slides the tyre, reported past the peak, ``kappa_peak * (1 + 4 * excess)``, capped at 1.
+
+**The world** (walls, contacts, slipstream): a car whose body crosses a wall is pushed back
+``WALL_CLEARANCE_M`` clear of it, loses its speed into it (a small restitution) and has its speed
+along it scrubbed. Car-car contacts: a broad phase once per step (pairs close in x, y *and* along
+the track, so cars on a bridge and under it never touch), oriented-rectangle overlaps every
+frame, then sequential rigid-body impulses that conserve momentum and add no energy, and the
+contact part of each car. Slipstream: the drag cut is full up to ``SLIP_NEAR_M`` behind a car,
+fading to 0 at ``SLIP_RANGE_M``, inside a cone that widens behind the leader; it scales with the
+leader's speed, and only a car on the same stretch of track (not on a bridge above) gives it.
 
 The kernels take their arrays as named tuples (:class:`CarConsts`, :class:`TrackArrays`,
-:class:`CarArrays`, :class:`PairArrays`) built once by the world over its own arrays, which
-are written in place. They never allocate, so they run without numba's reference counting
+:class:`CarArrays`, :class:`PairArrays`), built by name once by the world over its own arrays,
+which are written in place. They never allocate, so they run without numba's reference counting
 (``_nrt=False``): with it, every array read through the tuples in the frame loop paid an atomic
-increment and decrement, and the loop ran about 3x slower.
+increment and decrement, and the loop ran about 3x slower. ``tests/reference_dynamics.py`` is the
+slow, obvious single-car model the car is checked against; ``tests/test_trajectories.py`` holds
+the whole step to trajectories recorded when a numpy twin of this file still existed.
 """
 
 from __future__ import annotations
@@ -29,14 +60,35 @@ import numpy as np
 from numba import njit
 
 from sophy.sim.car import GRAVITY
-from sophy.sim.contacts import (
-    CONTACT_FRICTION, CONTACT_FRONT, CONTACT_MAX_ALONG_M, CONTACT_REAR, CONTACT_RESTITUTION, CONTACT_SIDE,
-)
-from sophy.sim.dynamics import ACCEL_FILTER, BLEND_HI, BLEND_LO, FRAME_DT, FRAMES_PER_STEP, MIN_LOAD_N, STEP_DT
-from sophy.sim.slipstream import SLIP_CONE_DEG, SLIP_FULL_SPEED_MPS, SLIP_MAX_CUT, SLIP_NEAR_M, SLIP_RANGE_M
-from sophy.sim.walls import WALL_CLEARANCE_M, WALL_FRICTION, WALL_RESTITUTION, WALL_SCRUB_PER_FRAME
 
 JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
+
+FRAME_DT = 1.0 / 60.0
+FRAMES_PER_STEP = 6  # an agent step of the world
+STEP_DT = FRAMES_PER_STEP * FRAME_DT  # 0.1 s
+BLEND_LO = 3.0  # m/s: fully kinematic below
+BLEND_HI = 8.0  # m/s: fully dynamic above
+ACCEL_FILTER = 0.5  # first-order filter on the accelerations used for load transfer
+MIN_LOAD_N = 0.0
+
+WALL_RESTITUTION = 0.1
+WALL_FRICTION = 0.4
+WALL_SCRUB_PER_FRAME = 0.02
+#: A car pushed out of a wall is left this far clear of it. Left exactly on the wall, a car
+#: resting against it would touch it or not in the next frame on the last bit of its position.
+WALL_CLEARANCE_M = 1e-3
+
+#: The part of a car in a contact (``World.contact_kind``), from the contact normal in its body frame.
+CONTACT_NONE, CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE = 0, 1, 2, 3
+CONTACT_RESTITUTION = 0.2
+CONTACT_MAX_ALONG_M = 40.0  # cars further apart than this along the centre line never touch
+CONTACT_FRICTION = 0.3
+
+SLIP_MAX_CUT = 0.35
+SLIP_NEAR_M = 8.0
+SLIP_RANGE_M = 35.0
+SLIP_CONE_DEG = 6.0
+SLIP_FULL_SPEED_MPS = 40.0
 SLIP_CONE_TAN = math.tan(math.radians(SLIP_CONE_DEG))
 
 
@@ -75,6 +127,7 @@ class CarConsts(NamedTuple):
     rolling_resistance: float
     yaw_inertia: float
     long_peak_slip: float
+    lat_peak_slip: float  # rad
     length: float
     half_len: float
     half_wid: float
@@ -158,17 +211,25 @@ class PairArrays(NamedTuple):
     tyres: np.ndarray  # [3, 4] float: one car's tyre loads and forces
 
 
-def car_consts(dyn, length_m: float, width_m: float) -> CarConsts:
-    """The kernels' constants of one car class from its :class:`~sophy.sim.dynamics.Dynamics`."""
+def car_consts(dyn) -> CarConsts:
+    """The kernels' constants of one car class from its :class:`~sophy.sim.dynamics.Dynamics`
+    (and the car's own parameters), each by name."""
     c = dyn.car
+    length_m, width_m = c.length_m, c.width_m
+    derived = {name: getattr(dyn, name) for name in (
+        "m", "a", "b", "L", "half_track", "static_front", "static_rear", "nominal_load", "k_drag", "k_down",
+        "lat_b", "lat_c", "long_b", "long_c", "max_steer", "steer_step")}
+    tyres = {name: getattr(dyn, name).copy() for name in ("wheel_x", "wheel_y", "drive_share", "brake_share")}
     return CarConsts(
-        dyn.m, dyn.a, dyn.b, dyn.L, dyn.half_track, dyn.static_front, dyn.static_rear, dyn.nominal_load,
-        dyn.k_drag, dyn.k_down, dyn.lat_b, dyn.lat_c, dyn.long_b, dyn.long_c, dyn.max_steer, dyn.steer_step,
-        dyn.aid_drive is not None, float(dyn.aid_drive or 0.0), dyn.aid_brake is not None, float(dyn.aid_brake or 0.0),
-        c.cg_height_m, c.track_width_m, c.aero_front_share, c.roll_front_share, c.tyre_mu, c.tyre_load_sensitivity,
-        c.max_drive_force_n, c.power_w, c.max_brake_force_n, c.rolling_resistance, c.yaw_inertia_kgm2,
-        c.long_peak_slip_ratio, length_m, length_m / 2, width_m / 2, (length_m**2 + width_m**2) * 1.05,
-        dyn.wheel_x.copy(), dyn.wheel_y.copy(), dyn.drive_share.copy(), dyn.brake_share.copy(),
+        **derived, **tyres,
+        has_aid_drive=dyn.aid_drive is not None, aid_drive=float(dyn.aid_drive or 0.0),
+        has_aid_brake=dyn.aid_brake is not None, aid_brake=float(dyn.aid_brake or 0.0),
+        cg_height=c.cg_height_m, track_width=c.track_width_m, aero_front_share=c.aero_front_share,
+        roll_front_share=c.roll_front_share, tyre_mu=c.tyre_mu, load_sensitivity=c.tyre_load_sensitivity,
+        max_drive_force=c.max_drive_force_n, power=c.power_w, max_brake_force=c.max_brake_force_n,
+        rolling_resistance=c.rolling_resistance, yaw_inertia=c.yaw_inertia_kgm2,
+        long_peak_slip=c.long_peak_slip_ratio, lat_peak_slip=math.radians(c.lat_peak_slip_deg),
+        length=length_m, half_len=length_m / 2, half_wid=width_m / 2, broad_r2=(length_m**2 + width_m**2) * 1.05,
     )
 
 
@@ -176,8 +237,9 @@ def track_arrays(track, banked: bool) -> TrackArrays:
     fields = {"tan_x": track.tangent[:, 0], "tan_y": track.tangent[:, 1], "section_id": track.section_id}
     props = np.column_stack([fields.get(name, getattr(track, name, None)) for name in TRACK_COLUMNS]).astype(np.float64)
     return TrackArrays(
-        np.ascontiguousarray(np.column_stack([track.x, track.y])), np.ascontiguousarray(props),
-        float(track.length_m), float(track.kerb_m), float(track.grass_grip), int(track._window), bool(banked),
+        xy=np.ascontiguousarray(np.column_stack([track.x, track.y])), props=np.ascontiguousarray(props),
+        length_m=float(track.length_m), kerb_m=float(track.kerb_m), grass_grip=float(track.grass_grip),
+        window=int(track.search_window), banked=bool(banked),
     )
 
 
@@ -185,9 +247,10 @@ def pair_arrays(n_worlds: int, n_cars: int, contact: np.ndarray, contact_kind: n
                 ghost: np.ndarray) -> PairArrays:
     pairs = max(1, n_cars * (n_cars - 1) // 2)
     return PairArrays(
-        contact, contact_kind, ghost, np.zeros(n_worlds, np.int64), np.zeros((n_worlds, pairs), np.int64),
-        np.zeros((n_worlds, pairs), np.int64), np.zeros((pairs, 5)), np.zeros((pairs, 2), np.int64),
-        np.full(n_cars, -1, np.int64), np.zeros((n_cars, 5)), np.zeros((4, 2)), np.zeros((3, 4)),
+        contact=contact, contact_kind=contact_kind, ghost=ghost, cand_n=np.zeros(n_worlds, np.int64),
+        cand_i=np.zeros((n_worlds, pairs), np.int64), cand_j=np.zeros((n_worlds, pairs), np.int64),
+        hit_f=np.zeros((pairs, 5)), hit_ij=np.zeros((pairs, 2), np.int64), touched=np.full(n_cars, -1, np.int64),
+        vel=np.zeros((n_cars, 5)), axes=np.zeros((4, 2)), tyres=np.zeros((3, 4)),
     )
 
 
@@ -220,11 +283,26 @@ def _along_apart(s_a, s_b, length):
 
 
 @njit(inline="always", **JIT)
+def peak_friction(ck, load):
+    """The load-sensitive peak friction coefficient of a tyre under ``load`` (N), before the
+    surface's grip: the one friction law of the car and of the built-in AI's grip estimates."""
+    mu = ck.tyre_mu * (1.0 - ck.load_sensitivity * (load / ck.nominal_load - 1.0))
+    return max(mu, 0.3 * ck.tyre_mu)
+
+
+@njit(inline="always", **JIT)
+def resistance(ck, speed, drag_scale):
+    """Aerodynamic drag (cut by ``drag_scale``) plus rolling resistance, which grows with the
+    downforce (N)."""
+    return ck.k_drag * drag_scale * speed**2 + ck.rolling_resistance * (ck.m * GRAVITY + ck.k_down * speed**2)
+
+
+@njit(inline="always", **JIT)
 def _tyre_loads(k, st, ck, speed, load):
-    """Per-tyre loads of car ``k`` into ``load[4]`` (``Dynamics.tyre_loads``)."""
+    """Per-tyre loads of car ``k`` into ``load[4]``, tyre order fl, fr, rl, rr."""
     down = ck.k_down * speed**2
-    long_shift = ck.m * st.ax[k] * ck.cg_height / ck.L
-    lat_shift = ck.m * st.ay[k] * ck.cg_height / ck.track_width
+    long_shift = ck.m * st.ax[k] * ck.cg_height / ck.L  # + moves load to the rear
+    lat_shift = ck.m * st.ay[k] * ck.cg_height / ck.track_width  # + (a left turn) loads the right
     front = 0.5 * (ck.static_front + down * ck.aero_front_share - long_shift)
     rear = 0.5 * (ck.static_rear + down * (1 - ck.aero_front_share) + long_shift)
     lf = lat_shift * ck.roll_front_share
@@ -240,13 +318,14 @@ def _tyre_loads(k, st, ck, speed, load):
 @njit(inline="always", **JIT)
 def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
     """Slip angles, then each tyre's longitudinal and lateral force into ``fx``/``fy``
-    (``Dynamics.integrate_frame``: the magic formula, the aids and the friction ellipse)."""
+    (the magic formula, the aids and the friction ellipse)."""
     vx, vy, r = st.vx[k], st.vy[k], st.yaw_rate[k]
     drive = throttle * min(ck.max_drive_force, ck.power / max(vx, 1.0))
+    # Brakes act only while rolling forward; a stopped car is held by the clamp vx >= 0.
     brake_f = brake * ck.max_brake_force * (1.0 if vx > 0.05 else 0.0)
     for t in range(4):
-        mu = ck.tyre_mu * (1.0 - ck.load_sensitivity * (load[t] / ck.nominal_load - 1.0))
-        fmax = max(mu, 0.3 * ck.tyre_mu) * st.surface_grip[k, t] * load[t]
+        fmax = peak_friction(ck, load[t]) * st.surface_grip[k, t] * load[t]
+        # The slip angle from the velocity of the wheel's contact patch.
         wvx = vx - r * ck.wheel_y[t]
         wvy = vy + r * ck.wheel_x[t]
         alpha = (delta if t < 2 else 0.0) - math.atan2(wvy, max(abs(wvx), 1.0))
@@ -254,6 +333,7 @@ def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
         fy0 = fmax * math.sin(ck.lat_c * math.atan(ck.lat_b * alpha))
         demand = drive * ck.drive_share[t] - brake_f * ck.brake_share[t]
         safe_fmax = max(fmax, 1e-6)
+        # The grip the lateral force leaves (the friction ellipse, normalised to a circle).
         spare = math.sqrt(max(fmax * fmax - fy0 * fy0, 0.0))
         if demand >= 0:
             cap = spare * ck.aid_drive if ck.has_aid_drive else fmax
@@ -264,11 +344,13 @@ def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
         f_x = _clip(demand, -cap, cap)
         if report:
             use = abs(f_x) / safe_fmax
+            # Only an unaided tyre can be asked for more than its grip: it then spins or locks.
             excess = 0.0 if aided else max(abs(demand) / safe_fmax - 1.0, 0.0)
             kappa = math.tan(math.asin(min(use, 1.0)) / ck.long_c) / ck.long_b
             if excess > 0:
                 kappa = ck.long_peak_slip * (1 + 4 * excess)
             st.slip_ratio[k, t] = _sign(f_x) * min(kappa, 1.0)
+        # The friction ellipse: the lateral force gets what the transmitted Fx leaves of the grip.
         lat_cap = math.sqrt(max(fmax * fmax - f_x * f_x, 0.0))
         fx[t] = f_x
         fy[t] = _clip(fy0, -lat_cap, lat_cap)
@@ -276,8 +358,12 @@ def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
 
 @njit(inline="always", **JIT)
 def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, banked, report, scratch):
-    """Advance car ``k`` by one frame (``Dynamics.integrate_frame`` for one row)."""
+    """Advance car ``k`` by one frame. Commands are in [-1, 1]; ``slope`` is the road's grade
+    along the car and ``bank`` its bank angle across it (rad, > 0 raises the car's right side,
+    whose gravity pushes the car left). ``report`` asks for the slip-ratio estimate (an output
+    only, skipped in the frames of a step whose state nobody observes)."""
     dt = FRAME_DT
+    # The steering follows its command at a bounded rate.
     target = _clip(steer_cmd, -1.0, 1.0) * ck.max_steer
     st.steer[k] += _clip(target - st.steer[k], -ck.steer_step, ck.steer_step)
     delta = st.steer[k]
@@ -294,8 +380,7 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
     fxf, fyf = fx[0] + fx[1], fy[0] + fy[1]
     fxr, fyr = fx[2] + fx[3], fy[2] + fy[3]
     cos_d, sin_d = math.cos(delta), math.sin(delta)
-    resist = ck.k_drag * drag_scale * speed**2 + ck.rolling_resistance * (ck.m * GRAVITY + ck.k_down * speed**2)
-    resist = resist * (1.0 if vx > 0.01 else 0.0)
+    resist = resistance(ck, speed, drag_scale) * (1.0 if vx > 0.01 else 0.0)
     grade = ck.m * GRAVITY * slope / math.sqrt(1.0 + slope**2)
     force_x = fxf * cos_d - fyf * sin_d + fxr - resist - grade
     force_y = fxf * sin_d + fyf * cos_d + fyr
@@ -305,10 +390,14 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
     yaw_moment += ck.half_track * ((fx[1] + fx[3]) - (fx[0] + fx[2]))
     ax_spec = force_x / ck.m
     ay_spec = force_y / ck.m
+    # The body frame turns by r*dt: rotate the velocity exactly (explicit Euler on the vy*r,
+    # -vx*r terms would grow |v| by sqrt(1 + (r dt)^2) a frame, energy from nowhere in a spin),
+    # then add the forces. No reverse gear: vx >= 0.
     cos_r, sin_r = math.cos(r * dt), math.sin(r * dt)
     vx_new = max(vx * cos_r - vy * -sin_r + ax_spec * dt, 0.0)
     vy_new = vx * -sin_r + vy * cos_r + ay_spec * dt
     r_new = r + yaw_moment / ck.yaw_inertia * dt
+    # The low-speed blend into the kinematic bicycle model.
     w = _clip((speed - BLEND_LO) / (BLEND_HI - BLEND_LO), 0.0, 1.0)
     r_kin = vx_new * math.tan(delta) / ck.L
     st.yaw_rate[k] = w * r_new + (1 - w) * r_kin
@@ -325,8 +414,9 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
 # ---------------------------------------------------------------------- track, walls, surface
 @njit(inline="always", **JIT)
 def _nearest_point(tr, px, py, hint):
-    """The nearest centre-line point: a window around ``hint``, else the whole line
-    (``Track.project``'s search, first minimum on ties as ``argmin``)."""
+    """The nearest centre-line point: a window of ``±window`` points around ``hint`` (the last
+    nearest index), else, when the best match lies on the window's edge or far from the centre
+    line, the whole line (the first minimum on ties)."""
     n = tr.xy.shape[0]
     best, arg, at = np.inf, 0, 0
     first = hint - tr.window
@@ -363,6 +453,8 @@ def _project_car(k, st, tr):
     tx, ty = row[T_TAN_X], row[T_TAN_Y]
     along = dx * tx + dy * ty
     lat = -dx * ty + dy * tx
+    # The curvature correction: on an arc, the along-track offset at lateral n maps to
+    # ``along / (1 - kappa n)`` of centre-line arc length.
     denom = max(1.0 - row[T_CURV] * lat, 0.2)
     st.s[k] = _mod(row[T_S] + along / denom, tr.length_m)
     st.lateral[k] = lat
@@ -376,7 +468,7 @@ def _project_car(k, st, tr):
 
 @njit(inline="always", **JIT)
 def _wall_car(k, st, tr, ck):
-    """Push car ``k`` out of a wall and take its speed into it (``WallsMixin._walls``)."""
+    """Push car ``k`` out of a wall, take its speed into it and scrub its speed along it."""
     extent = ck.half_wid * abs(st.rel_cos[k]) + ck.half_len * abs(st.rel_sin[k])
     idx = st.track_index[k]
     pen_left = st.lateral[k] + extent - tr.props[idx, T_WALL_L]
@@ -386,15 +478,16 @@ def _wall_car(k, st, tr, ck):
     if not hit:
         return
     st.wall_contact[k] = True
-    side = 1.0 if pen_left > 0 else -1.0
+    side = 1.0 if pen_left > 0 else -1.0  # +1: the left wall
     push = -side * (max(pen_left if side > 0 else pen_right, 0.0) + WALL_CLEARANCE_M)
-    nx, ny = -math.sin(st.track_heading[k]), math.cos(st.track_heading[k])
+    nx, ny = -math.sin(st.track_heading[k]), math.cos(st.track_heading[k])  # the centre line's left normal
     st.x[k] += push * nx
     st.y[k] += push * ny
     st.lateral[k] += push
     cy, sy = math.cos(st.yaw[k]), math.sin(st.yaw[k])
     vwx = st.vx[k] * cy - st.vy[k] * sy
     vwy = st.vx[k] * sy + st.vy[k] * cy
+    # The world velocity: remove its part into the wall, then scrub the part along it.
     into = max((vwx * nx + vwy * ny) * side, 0.0)
     vwx -= side * (1 + WALL_RESTITUTION) * into * nx
     vwy -= side * (1 + WALL_RESTITUTION) * into * ny
@@ -409,7 +502,7 @@ def _wall_car(k, st, tr, ck):
 
 
 @njit(inline="always", **JIT)
-def _surface_car(k, st, tr, ck):
+def _tyres_out(k, st, tr, ck):
     """Tyres off the tarmac and kerb, the off-course flag and the surface grip of car ``k``."""
     idx = st.track_index[k]
     left, right = tr.props[idx, T_WIDTH_L] + tr.kerb_m, -(tr.props[idx, T_WIDTH_R] + tr.kerb_m)
@@ -421,6 +514,12 @@ def _surface_car(k, st, tr, ck):
         st.surface_grip[k, t] = tr.grass_grip if o else 1.0
         out += o
     st.off_course[k] = out >= 3 and st.active[k]
+
+
+@njit(inline="always", **JIT)
+def _surface_car(k, st, tr, ck):
+    """Car ``k``'s surface after a frame, and its off-course and wall timers."""
+    _tyres_out(k, st, tr, ck)
     if st.off_course[k]:
         st.off_course_time[k] += FRAME_DT
         st.lap_off_course_time[k] += FRAME_DT
@@ -428,10 +527,32 @@ def _surface_car(k, st, tr, ck):
         st.wall_time[k] += FRAME_DT
 
 
+@njit(**JIT)
+def place(st, tr, ck, cars):
+    """Project the just-launched ``cars`` (flat indices) onto the track and set their surfaces."""
+    for k in cars:
+        _project_car(k, st, tr)
+        _tyres_out(k, st, tr, ck)
+
+
+@njit(**JIT)
+def integrate_loose(st, ck, steer, pedal, drag_scale, slope, frames, scratch):
+    """``frames`` frames of the cars of ``st`` on a plane off any track (the dynamics' tests, a
+    car's top speed), on the grip of ``st.surface_grip``; the slip ratio is reported in the last
+    frame. ``scratch`` is ``[3, 4]``."""
+    for frame in range(frames):
+        for k in range(st.x.shape[0]):
+            _integrate_car(k, st, ck, steer[k], pedal[k], drag_scale[k], slope[k], 0.0, False, frame == frames - 1,
+                           scratch)
+
+
 # ---------------------------------------------------------------------- cars against cars
 @njit(**JIT)
 def broad_phase(st, pr, ck, n_cars, length_m):
-    """The step's candidate pairs of each world (``ContactsMixin._contact_candidates``)."""
+    """The pairs of each world that may touch during the coming step (once per step): those
+    within the contact radius plus the distance the two can close in one step (their speeds,
+    with a 50 % and 1 m margin for impulses), and near along the lap, since cars far apart along
+    it are on different levels of a crossover (a bridge over the track), however close in x, y."""
     reach0 = math.sqrt(ck.broad_r2)
     for w in range(pr.cand_n.shape[0]):
         n = 0
@@ -504,8 +625,11 @@ def _kind(bx, by):
 
 @njit(**JIT)
 def _contacts_world(w, st, pr, ck, n_cars):
-    """Separate world ``w``'s overlapping pairs, exchange their impulses in order and flag them
-    (``ContactsMixin._contacts`` and ``_impulses``). Returns 1 if the impulses raised the energy."""
+    """Separate world ``w``'s overlapping pairs (each car half the depth plus a 1 cm slop), exchange
+    their impulses one contact after another (a car may touch several in a frame) and flag them.
+    The velocities go back to the body frame with the forward speed floored at 0, which only
+    removes energy. Returns 1 if the impulses raised the energy: an audit kept for the fuzz
+    checks (``World.energy_gaining_contacts``)."""
     hits = _narrow_phase(w, st, pr, ck, n_cars)
     if hits == 0:
         return 0
@@ -559,19 +683,25 @@ def _energy(vx, vy, r, ck):
 @njit(**JIT)
 def _impulse(vel, a, b, n_x, n_y, r_x, r_y, ck):
     """The normal then the friction impulse between cars ``a`` and ``b`` (world-frame ``vel``
-    rows: vx, vy, yaw rate), as ``ContactsMixin._impulses`` applies one pair."""
+    rows: vx, vy, yaw rate). ``n`` is the contact normal from a to b, and the contact point sits
+    at ``+r`` from a's centre (``-r`` from b's). The normal impulse leaves the closing speed at
+    the point times ``-CONTACT_RESTITUTION``; the friction impulse at most stops the sliding
+    there, capped at ``CONTACT_FRICTION`` times the normal one. Each uses the current velocities
+    and the pair's effective mass (mass and yaw inertia): momentum is conserved and no impulse
+    adds kinetic energy."""
     inv_m = 1.0 / ck.m
     inv_i = 1.0 / ck.yaw_inertia
     normal = 0.0
     for phase in range(2):
         d_x, d_y = (n_x, n_y) if phase == 0 else (-n_y, n_x)
+        # b's point against a's along d; the arm is r x d (b's is -r x d).
         rel = ((vel[b, 0] + vel[b, 2] * r_y - vel[a, 0] + vel[a, 2] * r_y) * d_x
                + (vel[b, 1] - vel[b, 2] * r_x - vel[a, 1] - vel[a, 2] * r_x) * d_y)
         arm = r_x * d_y - r_y * d_x
         k = 2.0 * inv_m + 2.0 * arm * arm * inv_i
         if phase == 0:
             if rel >= 0.0:
-                return
+                return  # parting already: no impulse, no friction
             lam = -(1.0 + CONTACT_RESTITUTION) * rel / k
             normal = lam
         else:
@@ -587,7 +717,7 @@ def _impulse(vel, a, b, n_x, n_y, r_x, r_y, ck):
 # ---------------------------------------------------------------------- the step
 @njit(**JIT)
 def slipstream(st, pr, ck, n_cars, length_m):
-    """Each car's drag cut from the cars ahead of it (``SlipstreamMixin._slipstream``)."""
+    """Each car's drag cut from the cars ahead of it, capped at ``SLIP_MAX_CUT``."""
     lead = pr.vel  # per car of the world: the speed factor, cos and sin of the yaw
     for w in range(pr.ghost.shape[0]):
         base = w * n_cars
@@ -614,7 +744,7 @@ def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
     behind = -(dx * c - dy * -s) - ck.length
     if not behind > -ck.length * 0.5:
         return 0.0
-    ds = _along_apart(st.s[gi], st.s[gj], length_m)
+    ds = _along_apart(st.s[gi], st.s[gj], length_m)  # not a car on a bridge above
     if not ds < CONTACT_MAX_ALONG_M + SLIP_RANGE_M:
         return 0.0
     side = dx * -s + dy * c
@@ -626,8 +756,8 @@ def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
 
 @njit(**JIT)
 def step_frames(st, tr, ck, pr, n_cars, actions, held, hold):
-    """One agent step of every world: the numpy path's ``World.step`` from its slipstream and
-    broad phase to its lap timing (one call, so one dispatch). ``actions``/``held`` are
+    """One agent step of every world, from its slipstream and broad phase to its surfaces (one
+    call, so one dispatch; the world times the laps). ``actions``/``held`` are
     ``[n, 2]``; car k drives ``held`` for its first ``hold[k]`` frames. Returns the number of
     contact resolutions that raised the energy."""
     slipstream(st, pr, ck, n_cars, tr.length_m)

@@ -101,7 +101,7 @@ def _lateral_limit_table(dyn: Dynamics, v_grid: np.ndarray) -> np.ndarray:
     """Steady-state acceleration the tyres allow at each speed (m/s^2), with downforce."""
     car = dyn.car
     load = (car.mass_kg * GRAVITY + dyn.k_down * v_grid**2) / 4
-    return GRIP_USE * dyn.peak_friction(load, 1.0) * 4 * load / car.mass_kg
+    return GRIP_USE * dyn.peak_friction(load) * 4 * load / car.mass_kg
 
 
 class _Envelope:

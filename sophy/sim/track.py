@@ -50,17 +50,6 @@ class Section:
         return self.s_end - self.s_start
 
 
-@dataclasses.dataclass
-class Projection:
-    """Where a batch of positions lies relative to the centre line."""
-
-    s: np.ndarray  # arc length of the nearest centre-line point (m)
-    n: np.ndarray  # signed lateral offset, + left (m)
-    heading: np.ndarray  # centre-line heading at s (rad)
-    index: np.ndarray  # nearest centre-line point (int64), a hint for the next call
-    section: np.ndarray  # section index (int64)
-
-
 class Track:
     """A closed circuit sampled at a uniform spacing.
 
@@ -103,9 +92,7 @@ class Track:
         self._set_sections(sections or auto_sections(self.s, self.curvature, self.length_m))
         # Search window for the local projection: generous for one 1/60 s frame at 150 m/s
         # (2.5 m); a car that moved further is caught by the edge test and searched globally.
-        self._window = int(np.clip(np.ceil(5.0 / self.ds_m), 3, 64))
-        self._offsets = np.arange(-self._window, self._window + 1)
-        self._xy = np.stack([self.x, self.y], axis=1)
+        self.search_window = int(np.clip(np.ceil(5.0 / self.ds_m), 3, 64))
 
     def _set_geometry(self, x, y, width_left, width_right, z, bank, wall_offset, kerb_m) -> None:
         """Resample every field uniformly in arc length, then the walls, tangents, normals,
@@ -212,54 +199,6 @@ class Track:
         y = self.interp(self.y, s) + np.cos(psi) * n
         return x, y
 
-    # ------------------------------------------------------------------ projection
-    def project(self, xy: np.ndarray, hint: np.ndarray | None = None) -> Projection:
-        """Project positions ``xy[..., 2]`` onto the centre line.
-
-        With ``hint`` (the last nearest index per position) the search is local: a window of
-        ``±window`` points around the hint. A position whose best match lies on the window
-        edge, or far from the centre line, falls back to a global search.
-        """
-        shape = xy.shape[:-1]
-        p = xy.reshape(-1, 2)
-        m = p.shape[0]
-        if hint is None:
-            idx = self._global_nearest(p)
-        else:
-            h = np.asarray(hint, np.int64).reshape(-1)
-            cand = (h[:, None] + self._offsets[None, :]) % self.n_points
-            d2 = (self.x[cand] - p[:, :1]) ** 2 + (self.y[cand] - p[:, 1:]) ** 2
-            k = np.argmin(d2, axis=1)
-            idx = cand[np.arange(m), k]
-            best = d2[np.arange(m), k]
-            lost = (k == 0) | (k == len(self._offsets) - 1)
-            lost |= best > (self.wall_left[idx] + self.wall_right[idx] + 20.0) ** 2
-            if lost.any():
-                idx[lost] = self._global_nearest(p[lost])
-        d = p - self._xy[idx]
-        t = self.tangent[idx]
-        along = d[:, 0] * t[:, 0] + d[:, 1] * t[:, 1]
-        lat = -d[:, 0] * t[:, 1] + d[:, 1] * t[:, 0]
-        # Curvature correction: on an arc, the along-track offset at lateral n maps to
-        # ``along / (1 - kappa n)`` of centre-line arc length.
-        denom = np.clip(1.0 - self.curvature[idx] * lat, 0.2, None)
-        s = np.mod(self.s[idx] + along / denom, self.length_m)
-        heading = self.heading[idx] + self.curvature[idx] * along / denom
-        return Projection(
-            s=s.reshape(shape),
-            n=lat.reshape(shape),
-            heading=heading.reshape(shape),
-            index=idx.reshape(shape),
-            section=self.section_id[idx].reshape(shape),
-        )
-
-    def _global_nearest(self, p: np.ndarray) -> np.ndarray:
-        out = np.empty(len(p), np.int64)
-        for start in range(0, len(p), 256):  # chunks bound the memory of the distance matrix
-            q = p[start : start + 256]
-            d2 = (q[:, :1] - self.x[None, :]) ** 2 + (q[:, 1:] - self.y[None, :]) ** 2
-            out[start : start + 256] = np.argmin(d2, axis=1)
-        return out
 
     # ------------------------------------------------------------------ helpers
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -269,7 +208,7 @@ class Track:
     def lateral_xy(self, offset_m: np.ndarray) -> np.ndarray:
         """The points ``offset_m`` to the left of the centre line (one per track point, + left),
         ``[n_points, 2]``: a racing line from its offsets, or a kerb's inner edge."""
-        return self._xy + self.normal * np.asarray(offset_m, float)[:, None]
+        return np.stack([self.x, self.y], axis=1) + self.normal * np.asarray(offset_m, float)[:, None]
 
     def fingerprint(self) -> str:
         h = hashlib.sha1()
@@ -283,7 +222,7 @@ class Track:
         there touch only when close along the track as well (``World``'s contacts, slipstream)."""
         step = max(1, int(round(4.0 / self.ds_m)))
         idx = np.arange(0, self.n_points, step)
-        xy = self._xy[idx]
+        xy = np.stack([self.x[idx], self.y[idx]], axis=1)
         reach = (self.width_left + self.width_right)[idx]
         d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
         ds = np.abs(self.s[idx][:, None] - self.s[idx][None, :])
