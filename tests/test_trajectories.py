@@ -2,8 +2,9 @@
 
 - ``data/trajectories_601b5ca.npz`` (``trajectories.py``): every shipped track, 20-car worlds for
   10 s, the built-in AI's actions and random ones, recorded when the simulator still had its
-  numpy twin. Every float within 1e-8 (absolute below 1, relative above); every flag, contact
-  part, index and lap count identical; the AI's actions within 1e-8 too (its decisions).
+  numpy twin, and the built-in AI was numpy too. Every float within 1e-8 (absolute below 1,
+  relative above); every flag, contact part, index and lap count identical; the AI's actions
+  within 1e-8 too and its passing sides identical (its decisions).
 - ``data/env_race_e7e8e02.npz`` (``env_record.py``): 150 steps of a race with agents, AI
   opponents and delays, recorded before the race's set-up had one owner: the observations,
   rewards and every reward component.
@@ -67,6 +68,9 @@ def test_recorded_runs_touch_walls_and_cars(recorded):
         assert recorded[f"{run}off_course_time@{last}"].sum() > 0, track
         driven = recorded[f"{track}/ai/distance_m@{last}"] - recorded[f"{track}/ai/distance_m@{trajectories.EVERY}"]
         assert np.median(driven) > 300.0, track
+        passing = sum((recorded[f"{track}/ai_mixed/pass_side@{s}"] != 0).sum()
+                      for s in range(trajectories.EVERY, last + 1, trajectories.EVERY))
+        assert passing > 50, track  # the AI's traffic rules decide in the mixed-pace runs
 
 
 def test_env_race_of_e7e8e02():

@@ -7,6 +7,9 @@ action reaches it after a random input delay (held actions for 0-6 frames). Two 
 
 - ``ai``: the built-in AI drives every car, exactly its actions (they are recorded too, so its
   decisions are checked as well as the physics);
+- ``ai_mixed``: the same with a wide spread of pace between the cars (``skill_std`` 0.08), so
+  they catch each other: the AI's traffic rules (following, pulling out to pass, holding a lane
+  alongside) decide, and its passing side is recorded too;
 - ``random``: smoothed random actions with a forward bias, so cars touch, hit walls and leave
   the track.
 
@@ -27,7 +30,7 @@ FLOATS = ("x", "y", "yaw", "vx", "vy", "yaw_rate", "steer", "ax", "ay", "s", "la
           "off_course_time", "wall_time")
 TYRES = ("tyre_load", "slip_angle", "slip_ratio")  # recorded in the last step only
 EXACT = ("track_index", "tyre_out", "off_course", "wall_contact", "contact", "contact_kind", "laps_completed")
-DRIVERS = ("ai", "random")
+DRIVERS = ("ai", "ai_mixed", "random")
 
 
 def _field(world, name):
@@ -50,7 +53,7 @@ def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]
     speed = np.tile(np.linspace(45.0, 25.0, 20), (2, 1))
     world.ghost[1] = True
     world.reset(np.ones((2, 20), bool), s, lateral, speed)
-    ai = BuiltinAI(world, seed=seed)
+    ai = BuiltinAI(world, skill_std=0.08 if driver == "ai_mixed" else 0.015, seed=seed)
     out: dict[str, np.ndarray] = {}
     actions_seen = []
     held = np.zeros((2, 20, 2))
@@ -58,7 +61,7 @@ def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]
     for step in range(STEPS):
         if step == 30:
             world.deactivate(np.eye(2, 20, 5, dtype=bool))
-        if driver == "ai":
+        if driver.startswith("ai"):
             actions = np.asarray(ai.actions(), np.float64).copy()
         else:
             noise = 0.7 * noise + 0.3 * rng.uniform(-1.0, 1.0, (2, 20, 2))
@@ -70,6 +73,8 @@ def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]
         if (step + 1) % EVERY == 0:
             for name in FLOATS + EXACT + (TYRES if step + 1 == STEPS else ()):
                 out[f"{name}@{step + 1}"] = np.array(_field(world, name))
+            if driver.startswith("ai"):
+                out[f"pass_side@{step + 1}"] = ai.pass_side.copy()
     out["actions"] = np.stack(actions_seen)
     out["energy_gaining_contacts"] = np.array(world.energy_gaining_contacts)
     return out
