@@ -56,3 +56,24 @@ def test_pid_driver_holds_offset_and_speed(tracks, offset):
         w.step(pid.actions())
     assert abs(w.lateral[0] - offset) < 0.5
     assert abs(w.speed()[0] - 45.0) < 1.5
+
+
+def test_the_ai_decides_for_the_cars_asked_as_for_all(tracks):
+    """Asked for some cars, the AI gives each the action it gives when asked for all (each car's
+    decision is its own), and zeros to the others."""
+    track = tracks["maggiore"]
+    world = World(track, get_car(track.default_car), 2, 10)
+    i = np.arange(10)
+    world.reset(np.ones((2, 10), bool), np.tile(-9.0 * i, (2, 1)), np.tile(np.where(i % 2, 1.5, -1.5), (2, 1)),
+                np.tile(np.linspace(40.0, 25.0, 10), (2, 1)))
+    ai = BuiltinAI(world, skill_std=0.08, seed=1)
+    for _ in range(30):
+        world.step(ai.actions())
+    cars = np.array([1, 4, 12, 19])
+    side = ai.pass_side.copy()
+    every = ai.actions().reshape(-1, 2)
+    ai.pass_side[:] = side
+    some = ai.actions(cars).reshape(-1, 2)
+    np.testing.assert_array_equal(some[cars], every[cars])
+    assert not np.delete(some, cars, axis=0).any()
+    assert np.abs(every).sum() > 0

@@ -296,12 +296,12 @@ class RolloutWorker:
             if warm.any():
                 actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
             if demo.any():
-                actions[demo] = self.demo_ai.actions().reshape(-1, 2)[cars[demo]]
+                actions[demo] = self.demo_ai.actions(cars[demo]).reshape(-1, 2)[cars[demo]]
             t_teacher = time.perf_counter()
             labels = None
             if self.teacher is not None and not (exploit.all()):
                 # the teacher's action in each car's present state: the label of this step's obs
-                labels = self.teacher.actions().reshape(-1, 2)[cars].astype(np.float32)
+                labels = self.teacher.actions(cars).reshape(-1, 2)[cars].astype(np.float32)
                 labels[exploit] = np.nan  # eval cars are never labelled (nor recorded)
             t1 = time.perf_counter()
             timers["rollout_teacher"] += t1 - t_teacher

@@ -145,12 +145,10 @@ class MixedDriver:
     def actions(self) -> np.ndarray:
         w = self.world
         out = np.zeros((w.n, 2))
-        if (self.kind == KIND_AI).any():
-            a = self.ai.actions().reshape(w.n, 2)
-            out[self.kind == KIND_AI] = a[self.kind == KIND_AI]
-        if (self.kind == KIND_PID).any():
-            a = self.pid.actions().reshape(w.n, 2)
-            out[self.kind == KIND_PID] = a[self.kind == KIND_PID]
+        for kind, driver in ((KIND_AI, self.ai), (KIND_PID, self.pid)):
+            cars = np.flatnonzero(self.kind == kind)
+            if cars.size:
+                out[cars] = driver.actions(cars).reshape(w.n, 2)[cars]
         for slot, policy in self.policies.items():
             cars = np.flatnonzero((self.kind == KIND_POLICY) & (self.policy_slot == slot))
             if cars.size:

@@ -1,4 +1,4 @@
-"""Scripted drivers, batched over every car of a :class:`~sophy.sim.world.World`.
+"""Scripted drivers, batched over every car of a :class:`~sophy.sim.world.World`, compiled.
 
 Both emit actions in the agent's own action space, ``[worlds, cars, 2]`` of (steering,
 throttle/brake) in [-1, 1], so any car can be handed between a driver and a policy.
@@ -9,16 +9,24 @@ throttle/brake) in [-1, 1], so any car can be handed between a driver and a poli
 - :class:`PIDDriver` holds a target lateral offset (left, centre or right of the centre line)
   and a target speed, as the paper's slipstream-training opponents did.
 
-Both steer with the same law: pure pursuit of a point a speed-scaled preview ahead on their path,
-with yaw-rate damping and counter-steer in a slide, capped at what the tyres can hold.
+Both steer with the same laws (:func:`_follow_path`, :func:`_follow_line`): pure pursuit of a
+point a speed-scaled preview ahead, or tracking of a line known at the car's place, with yaw-rate
+damping and counter-steer in a slide, capped at what the tyres can hold. Each car's decision is
+its own, car by car in numba (the same kernels' conventions as :mod:`sophy.sim.kernel`): it reads
+the other cars of its world but nothing another car decided this step. ``NUMBA_DISABLE_JIT=1``
+runs them as plain Python.
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
+from numba import njit
 
 from sophy.sim.car import GRAVITY
-from sophy.sim.dynamics import rotate
+from sophy.sim.kernel import JIT, along_gap, clamp, peak_friction, wrap
 from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
 from sophy.sim.world import World
 
@@ -31,96 +39,311 @@ REJOIN_MPS = 2.0  # ... and never faster across the track than this, so a car re
 UNDERSTEER_SHARE = 0.5  # line tracking: feed forward this share of the peak slip angle per share of grip used
 YAW_RATE_GAIN = 0.1  # line tracking: steer per rad/s of yaw rate off the line's
 SPEED_GAIN = 0.6  # pedal per m/s of speed error
-SLIDE_EASE_RAD = np.deg2rad(2.5)  # side-slip beyond this eases the pedal, to a fifth at twice it
+SLIDE_EASE_RAD = math.radians(2.5)  # side-slip beyond this eases the pedal, to a fifth at twice it
 ALONGSIDE_M = 1.0  # a car whose centre is within a car length plus this is alongside
 PASS_MAX_CURVATURE = 1 / 250  # the AI pulls out to pass only where the next 2 s are this straight
 LANE_GAP_M = 1.0  # the clearance the AI keeps to a car alongside
 AI_EDGE_EXTRA_M = 0.5  # the AI keeps this much further from the edges than the racing line does
 YIELD_MPS = 2.0  # a car whose line is blocked by a car alongside and ahead drops this far below its speed
+AHEAD_M = 40.0  # a car further ahead than this (bumper to bumper) does not hold the AI up
+STRAIGHT_SAMPLES = 5  # the points over the next 2 s at which the line must be straight to pass
 
 
-def follow_path(
-    world: World,
-    target_s: np.ndarray,
-    target_offset: np.ndarray,
-    target_speed: np.ndarray,
-) -> np.ndarray:
-    """Actions [n, 2] for every car: pure pursuit of a path point, and a speed hold (flat arrays).
+class Line(NamedTuple):
+    """The track's and the racing line's per-point fields the drivers read, by name."""
 
-    ``target_s``/``target_offset`` give the pursued point (arc length and lateral offset) on the
-    path, a preview distance ahead of each car.
-    """
-    st = world.state
-    v = np.maximum(st.speed(), 1.0)
-    dyn = world.dyn
-    px, py = world.track.position(target_s, target_offset)
-    dx, dy = px - st.x, py - st.y
-    c, s = np.cos(st.yaw), np.sin(st.yaw)
-    ahead, left = rotate(dx, dy, c, -s)  # the target in the car's frame
-    ahead = np.maximum(ahead, 1.0)
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    width_left: np.ndarray
+    width_right: np.ndarray
+    ref_offset: np.ndarray  # the racing line (zeros for a driver with none)
+    ref_heading: np.ndarray
+    ref_curvature: np.ndarray
+    ref_speed: np.ndarray
+    length_m: float
+    ds_m: float
+
+
+def line_of(track, ref: ReferenceLap | None) -> Line:
+    zeros = np.zeros(track.n_points)
+    fields = {"offset": zeros, "heading": zeros, "curvature": zeros, "speed": zeros} if ref is None else {
+        "offset": ref.offset, "heading": ref.heading, "curvature": ref.curvature, "speed": ref.speed}
+    return Line(x=track.x, y=track.y, heading=track.heading, curvature=track.curvature, width_left=track.width_left,
+                width_right=track.width_right, **{f"ref_{k}": np.ascontiguousarray(v, np.float64) for k, v in fields.items()},
+                length_m=float(track.length_m), ds_m=float(track.ds_m))
+
+
+class Skill(NamedTuple):
+    """The AI's per-car skill and state (flat, the driver's own arrays) and its car's size."""
+
+    pace: np.ndarray
+    line_bias: np.ndarray
+    pass_side: np.ndarray  # +1 passing on the left, -1 right, 0 not passing
+    margin: float
+    length: float
+    width: float
+
+
+# ---------------------------------------------------------------------- the line, sampled
+@njit(inline="always", **JIT)
+def _at(line, field, s):
+    """Periodic linear interpolation of a per-point field at arc length ``s`` (``Track.interp``)."""
+    u = wrap(s, line.length_m) / line.ds_m
+    i0 = int(math.floor(u))
+    w = u - i0
+    n = field.shape[0]
+    i0 %= n
+    i1 = i0 + 1
+    if i1 == n:
+        i1 = 0
+    return field[i0] * (1.0 - w) + field[i1] * w
+
+
+@njit(inline="always", **JIT)
+def _angle_at(line, field, s):
+    """Periodic interpolation of an angle field across the +-pi seam (``Track.interp_angle``)."""
+    u = wrap(s, line.length_m) / line.ds_m
+    i0 = int(math.floor(u))
+    w = u - i0
+    n = field.shape[0]
+    i0 %= n
+    i1 = i0 + 1
+    if i1 == n:
+        i1 = 0
+    d = (field[i1] - field[i0] + math.pi) % (2 * math.pi) - math.pi
+    return field[i0] + w * d
+
+
+@njit(inline="always", **JIT)
+def _preview(speed):
+    """Pure-pursuit preview distance: short in hairpins, long at speed."""
+    return clamp(0.45 * speed + 3.0, 6.0, 60.0)
+
+
+# ---------------------------------------------------------------------- steering laws
+@njit(inline="always", **JIT)
+def _controls(k, st, ck, delta, target_speed, out):
+    """Steering (never more than the tyres can hold) and pedal of car ``k`` for a road-wheel
+    angle ``delta``: the cap is the kinematic angle of the grip-limited curvature plus part of
+    the peak slip angle (less at speed)."""
+    speed = math.hypot(st.vx[k], st.vy[k])
+    v = max(speed, 1.0)
+    load = (ck.m * GRAVITY + ck.k_down * v * v) / 4
+    kappa_max = 0.95 * peak_friction(ck, load) * 4 * load / ck.m / (v * v)
+    limit = math.atan(ck.L * kappa_max) + clamp(25.0 / v, 0.35, 1.0) * ck.lat_peak_slip
+    out[k, 0] = clamp(clamp(delta, -limit, limit) / ck.max_steer, -1.0, 1.0)
+    pedal = clamp(SPEED_GAIN * (target_speed - speed), -1.0, 1.0)
+    # In a slide ease off the pedal, brake or throttle, so the tyres have grip left to catch it.
+    beta = abs(math.atan2(st.vy[k], max(st.vx[k], 1.0)))
+    out[k, 1] = pedal * clamp(1.0 - (beta - SLIDE_EASE_RAD) / SLIDE_EASE_RAD, 0.2, 1.0)
+
+
+@njit(inline="always", **JIT)
+def _follow_path(k, st, line, ck, target_s, target_offset, target_speed, out):
+    """Car ``k``'s actions: pure pursuit of the path point at ``target_s``, ``target_offset`` (a
+    preview ahead of the car), and a speed hold."""
+    v = max(math.hypot(st.vx[k], st.vy[k]), 1.0)
+    psi = _angle_at(line, line.heading, target_s)
+    px = _at(line, line.x, target_s) - math.sin(psi) * target_offset
+    py = _at(line, line.y, target_s) + math.cos(psi) * target_offset
+    dx, dy = px - st.x[k], py - st.y[k]
+    c, s = math.cos(st.yaw[k]), math.sin(st.yaw[k])
+    ahead = max(dx * c - dy * -s, 1.0)  # the target in the car's frame
+    left = dx * -s + dy * c
     kappa = 2.0 * left / (ahead * ahead + left * left)
     # Yaw damping and counter-steer (along the body's side-slip when the rear steps out). Both
     # fade with speed: at 10 Hz a fast car answers within one step, and high gains oscillate.
-    fade = np.minimum(1.0, FADE_SPEED / v)
-    delta = np.arctan(dyn.L * kappa) - fade * YAW_DAMPING * (st.yaw_rate - v * kappa)
-    delta += fade * SLIDE_GAIN * np.arctan2(st.vy, np.maximum(st.vx, 1.0))
-    return _controls(world, delta, target_speed)
+    fade = min(1.0, FADE_SPEED / v)
+    delta = math.atan(ck.L * kappa) - fade * YAW_DAMPING * (st.yaw_rate[k] - v * kappa)
+    delta += fade * SLIDE_GAIN * math.atan2(st.vy[k], max(st.vx[k], 1.0))
+    _controls(k, st, ck, delta, target_speed, out)
 
 
-def follow_line(
-    world: World,
-    path_offset: np.ndarray,
-    path_heading: np.ndarray,
-    path_curvature: np.ndarray,
-    target_speed: np.ndarray,
-) -> np.ndarray:
-    """Actions [n, 2] for every car: track a line known at each car's own place (flat arrays).
+@njit(inline="always", **JIT)
+def _follow_line(k, st, ck, path_offset, path_heading, path_curvature, target_speed, out):
+    """Car ``k``'s actions tracking a line known at its own place: ``path_offset`` (m, + left) and
+    ``path_heading`` (world, rad) at its arc length, ``path_curvature`` a little ahead.
 
-    ``path_offset`` (m, + left) and ``path_heading`` (world, rad) are the line at the car's arc
-    length; ``path_curvature`` is the line's, a little ahead. Steering is the curvature's
-    kinematic angle (feed-forward), less the course-angle error to the line and a capped
-    correction of the lateral error (a Stanley law, its sideways speed capped), with yaw-rate damping and counter-steer
-    that fade with speed. Unlike pure pursuit it does not cut a line that runs along a limit.
-    """
-    st = world.state
-    v = np.maximum(st.speed(), 1.0)
-    dyn = world.dyn
-    beta = np.arctan2(st.vy, np.maximum(st.vx, 1.0))
-    heading_error = np.mod(st.yaw + beta - path_heading + np.pi, 2 * np.pi) - np.pi
-    rejoin = np.clip(LATERAL_GAIN * (world.lateral - path_offset), -REJOIN_MPS, REJOIN_MPS)
-    lateral = np.arctan(rejoin / (v + 2.0))
-    fade = np.minimum(1.0, FADE_SPEED / v)
+    Steering is the curvature's kinematic angle (feed-forward), less the course-angle error to
+    the line and a capped correction of the lateral error (a Stanley law, its sideways speed
+    capped), with yaw-rate damping and counter-steer that fade with speed. Unlike pure pursuit
+    it does not cut a line that runs along a limit."""
+    v = max(math.hypot(st.vx[k], st.vy[k]), 1.0)
+    beta = math.atan2(st.vy[k], max(st.vx[k], 1.0))
+    heading_error = (st.yaw[k] + beta - path_heading + math.pi) % (2 * math.pi) - math.pi
+    rejoin = clamp(LATERAL_GAIN * (st.lateral[k] - path_offset), -REJOIN_MPS, REJOIN_MPS)
+    lateral = math.atan(rejoin / (v + 2.0))
+    fade = min(1.0, FADE_SPEED / v)
     # The front tyres' slip at the line's lateral acceleration, as a share of the peak slip.
-    load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
-    grip_share = np.clip(v * v * path_curvature * dyn.m / (dyn.peak_friction(load) * 4 * load), -1.0, 1.0)
-    slip = UNDERSTEER_SHARE * grip_share * np.deg2rad(dyn.car.lat_peak_slip_deg)
-    delta = np.arctan(dyn.L * path_curvature) + slip - fade * HEADING_GAIN * heading_error - lateral
-    delta -= fade * YAW_RATE_GAIN * (st.yaw_rate - v * path_curvature)
+    load = (ck.m * GRAVITY + ck.k_down * v * v) / 4
+    grip_share = clamp(v * v * path_curvature * ck.m / (peak_friction(ck, load) * 4 * load), -1.0, 1.0)
+    slip = UNDERSTEER_SHARE * grip_share * ck.lat_peak_slip
+    delta = math.atan(ck.L * path_curvature) + slip - fade * HEADING_GAIN * heading_error - lateral
+    delta -= fade * YAW_RATE_GAIN * (st.yaw_rate[k] - v * path_curvature)
     delta += fade * SLIDE_GAIN * beta
-    return _controls(world, delta, target_speed)
+    _controls(k, st, ck, delta, target_speed, out)
 
 
-def _controls(world: World, delta: np.ndarray, target_speed: np.ndarray) -> np.ndarray:
-    """Steering (never more than the tyres can hold) and pedal for a road-wheel angle ``delta``:
-    the cap is the kinematic angle of the grip-limited curvature plus part of the peak slip
-    angle (less at speed)."""
-    st = world.state
-    dyn = world.dyn
-    v = np.maximum(st.speed(), 1.0)
-    load = (dyn.m * GRAVITY + dyn.k_down * v * v) / 4
-    kappa_max = 0.95 * dyn.peak_friction(load) * 4 * load / dyn.m / (v * v)
-    limit = np.arctan(dyn.L * kappa_max) + np.clip(25.0 / v, 0.35, 1.0) * np.deg2rad(dyn.car.lat_peak_slip_deg)
-    steer = np.clip(np.clip(delta, -limit, limit) / dyn.max_steer, -1.0, 1.0)
-    pedal = np.clip(SPEED_GAIN * (target_speed - st.speed()), -1.0, 1.0)
-    # In a slide ease off the pedal, brake or throttle, so the tyres have grip left to catch it.
-    beta = np.abs(np.arctan2(st.vy, np.maximum(st.vx, 1.0)))
-    pedal *= np.clip(1.0 - (beta - SLIDE_EASE_RAD) / SLIDE_EASE_RAD, 0.2, 1.0)
-    return np.stack([steer, pedal], axis=1)
+@njit(**JIT)
+def path_actions(st, line, ck, cars, target_s, target_offset, target_speed, out):
+    """Pure pursuit for each of ``cars`` (flat indices; targets per car of the world)."""
+    for k in cars:
+        _follow_path(k, st, line, ck, target_s[k], target_offset[k], target_speed[k], out)
 
 
-def preview_m(speed: np.ndarray) -> np.ndarray:
-    """Pure-pursuit preview distance: short in hairpins, long at speed."""
-    return np.clip(0.45 * speed + 3.0, 6.0, 60.0)
+@njit(**JIT)
+def pid_actions(st, line, ck, cars, offset, speed, out):
+    """The PID drivers' actions for ``cars``: pursue ``offset`` a preview ahead at ``speed``."""
+    for k in cars:
+        _follow_path(k, st, line, ck, st.s[k] + _preview(math.hypot(st.vx[k], st.vy[k])), offset[k], speed[k], out)
+
+
+# ---------------------------------------------------------------------- the built-in AI
+@njit(inline="always", **JIT)
+def _blocking(gap, side, width):
+    """Whether a car ``gap`` m ahead (bumper to bumper) and ``side`` m across is in the way."""
+    return gap > -1.0 and gap < AHEAD_M and abs(side) < width + 0.6
+
+
+@njit(inline="always", **JIT)
+def _bumper_gap(s_i, s_j, length_m, car_length):
+    """How far car j is ahead of car i along the lap, bumper to bumper (negative: behind)."""
+    gap = wrap(s_j - s_i, length_m)
+    if gap > length_m / 2:
+        gap -= length_m
+    return gap - car_length
+
+
+@njit(**JIT)
+def _anyone_blocked(st, sk, n_worlds, n_cars, length_m):
+    """Whether any car of any world has a car in the way: without one the AI skips its traffic
+    rules for everyone this step (and keeps its passing sides)."""
+    for w in range(n_worlds):
+        for i in range(n_cars):
+            gi = w * n_cars + i
+            for j in range(n_cars):
+                gj = w * n_cars + j
+                if j != i and st.active[gj] and _blocking(_bumper_gap(st.s[gi], st.s[gj], length_m, sk.length),
+                                                          st.lateral[gj] - st.lateral[gi], sk.width):
+                    return True
+    return False
+
+
+@njit(inline="always", **JIT)
+def _pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahead):
+    """Brake for a slower car ahead, or pull out to pass it when there is room: car ``gi``'s
+    target offset and speed."""
+    s_i, n_i = st.s[gi], st.lateral[gi]
+    v_i = math.hypot(st.vx[gi], st.vy[gi])
+    best, jn = np.inf, -1
+    for j in range(n_cars):  # the nearest car in the way (the first on ties)
+        gj = base + j
+        gap = _bumper_gap(s_i, st.s[gj], line.length_m, sk.length)
+        if gj != gi and st.active[gj] and _blocking(gap, st.lateral[gj] - n_i, sk.width) and gap < best:
+            best, jn = gap, gj
+    tn, tv = target_n, target_v
+    passing = False
+    if jn >= 0:
+        vj, nj = math.hypot(st.vx[jn], st.vy[jn]), st.lateral[jn]
+        tv = min(tv, vj + 0.6 * (best - (4.0 + 0.25 * v_i)))
+        # Pull out to the side with more room when the car ahead is slower than our target.
+        wl = _at(line, line.width_left, s_i) - sk.width / 2 - 1.0
+        wr = _at(line, line.width_right, s_i) - sk.width / 2 - 1.0
+        passing = vj < target_v - 1.0 and best > 3.0 and free_ahead
+        if passing:
+            # The side is chosen once per pass (the one with more room), so the line does not flick.
+            if sk.pass_side[gi] == 0:
+                sk.pass_side[gi] = 1 if (wl - nj) > (nj + wr) else -1
+            tn = min(nj + sk.width + 1.0, wl) if sk.pass_side[gi] > 0 else max(nj - sk.width - 1.0, -wr)
+    if not passing:
+        sk.pass_side[gi] = 0
+    return tn, tv
+
+
+@njit(inline="always", **JIT)
+def _hold_lane(gi, base, n_cars, st, line, sk, tn, tv):
+    """Never steer into a car alongside: with a car overlapping (centres within a car length
+    plus ALONGSIDE_M), keep the target at least a car width plus LANE_GAP_M off its side. A car
+    whose line is blocked so by a car ahead of it lifts, to tuck in behind."""
+    s_i, n_i = st.s[gi], st.lateral[gi]
+    keep = sk.width + LANE_GAP_M
+    upper, lower = np.inf, -np.inf
+    for j in range(n_cars):
+        gj = base + j
+        side = st.lateral[gj] - n_i
+        if gj != gi and st.active[gj] and _alongside(along_gap(st.s[gj], s_i, line.length_m), side, sk):
+            if side > 0:
+                upper = min(upper, st.lateral[gj] - keep)
+            else:
+                lower = max(lower, st.lateral[gj] + keep)
+    if lower > upper:  # boxed in on both sides: hold the present line
+        held = n_i
+    else:
+        held = min(max(tn, lower), upper)
+    if not abs(held - tn) > 0.5:
+        return held, tv
+    # Blocked by a car ahead (its centre in front): give the corner up.
+    slower = np.inf
+    for j in range(n_cars):
+        gj = base + j
+        side = st.lateral[gj] - n_i
+        gap = along_gap(st.s[gj], s_i, line.length_m)
+        if (gj != gi and st.active[gj] and _alongside(gap, side, sk) and gap > 0
+                and (side > 0) == (tn > held)):
+            slower = min(slower, math.hypot(st.vx[gj], st.vy[gj]))
+    if slower < np.inf:
+        tv = min(tv, slower - YIELD_MPS)
+    return held, tv
+
+
+@njit(inline="always", **JIT)
+def _alongside(centre_gap, side, sk):
+    beside = abs(side) > sk.width + 0.2 and abs(side) < 2 * sk.width + 2 * LANE_GAP_M
+    return abs(centre_gap) < sk.length + ALONGSIDE_M and beside
+
+
+@njit(**JIT)
+def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
+    """The built-in AI's actions for ``cars`` (flat indices) into ``out[n, 2]``."""
+    traffic = n_cars > 1 and _anyone_blocked(st, sk, n_worlds, n_cars, line.length_m)
+    for k in cars:
+        s, v = st.s[k], math.hypot(st.vx[k], st.vy[k])
+        v5 = max(v, 5.0)
+        pace = sk.pace[k]
+        # Look ahead along the line so the speed target leads the braking points.
+        target_v = pace * _at(line, line.ref_speed, s + v5 * 0.8)
+        look = s + _preview(v)
+        lo = sk.margin - _at(line, line.width_right, look)  # never aim outside the line's own margin
+        hi = _at(line, line.width_left, look) - sk.margin
+        line_n = clamp(_at(line, line.ref_offset, look) + sk.line_bias[k], lo, hi)
+        target_n = line_n
+        if traffic:
+            # Pass only where the line is not braking: never dive off-line into a braking zone.
+            # Nor in a bend: off the line at speed in a curve or chicane the car cannot hold it.
+            free_ahead = pace * _at(line, line.ref_speed, s + v5 * 2.0) >= v - 0.5
+            for q in range(STRAIGHT_SAMPLES):
+                free_ahead = free_ahead and abs(_at(line, line.curvature, s + v5 * (0.5 * q))) < PASS_MAX_CURVATURE
+            base = (k // n_cars) * n_cars
+            target_n, target_v = _pass_or_follow(k, base, n_cars, st, line, sk, target_n, target_v, free_ahead)
+            target_n, target_v = _hold_lane(k, base, n_cars, st, line, sk, target_n, target_v)
+        target_n = clamp(target_n, lo, hi)
+        if abs(target_n - line_n) > 0.05:
+            # In traffic (passing, holding a lane) pure pursuit of the moved point: it moves across
+            # gently, where the line tracker would close the gap to the new line at once.
+            _follow_path(k, st, line, ck, look, target_n, target_v, out)
+        else:
+            # Traffic moves the whole line sideways by what it moved the look-ahead point.
+            here_lo = sk.margin - _at(line, line.width_right, s)
+            here_hi = _at(line, line.width_left, s) - sk.margin
+            path_n = clamp(_at(line, line.ref_offset, s) + sk.line_bias[k] + (target_n - line_n), here_lo, here_hi)
+            kappa = _at(line, line.ref_curvature, s + 0.1 * v5)
+            _follow_line(k, st, ck, path_n, _angle_at(line, line.ref_heading, s), kappa, target_v, out)
+
+
+def _cars(world: World, cars) -> np.ndarray:
+    return np.arange(world.n) if cars is None else np.asarray(cars, np.int64).reshape(-1)
 
 
 class BuiltinAI:
@@ -149,7 +372,6 @@ class BuiltinAI:
             raise ValueError(f"pace must be in [0.1, 1.05], got {pace}")
         self.world = world
         self.ref = ref or reference_lap(world.track, world.car)
-        self._margin = line_margin_m(world.car) + AI_EDGE_EXTRA_M
         self.base_pace = pace
         self.skill_std = skill_std
         self.line_std_m = line_std_m
@@ -157,6 +379,11 @@ class BuiltinAI:
         self.pace = np.full(world.n, pace)
         self.line_bias = np.zeros(world.n)
         self.pass_side = np.zeros(world.n, np.int64)  # +1 passing on the left, -1 right, 0 not passing
+        self._line = line_of(world.track, self.ref)
+        self._skill = Skill(pace=self.pace, line_bias=self.line_bias, pass_side=self.pass_side,
+                            margin=line_margin_m(world.car) + AI_EDGE_EXTRA_M, length=world.car.length_m,
+                            width=world.car.width_m)
+        self._out = np.zeros((world.n, 2))
         self.resample()
 
     def resample(self, mask: np.ndarray | None = None, pace: float | None = None) -> None:
@@ -167,107 +394,13 @@ class BuiltinAI:
         self.pace[sel] = np.clip(base + self.skill_std * self.rng.standard_normal(k), 0.1, 1.05)
         self.line_bias[sel] = self.line_std_m * self.rng.standard_normal(k)
 
-    def actions(self) -> np.ndarray:
+    def actions(self, cars: np.ndarray | None = None) -> np.ndarray:
+        """Actions ``[worlds, cars, 2]`` of the cars ``cars`` (flat indices; all by default),
+        zeros for the others."""
         w = self.world
-        tr = w.track
-        st = w.state
-        v = st.speed()
-        ref = self.ref
-        # Look ahead along the line so the speed target leads the braking points.
-        s_look = w.s + np.maximum(v, 5.0) * 0.8
-        self._line_speed_ahead = self.pace * tr.interp(ref.speed, w.s + np.maximum(v, 5.0) * 2.0)
-        reach = np.maximum(v, 5.0)[:, None] * np.linspace(0.0, 2.0, 5)[None, :]
-        self._straight_ahead = (np.abs(tr.interp(tr.curvature, w.s[:, None] + reach)) < PASS_MAX_CURVATURE).all(axis=1)
-        target_v = self.pace * tr.interp(ref.speed, s_look)
-        look = w.s + preview_m(v)
-        line_n = tr.interp(ref.offset, look) + self.line_bias
-        # Never aim outside the racing line's own margin, on each side.
-        lo = self._margin - tr.interp(tr.width_right, look)
-        hi = tr.interp(tr.width_left, look) - self._margin
-        line_n = np.clip(line_n, lo, hi)
-        target_n, target_v = self._traffic(line_n.copy(), target_v)
-        target_n = np.clip(target_n, lo, hi)
-        # Traffic moves the whole line sideways by what it moved the look-ahead point.
-        here_lo = self._margin - tr.interp(tr.width_right, w.s)
-        here_hi = tr.interp(tr.width_left, w.s) - self._margin
-        path_n = np.clip(tr.interp(ref.offset, w.s) + self.line_bias + (target_n - line_n), here_lo, here_hi)
-        heading = tr.interp_angle(ref.heading, w.s)
-        kappa = tr.interp(ref.curvature, w.s + 0.1 * np.maximum(v, 5.0))
-        actions = follow_line(w, path_n, heading, kappa, target_v)
-        # In traffic (passing, holding a lane) pure pursuit of the moved point: it moves across
-        # gently, where the line tracker would close the gap to the new line at once.
-        in_traffic = np.abs(target_n - line_n) > 0.05
-        if in_traffic.any():
-            actions = np.where(in_traffic[:, None], follow_path(w, look, target_n, target_v), actions)
-        return w.grid(actions)
-
-    def _traffic(self, target_n: np.ndarray, target_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Brake for a slower car ahead, or pull out to pass it when there is room."""
-        w = self.world
-        if w.n_cars < 2:
-            return target_n, target_v
-        L = w.track.length_m
-        s, n, v = w.grid(w.s), w.grid(w.lateral), w.grid(w.speed())
-        gap = np.mod(s[:, None, :] - s[:, :, None], L)  # [w, i, j]: how far j is ahead of i
-        gap = np.where(gap > L / 2, gap - L, gap) - w.car.length_m
-        side = n[:, None, :] - n[:, :, None]
-        act = w.grid(w.active)
-        ahead = (gap > -1.0) & (gap < 40.0) & (np.abs(side) < w.car.width_m + 0.6)
-        ahead &= act[:, None, :] & w.pair_mask
-        if not ahead.any():
-            return target_n, target_v
-        gap_m = np.where(ahead, gap, np.inf)
-        j = np.argmin(gap_m, axis=2)  # nearest blocking car
-        has = np.isfinite(np.take_along_axis(gap_m, j[..., None], 2)[..., 0])
-        g = np.take_along_axis(gap, j[..., None], 2)[..., 0]
-        vj = np.take_along_axis(v[:, None, :].repeat(w.n_cars, 1), j[..., None], 2)[..., 0]
-        nj = np.take_along_axis(n[:, None, :].repeat(w.n_cars, 1), j[..., None], 2)[..., 0]
-        tv = w.grid(target_v.copy())
-        tn = w.grid(target_n.copy())
-        safe = 4.0 + 0.25 * v
-        follow = vj + 0.6 * (g - safe)
-        tv = np.where(has, np.minimum(tv, follow), tv)
-        # Pull out to the side with more room when the car ahead is slower than our target.
-        tr = w.track
-        wl = tr.interp(tr.width_left, s) - w.car.width_m / 2 - 1.0
-        wr = tr.interp(tr.width_right, s) - w.car.width_m / 2 - 1.0
-        # Pass only where the line is not braking: never dive off-line into a braking zone.
-        # Nor in a bend: off the line at speed in a curve or chicane the car cannot hold it.
-        free_ahead = (w.grid(self._line_speed_ahead) >= v - 0.5) & w.grid(self._straight_ahead)
-        passing = has & (vj < w.grid(target_v) - 1.0) & (g > 3.0) & free_ahead
-        # The side is chosen once per pass (the one with more room), so the line does not flick.
-        side_now = np.where((wl - nj) > (nj + wr), 1, -1)
-        pass_side = w.grid(self.pass_side)
-        pass_side[:] = np.where(passing, np.where(pass_side == 0, side_now, pass_side), 0)
-        pass_n = np.where(pass_side > 0, np.minimum(nj + w.car.width_m + 1.0, wl), np.maximum(nj - w.car.width_m - 1.0, -wr))
-        tn = np.where(passing, pass_n, tn)
-        tn, tv = self._hold_lane(tn, tv, s, n, v, act)
-        return tn.reshape(-1), tv.reshape(-1)
-
-    def _hold_lane(self, tn: np.ndarray, tv: np.ndarray, s: np.ndarray, n: np.ndarray, v: np.ndarray,
-                   act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Never steer into a car alongside: with a car overlapping (centres within a car length
-        plus ALONGSIDE_M), keep the target at least a car width plus LANE_GAP_M off its side. A
-        car whose line is blocked so by a car ahead of it lifts, to tuck in behind."""
-        w = self.world
-        L = w.track.length_m
-        centre_gap = np.mod(s[:, None, :] - s[:, :, None] + L / 2, L) - L / 2  # [w, i, j]
-        side = n[:, None, :] - n[:, :, None]
-        beside = (np.abs(side) > w.car.width_m + 0.2) & (np.abs(side) < 2 * w.car.width_m + 2 * LANE_GAP_M)
-        near = (np.abs(centre_gap) < w.car.length_m + ALONGSIDE_M) & beside
-        near &= act[:, None, :] & w.pair_mask
-        if not near.any():
-            return tn, tv
-        keep = w.car.width_m + LANE_GAP_M
-        upper = np.where(near & (side > 0), n[:, None, :] - keep, np.inf).min(axis=2)
-        lower = np.where(near & (side <= 0), n[:, None, :] + keep, -np.inf).max(axis=2)
-        squeezed = lower > upper  # boxed in on both sides: hold the present line
-        held = np.where(squeezed, n, np.clip(tn, lower, upper))
-        # Blocked by a car ahead (its centre in front): give the corner up.
-        blocked_by = near & (centre_gap > 0) & ((side > 0) == (tn > held)[:, :, None])
-        blocked = (np.abs(held - tn) > 0.5) & blocked_by.any(axis=2)
-        slower = np.where(blocked_by, v[:, None, :], np.inf).min(axis=2) - YIELD_MPS
-        return held, np.where(blocked, np.minimum(tv, slower), tv)
+        self._out[:] = 0.0
+        ai_actions(w.arrays, self._line, w.dyn.consts, self._skill, w.n_worlds, w.n_cars, _cars(w, cars), self._out)
+        return w.grid(self._out.copy())
 
 
 class PIDDriver:
@@ -279,6 +412,7 @@ class PIDDriver:
 
     def __init__(self, world: World, offset_m: float | np.ndarray = 0.0, speed_mps: float | np.ndarray = 30.0):
         self.world = world
+        self._line = line_of(world.track, None)
         self.set_targets(offset_m, speed_mps)
 
     def set_targets(self, offset_m: float | np.ndarray, speed_mps: float | np.ndarray) -> None:
@@ -286,7 +420,24 @@ class PIDDriver:
         self.offset = np.broadcast_to(np.asarray(offset_m, float), shape).reshape(-1).copy()
         self.speed = np.broadcast_to(np.asarray(speed_mps, float), shape).reshape(-1).copy()
 
-    def actions(self) -> np.ndarray:
+    def actions(self, cars: np.ndarray | None = None) -> np.ndarray:
+        """Actions ``[worlds, cars, 2]`` of ``cars`` (all by default), zeros for the others."""
         w = self.world
-        return w.grid(follow_path(w, w.s + preview_m(w.speed()), self.offset, self.speed))
+        out = np.zeros((w.n, 2))
+        pid_actions(w.arrays, self._line, w.dyn.consts, _cars(w, cars), self.offset, self.speed, out)
+        return w.grid(out)
 
+
+def follow_path(world: World, target_s: np.ndarray, target_offset: np.ndarray, target_speed: np.ndarray) -> np.ndarray:
+    """Actions ``[n, 2]`` for every car: pure pursuit of the path point at ``target_s``,
+    ``target_offset`` (per car, flat: a preview ahead of each) and a speed hold."""
+    per_car = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), (world.n,)))  # noqa: E731
+    out = np.zeros((world.n, 2))
+    path_actions(world.arrays, line_of(world.track, None), world.dyn.consts, np.arange(world.n), per_car(target_s),
+                 per_car(target_offset), per_car(target_speed), out)
+    return out
+
+
+def preview_m(speed: np.ndarray) -> np.ndarray:
+    """Pure-pursuit preview distance (m) at ``speed``: short in hairpins, long at speed."""
+    return np.clip(0.45 * np.asarray(speed) + 3.0, 6.0, 60.0)

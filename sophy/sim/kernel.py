@@ -256,7 +256,8 @@ def pair_arrays(n_worlds: int, n_cars: int, contact: np.ndarray, contact_kind: n
 
 # ---------------------------------------------------------------------- the car's frame
 @njit(inline="always", _nrt=False)
-def _clip(v, lo, hi):
+def clamp(v, lo, hi):
+    """``v`` within ``[lo, hi]`` (``np.clip``'s order: the lower bound first)."""
     return min(max(v, lo), hi)
 
 
@@ -277,9 +278,25 @@ def _mod(x, length):
 
 
 @njit(inline="always", _nrt=False)
+def wrap(x, length):
+    """``x % length`` as Python and numpy round it, without the library call for ``x`` in
+    ``[-length, 2 length)`` (where the remainder is exact either way)."""
+    if -length <= x < 2 * length:
+        return _mod(x, length)
+    return x % length
+
+
+@njit(inline="always", _nrt=False)
+def along_gap(s_a, s_b, length):
+    """How far arc length ``s_a`` is ahead of ``s_b`` along the lap, the shorter way (signed; both
+    in ``[0, length)``): the one along-lap gap of the kernels and the drivers."""
+    return _mod(s_a - s_b + length / 2, length) - length / 2
+
+
+@njit(inline="always", _nrt=False)
 def _along_apart(s_a, s_b, length):
     """Distance along the lap between two arc lengths in ``[0, length)`` (the shorter way)."""
-    return abs(_mod(s_a - s_b + length / 2, length) - length / 2)
+    return abs(along_gap(s_a, s_b, length))
 
 
 @njit(inline="always", **JIT)
@@ -341,7 +358,7 @@ def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
         else:
             cap = spare * ck.aid_brake if ck.has_aid_brake else fmax
             aided = ck.has_aid_brake
-        f_x = _clip(demand, -cap, cap)
+        f_x = clamp(demand, -cap, cap)
         if report:
             use = abs(f_x) / safe_fmax
             # Only an unaided tyre can be asked for more than its grip: it then spins or locks.
@@ -353,7 +370,7 @@ def _tyre_forces(k, st, ck, delta, throttle, brake, load, fx, fy, report):
         # The friction ellipse: the lateral force gets what the transmitted Fx leaves of the grip.
         lat_cap = math.sqrt(max(fmax * fmax - f_x * f_x, 0.0))
         fx[t] = f_x
-        fy[t] = _clip(fy0, -lat_cap, lat_cap)
+        fy[t] = clamp(fy0, -lat_cap, lat_cap)
 
 
 @njit(inline="always", **JIT)
@@ -364,10 +381,10 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
     only, skipped in the frames of a step whose state nobody observes)."""
     dt = FRAME_DT
     # The steering follows its command at a bounded rate.
-    target = _clip(steer_cmd, -1.0, 1.0) * ck.max_steer
-    st.steer[k] += _clip(target - st.steer[k], -ck.steer_step, ck.steer_step)
+    target = clamp(steer_cmd, -1.0, 1.0) * ck.max_steer
+    st.steer[k] += clamp(target - st.steer[k], -ck.steer_step, ck.steer_step)
     delta = st.steer[k]
-    pedal = _clip(pedal_cmd, -1.0, 1.0)
+    pedal = clamp(pedal_cmd, -1.0, 1.0)
     throttle = max(pedal, 0.0)
     brake = max(-pedal, 0.0)
     st.throttle[k] = throttle
@@ -398,7 +415,7 @@ def _integrate_car(k, st, ck, steer_cmd, pedal_cmd, drag_scale, slope, bank, ban
     vy_new = vx * -sin_r + vy * cos_r + ay_spec * dt
     r_new = r + yaw_moment / ck.yaw_inertia * dt
     # The low-speed blend into the kinematic bicycle model.
-    w = _clip((speed - BLEND_LO) / (BLEND_HI - BLEND_LO), 0.0, 1.0)
+    w = clamp((speed - BLEND_LO) / (BLEND_HI - BLEND_LO), 0.0, 1.0)
     r_kin = vx_new * math.tan(delta) / ck.L
     st.yaw_rate[k] = w * r_new + (1 - w) * r_kin
     st.vy[k] = w * vy_new + (1 - w) * (r_kin * ck.b)
@@ -723,7 +740,7 @@ def slipstream(st, pr, ck, n_cars, length_m):
         base = w * n_cars
         for j in range(n_cars):
             g = base + j
-            lead[j, 0] = _clip(math.hypot(st.vx[g], st.vy[g]) / SLIP_FULL_SPEED_MPS, 0.0, 1.0) ** 2
+            lead[j, 0] = clamp(math.hypot(st.vx[g], st.vy[g]) / SLIP_FULL_SPEED_MPS, 0.0, 1.0) ** 2
             lead[j, 3], lead[j, 4] = math.cos(st.yaw[g]), math.sin(st.yaw[g])
         for i in range(n_cars):
             gi = base + i
@@ -749,8 +766,8 @@ def _slip_cut(st, ck, gi, gj, fast, c, s, length_m):
         return 0.0
     side = dx * -s + dy * c
     cone = ck.half_wid + 0.5 + max(behind, 0.0) * SLIP_CONE_TAN
-    depth = _clip((SLIP_RANGE_M - behind) / (SLIP_RANGE_M - SLIP_NEAR_M), 0.0, 1.0)
-    width = _clip(1.0 - abs(side) / cone, 0.0, 1.0)
+    depth = clamp((SLIP_RANGE_M - behind) / (SLIP_RANGE_M - SLIP_NEAR_M), 0.0, 1.0)
+    width = clamp(1.0 - abs(side) / cone, 0.0, 1.0)
     return SLIP_MAX_CUT * depth * width * fast
 
 

@@ -80,7 +80,7 @@ class World:
         self.rel_cos = np.ones(n)  # cosine and sine of the heading relative to the centre line
         self.rel_sin = np.zeros(n)
         # The kernels' views, by name, of the world's own arrays (never replaced, written in place).
-        self._k_cars = kernel.CarArrays(**{name: getattr(self.state, name) if hasattr(self.state, name)
+        self.arrays = kernel.CarArrays(**{name: getattr(self.state, name) if hasattr(self.state, name)
                                            else getattr(self, name) for name in kernel.CarArrays._fields})
         self._k_track = kernel.track_arrays(track, bool(np.any(track.bank != 0.0)))
         self._k_pairs = kernel.pair_arrays(n_worlds, n_cars, self.contact, self.contact_kind, self.ghost)
@@ -140,7 +140,7 @@ class World:
         self.wall_time[sel] = 0.0
         self.lap_completed[sel] = False
         self.last_actions[sel] = 0.0
-        kernel.place(self._k_cars, self._k_track, self.dyn.consts, np.flatnonzero(sel))
+        kernel.place(self.arrays, self._k_track, self.dyn.consts, np.flatnonzero(sel))
         st.tyre_load[sel] = self.dyn.nominal_load  # a first estimate before the first frame
         cm = self.grid(sel)
         self.contact[cm] = False
@@ -180,7 +180,7 @@ class World:
         self.lap_completed[:] = False
         hold = self._no_hold if hold is None else np.ascontiguousarray(hold, np.int64)
         self.energy_gaining_contacts += kernel.step_frames(
-            self._k_cars, self._k_track, self.dyn.consts, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
+            self.arrays, self._k_track, self.dyn.consts, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
             np.ascontiguousarray(held), hold)
         self._laps(s_before)
         self.time_s += STEP_DT
