@@ -17,6 +17,12 @@ def pair(track, s, lateral, speed, heading=(0.0, 0.0)):
     return w
 
 
+def kinetic_energy(w):
+    """The cars' translational plus yaw kinetic energy (J)."""
+    st = w.state
+    return float(sum(kernel._energy(st.vx[k], st.vy[k], st.yaw_rate[k], w.consts) for k in range(w.n)))
+
+
 def world_velocity(w):
     st = w.state
     return np.stack([st.vx * np.cos(st.yaw) - st.vy * np.sin(st.yaw), st.vx * np.sin(st.yaw) + st.vy * np.cos(st.yaw)], 1)
@@ -41,7 +47,7 @@ def test_one_impulse_conserves_momentum_loses_energy_and_obeys_restitution(track
     rx, ry = dx / 2, dy / 2
     vel = np.zeros((2, 5))  # the kernel's rows: world vx, vy, yaw rate
     vel[:, :2], vel[:, 2] = world_velocity(w), st.yaw_rate
-    ck = w.dyn.consts
+    ck = w.consts
 
     def closing():  # relative normal velocity of the contact points (j against i)
         pi = vel[0, :2] + vel[0, 2] * np.array([-ry, rx])
@@ -73,12 +79,12 @@ def test_contact_steps_lose_energy_and_speed_up_a_car_only_by_the_impulse(tracks
     touched = 0
     bound = (1 + CONTACT_RESTITUTION) * (1 + CONTACT_FRICTION) / 2  # |dv| per unit closing speed
     for _ in range(20):
-        speed, energy = w.speed().copy(), w.kinetic_energy().sum()
+        speed, energy = w.speed().copy(), kinetic_energy(w)
         relative = np.linalg.norm(world_velocity(w)[1] - world_velocity(w)[0])
         w.step(np.array([[[0.0, pedal[0]], [0.0, pedal[1]]]]))
         touched += int(w.contact.any())
         # coasting: the pair loses energy, and a car gains at most what the impulse can give
-        assert w.kinetic_energy().sum() <= energy + 1e-6
+        assert kinetic_energy(w) <= energy + 1e-6
         assert np.all(w.speed() - speed <= bound * relative + 1e-6)
     assert touched > 0 and w.energy_gaining_contacts == 0
 

@@ -6,7 +6,7 @@ import pytest
 
 from reference_dynamics import ReferenceCar
 from sophy.sim.car import AIR_DENSITY, GRAVITY, get_car
-from sophy.sim.dynamics import FRAME_DT, LooseCars
+from sophy.sim.dynamics import FRAME_DT, LooseCars, peak_friction
 
 
 def scripted(k: int) -> tuple[float, float]:
@@ -124,10 +124,10 @@ def test_slip_ratio_estimate_inverts_the_longitudinal_curve():
     assert 0 < kappa < car.long_peak_slip_ratio
     # The magic formula at that slip gives back the force the tyre transmits: the pedal's demand
     # (here below the grip, so nothing is capped) over the tyre's peak force, on the rising branch.
-    dyn = dyn.dyn
+    dyn = dyn.consts
     use = np.sin(dyn.long_c * np.arctan(dyn.long_b * kappa))
     load = st.tyre_load[0, 2]
-    fmax = dyn.peak_friction(load) * load
+    fmax = peak_friction(dyn, load) * load
     demand = 0.3 * min(car.max_drive_force_n, car.power_w / max(st.vx[0], 1.0)) * dyn.drive_share[2]
     assert 0 < demand < fmax
     assert use == pytest.approx(demand / fmax, rel=1e-6)

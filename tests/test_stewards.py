@@ -12,7 +12,7 @@ from sophy.selection.race import Entry, run_race
 from sophy.selection.stewards import (CUT, HEAVY_COLLISION, PUSHED_OFF, TRACK_LIMITS, Stewards, StewardsConfig,
                                       adjusted_standings, reference_clock)
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI, PIDDriver, follow_path, preview_m
+from sophy.sim.drivers import BuiltinAI, PIDDriver
 from sophy.sim.reference import reference_lap
 from sophy.sim.track_io import build_track
 from sophy.sim.world import World
@@ -108,14 +108,16 @@ def test_a_cut_across_a_chicane_is_penalised_and_the_same_car_on_the_line_is_not
         s0 = sa - 280.0  # on the line at 0.93 of the limit until sa
         w.reset(np.ones((1, 1), bool), np.array([[s0]]), np.zeros((1, 1)), 0.93 * track.interp(ref.speed, np.array([[s0]])))
         ai = BuiltinAI(w, pace=0.93, skill_std=0.0, line_std_m=0.0, ref=ref)
+        cutter = PIDDriver(w)
         stats = RaceStats(w)
         stewards = Stewards(w, stats, ref)
         through = None
         for t in range(150):
             a = ai.actions()
             if cut and sa < w.s[0] < sb:  # straight across the chicane at 36 m/s, over the grass
-                target = w.s + preview_m(w.speed())
-                a = follow_path(w, target, straight_across(track, sa, sb, target, 9.0), np.full(1, 36.0))
+                target = w.s + np.clip(0.45 * w.speed() + 3.0, 6.0, 60.0)  # where a PID driver aims
+                cutter.set_targets(straight_across(track, sa, sb, target, 9.0), 36.0)
+                a = cutter.actions()
             w.step(a[None])
             stats.update()
             stewards.update()

@@ -20,13 +20,13 @@ runs them as plain Python.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from sophy.sim.car import GRAVITY
-from sophy.sim.kernel import JIT, along_gap, clamp, peak_friction, wrap
+from sophy.sim.kernel import JIT, along_gap, clamp, interp_at, peak_friction, wrap
 from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
 from sophy.sim.world import World
 
@@ -49,21 +49,10 @@ AHEAD_M = 40.0  # a car further ahead than this (bumper to bumper) does not hold
 STRAIGHT_SAMPLES = 5  # the points over the next 2 s at which the line must be straight to pass
 
 
-class Line(NamedTuple):
-    """The track's and the racing line's per-point fields the drivers read, by name."""
-
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    curvature: np.ndarray
-    width_left: np.ndarray
-    width_right: np.ndarray
-    ref_offset: np.ndarray  # the racing line (zeros for a driver with none)
-    ref_heading: np.ndarray
-    ref_curvature: np.ndarray
-    ref_speed: np.ndarray
-    length_m: float
-    ds_m: float
+#: The track's and the racing line's per-point fields the drivers read, by name (the ``ref_*``
+#: fields are the racing line's, zeros for a driver without one), and the lap's length and spacing.
+Line = namedtuple("Line", "x y heading curvature width_left width_right ref_offset ref_heading ref_curvature "
+                          "ref_speed length_m ds_m")
 
 
 def line_of(track, ref: ReferenceLap | None) -> Line:
@@ -75,45 +64,20 @@ def line_of(track, ref: ReferenceLap | None) -> Line:
                 length_m=float(track.length_m), ds_m=float(track.ds_m))
 
 
-class Skill(NamedTuple):
-    """The AI's per-car skill and state (flat, the driver's own arrays) and its car's size."""
-
-    pace: np.ndarray
-    line_bias: np.ndarray
-    pass_side: np.ndarray  # +1 passing on the left, -1 right, 0 not passing
-    margin: float
-    length: float
-    width: float
+#: The AI's per-car skill and state (flat, the driver's own arrays; ``pass_side`` is +1 passing
+#: on the left, -1 right, 0 not passing), its edge margin and its car's size (m).
+Skill = namedtuple("Skill", "pace line_bias pass_side margin length width")
 
 
 # ---------------------------------------------------------------------- the line, sampled
 @njit(inline="always", **JIT)
 def _at(line, field, s):
-    """Periodic linear interpolation of a per-point field at arc length ``s`` (``Track.interp``)."""
-    u = wrap(s, line.length_m) / line.ds_m
-    i0 = int(math.floor(u))
-    w = u - i0
-    n = field.shape[0]
-    i0 %= n
-    i1 = i0 + 1
-    if i1 == n:
-        i1 = 0
-    return field[i0] * (1.0 - w) + field[i1] * w
+    return interp_at(field, s, line.length_m, line.ds_m)
 
 
 @njit(inline="always", **JIT)
 def _angle_at(line, field, s):
-    """Periodic interpolation of an angle field across the +-pi seam (``Track.interp_angle``)."""
-    u = wrap(s, line.length_m) / line.ds_m
-    i0 = int(math.floor(u))
-    w = u - i0
-    n = field.shape[0]
-    i0 %= n
-    i1 = i0 + 1
-    if i1 == n:
-        i1 = 0
-    d = (field[i1] - field[i0] + math.pi) % (2 * math.pi) - math.pi
-    return field[i0] + w * d
+    return interp_at(field, s, line.length_m, line.ds_m, True)
 
 
 @njit(inline="always", **JIT)
@@ -184,13 +148,6 @@ def _follow_line(k, st, ck, path_offset, path_heading, path_curvature, target_sp
     delta -= fade * YAW_RATE_GAIN * (st.yaw_rate[k] - v * path_curvature)
     delta += fade * SLIDE_GAIN * beta
     _controls(k, st, ck, delta, target_speed, out)
-
-
-@njit(**JIT)
-def path_actions(st, line, ck, cars, target_s, target_offset, target_speed, out):
-    """Pure pursuit for each of ``cars`` (flat indices; targets per car of the world)."""
-    for k in cars:
-        _follow_path(k, st, line, ck, target_s[k], target_offset[k], target_speed[k], out)
 
 
 @njit(**JIT)
@@ -399,7 +356,7 @@ class BuiltinAI:
         zeros for the others."""
         w = self.world
         self._out[:] = 0.0
-        ai_actions(w.arrays, self._line, w.dyn.consts, self._skill, w.n_worlds, w.n_cars, _cars(w, cars), self._out)
+        ai_actions(w.arrays, self._line, w.consts, self._skill, w.n_worlds, w.n_cars, _cars(w, cars), self._out)
         return w.grid(self._out.copy())
 
 
@@ -424,20 +381,5 @@ class PIDDriver:
         """Actions ``[worlds, cars, 2]`` of ``cars`` (all by default), zeros for the others."""
         w = self.world
         out = np.zeros((w.n, 2))
-        pid_actions(w.arrays, self._line, w.dyn.consts, _cars(w, cars), self.offset, self.speed, out)
+        pid_actions(w.arrays, self._line, w.consts, _cars(w, cars), self.offset, self.speed, out)
         return w.grid(out)
-
-
-def follow_path(world: World, target_s: np.ndarray, target_offset: np.ndarray, target_speed: np.ndarray) -> np.ndarray:
-    """Actions ``[n, 2]`` for every car: pure pursuit of the path point at ``target_s``,
-    ``target_offset`` (per car, flat: a preview ahead of each) and a speed hold."""
-    per_car = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), (world.n,)))  # noqa: E731
-    out = np.zeros((world.n, 2))
-    path_actions(world.arrays, line_of(world.track, None), world.dyn.consts, np.arange(world.n), per_car(target_s),
-                 per_car(target_offset), per_car(target_speed), out)
-    return out
-
-
-def preview_m(speed: np.ndarray) -> np.ndarray:
-    """Pure-pursuit preview distance (m) at ``speed``: short in hairpins, long at speed."""
-    return np.clip(0.45 * np.asarray(speed) + 3.0, 6.0, 60.0)

@@ -1,9 +1,9 @@
-"""One car class's constants, the frame rotation, and cars driven off any track.
+"""The car's state arrays, the frame rotation, and cars driven off any track.
 
-The car's physics is :mod:`sophy.sim.kernel` (the model is described there). Here:
-:class:`Dynamics`, the constants derived from a :class:`~sophy.sim.car.CarParams` once;
-:class:`CarState`, the per-car state arrays; and :class:`LooseCars`, a batch of cars on a plane
-with no track, for the dynamics' tests and a car's top speed.
+The car's physics is :mod:`sophy.sim.kernel` (the model is described there, and its constants
+are :func:`~sophy.sim.kernel.car_consts`). Here: :class:`CarState`, the per-car state arrays;
+:func:`peak_friction` over arrays; and :class:`LooseCars`, a batch of cars on a plane with no
+track, for the dynamics' tests and a car's top speed.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from sophy.sim import kernel
-from sophy.sim.car import AIR_DENSITY, GRAVITY, CarParams
+from sophy.sim.car import CarParams
 from sophy.sim.kernel import FRAME_DT, FRAMES_PER_STEP, STEP_DT  # noqa: F401  (the simulator's clock)
 
 # Tyre order everywhere: front-left, front-right, rear-left, rear-right.
@@ -55,41 +55,9 @@ class CarState:
         return np.hypot(self.vx, self.vy)
 
 
-class Dynamics:
-    """The constants of one car class, derived once, and its kernels' record (``consts``)."""
-
-    def __init__(self, car: CarParams):
-        self.car = c = car
-        self.m = c.mass_kg
-        self.a = c.cg_to_front_m
-        self.b = c.cg_to_rear_m
-        self.L = c.wheelbase_m
-        self.half_track = c.track_width_m / 2
-        self.static_front = c.mass_kg * GRAVITY * self.b / self.L
-        self.static_rear = c.mass_kg * GRAVITY * self.a / self.L
-        self.nominal_load = c.mass_kg * GRAVITY / 4
-        self.k_drag = 0.5 * AIR_DENSITY * c.drag_area_m2
-        self.k_down = 0.5 * AIR_DENSITY * c.lift_area_m2
-        self.lat_b, self.lat_c = c.lat_b, c.lat_shape_c
-        self.long_b, self.long_c = c.long_b, c.long_shape_c
-        # Wheel positions in the body frame (x forward, y left), in the tyre order.
-        self.wheel_x = np.array([self.a, self.a, -self.b, -self.b])
-        self.wheel_y = np.array([self.half_track, -self.half_track, self.half_track, -self.half_track])
-        self.drive_share = np.array([c.drive_front_share / 2] * 2 + [(1 - c.drive_front_share) / 2] * 2)
-        self.brake_share = np.array([c.brake_front_share / 2] * 2 + [(1 - c.brake_front_share) / 2] * 2)
-        self.max_steer = c.max_steer_rad
-        self.steer_step = np.deg2rad(c.steer_rate_deg_s) * FRAME_DT
-        self.aid_drive = c.aid_level if c.traction_control else None
-        self.aid_brake = c.aid_level if c.abs else None
-        self.consts = kernel.car_consts(self)
-
-    def resistance(self, speed: float) -> float:
-        """Aerodynamic drag plus rolling resistance at ``speed`` (N), the kernel's law."""
-        return kernel.resistance(self.consts, float(speed), 1.0)
-
-    def peak_friction(self, load: np.ndarray) -> np.ndarray:
-        """The peak friction coefficient of tyres under ``load`` (N), the kernel's law."""
-        return np.vectorize(lambda f: kernel.peak_friction(self.consts, f), otypes=[float])(load)
+def peak_friction(consts, load: np.ndarray) -> np.ndarray:
+    """The peak friction coefficient of tyres under ``load`` (N, any shape): the kernel's law."""
+    return np.vectorize(lambda f: kernel.peak_friction(consts, f), otypes=[float])(load)
 
 
 class LooseCars:
@@ -97,10 +65,10 @@ class LooseCars:
     alone. :meth:`frames` drives them."""
 
     def __init__(self, car: CarParams, n: int, vx: np.ndarray | float = 0.0):
-        self.dyn = Dynamics(car)
+        self.consts = kernel.car_consts(car)
         self.state = st = CarState.zeros(n)
         st.vx[:] = vx
-        st.tyre_load[:] = self.dyn.nominal_load
+        st.tyre_load[:] = self.consts.nominal_load
         self.surface_grip = np.ones((n, 4))
         track_fields = {name: np.zeros(n) for name in kernel.CarArrays._fields}
         track_fields.update(surface_grip=self.surface_grip, rel_cos=np.ones(n), active=np.ones(n, bool))
@@ -112,5 +80,5 @@ class LooseCars:
         """``n`` frames holding ``steer`` and ``pedal`` (per car or scalars, in [-1, 1])."""
         k = len(self.state.x)
         per_car = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), (k,)))  # noqa: E731
-        kernel.integrate_loose(self._arrays, self.dyn.consts, per_car(steer), per_car(pedal), per_car(drag_scale),
+        kernel.integrate_loose(self._arrays, self.consts, per_car(steer), per_car(pedal), per_car(drag_scale),
                                per_car(slope), int(n), self._scratch)

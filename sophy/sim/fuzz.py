@@ -23,21 +23,12 @@ from sophy.sim.world import World
 WALL_TOLERANCE_M = 0.05
 
 
-def top_speed_mps(track: Track, car: CarParams, seconds: float = 120.0) -> float:
-    """A lone car's top speed at full throttle on a flat, straight road (m/s)."""
-    from sophy.sim.dynamics import FRAME_DT, LooseCars
-
-    cars = LooseCars(car, 1, 1.0)
-    cars.frames(0.0, 1.0, int(seconds / FRAME_DT))
-    return float(cars.state.vx[0])
-
-
 def fuzz(track: Track, car: CarParams, car_steps: int, seed: int = 0, n_worlds: int = 4, n_cars: int = 20,
          max_speed_mps: float = 100.0, relaunch_steps: int = 80) -> dict[str, float]:
     world = World(track, car, n_worlds, n_cars, seed=seed)
     rng = np.random.default_rng(seed)
     steps = max(1, -(-car_steps // (n_worlds * n_cars)))
-    limit = 1.15 * max(max_speed_mps, top_speed_mps(track, car))
+    limit = 1.15 * max(max_speed_mps, car.top_speed_estimate_mps())
     out = {"car_steps": 0, "nan": 0, "wall_crossings": 0, "over_speed": 0, "contact_steps": 0}
     max_speed = 0.0
     steer = np.zeros((n_worlds, n_cars))

@@ -54,12 +54,13 @@ the whole step to trajectories recorded when a numpy twin of this file still exi
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from sophy.sim.car import GRAVITY
+from sophy.sim.car import AIR_DENSITY, GRAVITY
 
 JIT = dict(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
@@ -92,50 +93,15 @@ SLIP_FULL_SPEED_MPS = 40.0
 SLIP_CONE_TAN = math.tan(math.radians(SLIP_CONE_DEG))
 
 
-class CarConsts(NamedTuple):
-    """One car class's constants (``dynamics.Dynamics`` and the world's body sizes)."""
-
-    m: float
-    a: float
-    b: float
-    L: float
-    half_track: float
-    static_front: float
-    static_rear: float
-    nominal_load: float
-    k_drag: float
-    k_down: float
-    lat_b: float
-    lat_c: float
-    long_b: float
-    long_c: float
-    max_steer: float
-    steer_step: float
-    has_aid_drive: bool
-    aid_drive: float
-    has_aid_brake: bool
-    aid_brake: float
-    cg_height: float
-    track_width: float
-    aero_front_share: float
-    roll_front_share: float
-    tyre_mu: float
-    load_sensitivity: float
-    max_drive_force: float
-    power: float
-    max_brake_force: float
-    rolling_resistance: float
-    yaw_inertia: float
-    long_peak_slip: float
-    lat_peak_slip: float  # rad
-    length: float
-    half_len: float
-    half_wid: float
-    broad_r2: float
-    wheel_x: np.ndarray
-    wheel_y: np.ndarray
-    drive_share: np.ndarray
-    brake_share: np.ndarray
+#: One car class's constants, derived once from its :class:`~sophy.sim.car.CarParams` by
+#: :func:`car_consts`: masses, lengths and loads (SI units), the tyres' shape factors, the
+#: steering's limits (rad, rad a frame), the driver aids, and per tyre (fl, fr, rl, rr) the
+#: wheel positions in the body frame (x forward, y left) and the drive and brake shares.
+CarConsts = namedtuple("CarConsts", (
+    "m a b L half_track static_front static_rear nominal_load k_drag k_down lat_b lat_c long_b long_c max_steer "
+    "steer_step has_aid_drive aid_drive has_aid_brake aid_brake cg_height track_width aero_front_share "
+    "roll_front_share tyre_mu load_sensitivity max_drive_force power max_brake_force rolling_resistance yaw_inertia "
+    "long_peak_slip lat_peak_slip length half_len half_wid broad_r2 wheel_x wheel_y drive_share brake_share"))
 
 
 class TrackArrays(NamedTuple):
@@ -157,40 +123,13 @@ TRACK_COLUMNS = ("tan_x", "tan_y", "s", "heading", "curvature", "width_left", "w
  T_SECTION) = range(len(TRACK_COLUMNS))
 
 
-class CarArrays(NamedTuple):
-    """The world's per-car arrays (flat, ``worlds * cars``), the same objects the world holds."""
-
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
-    vx: np.ndarray
-    vy: np.ndarray
-    yaw_rate: np.ndarray
-    steer: np.ndarray
-    ax: np.ndarray
-    ay: np.ndarray
-    tyre_load: np.ndarray
-    slip_angle: np.ndarray
-    slip_ratio: np.ndarray
-    throttle: np.ndarray
-    brake: np.ndarray
-    active: np.ndarray
-    s: np.ndarray
-    lateral: np.ndarray
-    track_heading: np.ndarray
-    track_index: np.ndarray
-    section: np.ndarray
-    tyre_out: np.ndarray
-    surface_grip: np.ndarray
-    off_course: np.ndarray
-    off_course_time: np.ndarray
-    lap_off_course_time: np.ndarray
-    wall_contact: np.ndarray
-    wall_contact_frame: np.ndarray
-    wall_time: np.ndarray
-    rel_cos: np.ndarray
-    rel_sin: np.ndarray
-    slipstream: np.ndarray
+#: The world's per-car arrays (flat, ``worlds * cars``), the same objects the world holds: the
+#: car's state (:class:`~sophy.sim.dynamics.CarState`'s fields), then its place on the track,
+#: surface, timers, relative heading and slipstream (:class:`~sophy.sim.world.World`'s).
+CarArrays = namedtuple("CarArrays", (
+    "x y yaw vx vy yaw_rate steer ax ay tyre_load slip_angle slip_ratio throttle brake active s lateral track_heading "
+    "track_index section tyre_out surface_grip off_course off_course_time lap_off_course_time wall_contact "
+    "wall_contact_frame wall_time rel_cos rel_sin slipstream"))
 
 
 class PairArrays(NamedTuple):
@@ -211,25 +150,28 @@ class PairArrays(NamedTuple):
     tyres: np.ndarray  # [3, 4] float: one car's tyre loads and forces
 
 
-def car_consts(dyn) -> CarConsts:
-    """The kernels' constants of one car class from its :class:`~sophy.sim.dynamics.Dynamics`
-    (and the car's own parameters), each by name."""
-    c = dyn.car
-    length_m, width_m = c.length_m, c.width_m
-    derived = {name: getattr(dyn, name) for name in (
-        "m", "a", "b", "L", "half_track", "static_front", "static_rear", "nominal_load", "k_drag", "k_down",
-        "lat_b", "lat_c", "long_b", "long_c", "max_steer", "steer_step")}
-    tyres = {name: getattr(dyn, name).copy() for name in ("wheel_x", "wheel_y", "drive_share", "brake_share")}
+def car_consts(car) -> CarConsts:
+    """The kernels' constants of one car class, each by name."""
+    c = car
+    a, b, L, m = c.cg_to_front_m, c.cg_to_rear_m, c.wheelbase_m, c.mass_kg
+    half_track = c.track_width_m / 2
+    shares = lambda front: np.array([front / 2] * 2 + [(1 - front) / 2] * 2)  # noqa: E731
     return CarConsts(
-        **derived, **tyres,
-        has_aid_drive=dyn.aid_drive is not None, aid_drive=float(dyn.aid_drive or 0.0),
-        has_aid_brake=dyn.aid_brake is not None, aid_brake=float(dyn.aid_brake or 0.0),
+        m=m, a=a, b=b, L=L, half_track=half_track, static_front=m * GRAVITY * b / L, static_rear=m * GRAVITY * a / L,
+        nominal_load=m * GRAVITY / 4, k_drag=0.5 * AIR_DENSITY * c.drag_area_m2, k_down=0.5 * AIR_DENSITY * c.lift_area_m2,
+        lat_b=c.lat_b, lat_c=c.lat_shape_c, long_b=c.long_b, long_c=c.long_shape_c, max_steer=c.max_steer_rad,
+        steer_step=np.deg2rad(c.steer_rate_deg_s) * FRAME_DT,
+        has_aid_drive=bool(c.traction_control), aid_drive=float(c.aid_level if c.traction_control else 0.0),
+        has_aid_brake=bool(c.abs), aid_brake=float(c.aid_level if c.abs else 0.0),
         cg_height=c.cg_height_m, track_width=c.track_width_m, aero_front_share=c.aero_front_share,
         roll_front_share=c.roll_front_share, tyre_mu=c.tyre_mu, load_sensitivity=c.tyre_load_sensitivity,
         max_drive_force=c.max_drive_force_n, power=c.power_w, max_brake_force=c.max_brake_force_n,
         rolling_resistance=c.rolling_resistance, yaw_inertia=c.yaw_inertia_kgm2,
         long_peak_slip=c.long_peak_slip_ratio, lat_peak_slip=math.radians(c.lat_peak_slip_deg),
-        length=length_m, half_len=length_m / 2, half_wid=width_m / 2, broad_r2=(length_m**2 + width_m**2) * 1.05,
+        length=c.length_m, half_len=c.length_m / 2, half_wid=c.width_m / 2,
+        broad_r2=(c.length_m**2 + c.width_m**2) * 1.05,
+        wheel_x=np.array([a, a, -b, -b]), wheel_y=np.array([half_track, -half_track, half_track, -half_track]),
+        drive_share=shares(c.drive_front_share), brake_share=shares(c.brake_front_share),
     )
 
 
@@ -297,6 +239,28 @@ def along_gap(s_a, s_b, length):
 def _along_apart(s_a, s_b, length):
     """Distance along the lap between two arc lengths in ``[0, length)`` (the shorter way)."""
     return abs(along_gap(s_a, s_b, length))
+
+
+@njit(inline="always", _nrt=False)
+def interp_at(field, s, length, ds, angle=False):
+    """Periodic linear interpolation of a per-point field (points ``ds`` apart on a lap of
+    ``length``) at arc length ``s``; an ``angle`` field is interpolated across the +-pi seam."""
+    u = wrap(s, length) / ds
+    i0 = int(math.floor(u))
+    w = u - i0
+    n = field.shape[0]
+    i0 %= n
+    i1 = 0 if i0 + 1 == n else i0 + 1
+    if angle:
+        return field[i0] + w * ((field[i1] - field[i0] + math.pi) % (2 * math.pi) - math.pi)
+    return field[i0] * (1.0 - w) + field[i1] * w
+
+
+@njit(**JIT)
+def interp_many(field, s, length, ds, angle, out):
+    """:func:`interp_at` at every arc length of ``s`` (flat) into ``out``."""
+    for k in range(s.shape[0]):
+        out[k] = interp_at(field, s[k], length, ds, angle)
 
 
 @njit(inline="always", **JIT)

@@ -20,8 +20,9 @@ import json
 import numpy as np
 
 from sophy.core.paths import runs_dir
+from sophy.sim import kernel
 from sophy.sim.car import GRAVITY, CarParams
-from sophy.sim.dynamics import Dynamics
+from sophy.sim.dynamics import peak_friction
 from sophy.sim.racing_line import LINE_SPACING_M, LineSolve, solve_line
 from sophy.sim.track import Track
 
@@ -97,11 +98,10 @@ def racing_line(track: Track, margin_m: float) -> tuple[np.ndarray, LineSolve]:
     return np.interp(track.s, s_ext, z_ext), sol
 
 
-def _lateral_limit_table(dyn: Dynamics, v_grid: np.ndarray) -> np.ndarray:
+def _lateral_limit_table(car: CarParams, consts, v_grid: np.ndarray) -> np.ndarray:
     """Steady-state acceleration the tyres allow at each speed (m/s^2), with downforce."""
-    car = dyn.car
-    load = (car.mass_kg * GRAVITY + dyn.k_down * v_grid**2) / 4
-    return GRIP_USE * dyn.peak_friction(load) * 4 * load / car.mass_kg
+    load = (car.mass_kg * GRAVITY + consts.k_down * v_grid**2) / 4
+    return GRIP_USE * peak_friction(consts, load) * 4 * load / car.mass_kg
 
 
 class _Envelope:
@@ -109,9 +109,9 @@ class _Envelope:
     braking accelerations it leaves at a curvature and slope, on the friction ellipse."""
 
     def __init__(self, car: CarParams):
-        self.car, self.dyn, self.m = car, Dynamics(car), car.mass_kg
+        self.car, self.consts, self.m = car, kernel.car_consts(car), car.mass_kg
         self.v_grid = np.linspace(1.0, 160.0, 640)
-        self.a_grip = _lateral_limit_table(self.dyn, self.v_grid)
+        self.a_grip = _lateral_limit_table(car, self.consts, self.v_grid)
         self.drive_axle = (1 - car.drive_front_share) * car.cg_to_front_m / car.wheelbase_m + (
             car.drive_front_share * car.cg_to_rear_m / car.wheelbase_m
         )
@@ -130,11 +130,11 @@ class _Envelope:
         car, m = self.car, self.m
         drive = min(car.max_drive_force_n, car.power_w / max(v, 1.0)) / m
         drive = min(drive, car.aid_level * self._ellipse(v, k) * 2 * self.drive_axle)
-        return drive - float(self.dyn.resistance(v)) / m - GRAVITY * sl
+        return drive - kernel.resistance(self.consts, float(v), 1.0) / m - GRAVITY * sl
 
     def decel(self, v: float, k: float, sl: float) -> float:
         brake = min(self.car.max_brake_force_n / self.m, self.car.aid_level * self._ellipse(v, k))
-        return brake + float(self.dyn.resistance(v)) / self.m + GRAVITY * sl
+        return brake + kernel.resistance(self.consts, float(v), 1.0) / self.m + GRAVITY * sl
 
     def forward(self, v0: float, k: np.ndarray, d: np.ndarray, sl: np.ndarray, cap: np.ndarray,
                 floor: float = 0.0) -> np.ndarray:

@@ -5,7 +5,7 @@ joined by smooth curvature transitions) or from a closed-loop CSV of
 ``x_m,y_m,w_tr_right_m,w_tr_left_m`` rows, the format of open track databases (``track_io.py``,
 which also holds the registry of named tracks). Either way it is resampled to a uniform spacing
 ``ds_m`` and stored as flat arrays indexed by centre-line point; this module holds the geometry:
-the :class:`Track`, its projection and its automatic sections.
+the :class:`Track`, its interpolation and its automatic sections.
 
 Conventions
 -----------
@@ -29,6 +29,7 @@ import hashlib
 import numpy as np
 
 from sophy.core.errors import TrackError
+from sophy.sim import kernel
 
 SECTION_KINDS = ("straight", "curve", "chicane")
 
@@ -44,10 +45,6 @@ class Section:
         if self.s_start <= self.s_end:
             return (s >= self.s_start) & (s < self.s_end)
         return (s >= self.s_start) | (s < self.s_end)
-
-    @property
-    def span_m(self) -> float:
-        return self.s_end - self.s_start
 
 
 class Track:
@@ -168,26 +165,16 @@ class Track:
     def wrap(self, s: np.ndarray) -> np.ndarray:
         return np.mod(s, self.length_m)
 
-    def interp(self, field: np.ndarray, s: np.ndarray) -> np.ndarray:
+    def interp(self, field: np.ndarray, s: np.ndarray, angle: bool = False) -> np.ndarray:
         """Periodic linear interpolation of a per-point field at arc lengths ``s`` (any shape)."""
-        u = np.mod(s, self.length_m) / self.ds_m
-        i0 = np.floor(u).astype(np.int64)
-        w = u - i0
-        i0 %= self.n_points
-        i1 = i0 + 1
-        i1[i1 == self.n_points] = 0
-        return field[i0] * (1.0 - w) + field[i1] * w
+        s = np.asarray(s, np.float64)
+        out = np.empty(s.shape)
+        kernel.interp_many(np.asarray(field), s.reshape(-1), self.length_m, self.ds_m, angle, out.reshape(-1))
+        return out if out.ndim else out[()]
 
     def interp_angle(self, field: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Periodic interpolation of a per-point angle field (radians), across the +-pi seam."""
-        u = np.mod(s, self.length_m) / self.ds_m
-        i0 = np.floor(u).astype(np.int64)
-        w = u - i0
-        i0 %= self.n_points
-        i1 = i0 + 1
-        i1[i1 == self.n_points] = 0
-        d = np.mod(field[i1] - field[i0] + np.pi, 2 * np.pi) - np.pi
-        return field[i0] + w * d
+        return self.interp(field, s, angle=True)
 
     def interp_heading(self, s: np.ndarray) -> np.ndarray:
         return self.interp_angle(self.heading, s)

@@ -19,7 +19,7 @@ import numpy as np
 
 from sophy.sim import kernel
 from sophy.sim.car import CarParams
-from sophy.sim.dynamics import CarState, Dynamics, rotate
+from sophy.sim.dynamics import CarState, rotate
 from sophy.sim.kernel import (  # noqa: F401  (the clock, the contact parts and the slipstream's cap are the world's API)
     CONTACT_FRONT, CONTACT_NONE, CONTACT_REAR, CONTACT_SIDE, FRAME_DT, FRAMES_PER_STEP, SLIP_MAX_CUT, STEP_DT,
 )
@@ -36,7 +36,7 @@ class World:
             raise ValueError(f"n_worlds must be >= 1, got {n_worlds}")
         self.track = track
         self.car = car
-        self.dyn = Dynamics(car)
+        self.consts = kernel.car_consts(car)  # the car class's constants, by name
         self.n_worlds, self.n_cars = n_worlds, n_cars
         n = n_worlds * n_cars
         self.n = n
@@ -140,8 +140,8 @@ class World:
         self.wall_time[sel] = 0.0
         self.lap_completed[sel] = False
         self.last_actions[sel] = 0.0
-        kernel.place(self.arrays, self._k_track, self.dyn.consts, np.flatnonzero(sel))
-        st.tyre_load[sel] = self.dyn.nominal_load  # a first estimate before the first frame
+        kernel.place(self.arrays, self._k_track, self.consts, np.flatnonzero(sel))
+        st.tyre_load[sel] = self.consts.nominal_load  # a first estimate before the first frame
         cm = self.grid(sel)
         self.contact[cm] = False
         self.contact_kind[cm] = 0
@@ -180,7 +180,7 @@ class World:
         self.lap_completed[:] = False
         hold = self._no_hold if hold is None else np.ascontiguousarray(hold, np.int64)
         self.energy_gaining_contacts += kernel.step_frames(
-            self.arrays, self._k_track, self.dyn.consts, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
+            self.arrays, self._k_track, self.consts, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
             np.ascontiguousarray(held), hold)
         self._laps(s_before)
         self.time_s += STEP_DT
@@ -198,11 +198,6 @@ class World:
         """Each car's speed across the track (m/s, + towards the left edge)."""
         rel = self.state.yaw - self.track_heading
         return rotate(self.state.vx, self.state.vy, np.cos(rel), np.sin(rel))[1]
-
-    def kinetic_energy(self) -> np.ndarray:
-        """Translational plus yaw kinetic energy of each car (J)."""
-        st = self.state
-        return 0.5 * self.dyn.m * (st.vx**2 + st.vy**2) + 0.5 * self.car.yaw_inertia_kgm2 * st.yaw_rate**2
 
     # ------------------------------------------------------------------ laps
     def _laps(self, s_before: np.ndarray) -> None:
