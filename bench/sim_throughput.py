@@ -36,7 +36,7 @@ REAL_TIME_CAR_STEPS = 200.0  # 20 cars at 10 Hz
 
 def measure(n_worlds: int, n_cars: int = 20, steps: int = 200, track: str = "maggiore") -> dict:
     tr = get_track(track)
-    world = World(tr, get_car(tr.default_car), n_worlds, n_cars, seed=0)
+    world = World(tr, get_car(tr.default_car), n_worlds, n_cars)
     s = np.linspace(0, tr.length_m, n_worlds * n_cars, endpoint=False).reshape(n_worlds, n_cars)
     world.reset(np.ones((n_worlds, n_cars), bool), s=s, speed=30.0)
     ai = BuiltinAI(world, seed=0)

@@ -93,7 +93,7 @@ def test_contact_steps_lose_energy_and_speed_up_a_car_only_by_the_impulse(tracks
 def test_a_twenty_car_pack_at_100_mps_gains_no_energy_through_contacts(name):
     track = get_track(name)
     car = get_car(track.default_car)
-    w = World(track, car, 2, 20, seed=1)
+    w = World(track, car, 2, 20)
     rng = np.random.default_rng(1)
     w.reset(np.ones((2, 20), bool), rng.uniform(0, 60, (2, 20)), rng.uniform(-4, 4, (2, 20)), 100.0)
     contacts = 0

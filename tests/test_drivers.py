@@ -14,7 +14,7 @@ def test_builtin_ai_laps_clean_and_slower_than_reference(tracks, name):
     t = tracks[name]
     car = get_car(t.default_car)
     ref = reference_lap(t, car)
-    w = World(t, car, 1, 3, seed=0)
+    w = World(t, car, 1, 3)
     # three cars in a close line just before the start line, each completing a timed lap
     w.reset(np.ones((1, 3), bool), s=t.length_m - np.array([[10.0, 40.0, 70.0]]), speed=25.0)
     ai = BuiltinAI(w, seed=2)

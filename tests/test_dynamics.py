@@ -87,7 +87,7 @@ def test_steady_state_lateral_acceleration_within_grip(car_name):
         pedal = np.clip(0.5 * (speeds - st.vx), -1, 1)
         dyn.frames(1.0, pedal)
         peak_ay = np.maximum(peak_ay, np.abs(st.ay))
-    v = st.speed()
+    v = np.hypot(st.vx, st.vy)
     limit = car.tyre_mu * (1 + car.tyre_load_sensitivity) * (GRAVITY + 0.5 * AIR_DENSITY * car.lift_area_m2 * v**2 / car.mass_kg)
     assert np.all(peak_ay <= limit * 1.02)
     assert np.all(peak_ay >= 0.5 * car.tyre_mu * GRAVITY)  # it really turned hard

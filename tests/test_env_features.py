@@ -16,7 +16,7 @@ PAPER_FEATURES = [
 
 
 def world_on(track, n_cars=1):
-    return World(track, get_car("gt3"), 1, n_cars, seed=0)
+    return World(track, get_car("gt3"), 1, n_cars)
 
 
 def test_spec_shapes_and_slices(tracks):

@@ -12,7 +12,7 @@ AGENT = np.array([0])
 
 
 def race(track, n_cars=1, s=(100.0,), speed=20.0, reward="maggiore"):
-    w = World(track, get_car("gt3"), 1, n_cars, seed=0)
+    w = World(track, get_car("gt3"), 1, n_cars)
     w.reset(np.ones((1, n_cars), bool), np.array([s]), speed=speed)
     before = RaceSnapshot.take(w)
     return w, before, RewardComputer(w, load_reward(reward))

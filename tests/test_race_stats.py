@@ -79,7 +79,7 @@ def test_a_place_lost_again_within_the_hold_time_is_no_pass(tracks):
 
 
 def test_at_fault_never_exceeds_collisions_in_a_random_pack(tracks):
-    w = World(tracks["maggiore"], get_car("gt3"), 2, 10, seed=3)
+    w = World(tracks["maggiore"], get_car("gt3"), 2, 10)
     rng = np.random.default_rng(3)
     s = rng.uniform(0, 60, (2, 10))
     w.reset(np.ones((2, 10), bool), s, rng.uniform(-4, 4, (2, 10)), rng.uniform(10, 40, (2, 10)))

@@ -7,8 +7,8 @@ from sophy.sim.car import get_car
 from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, World
 
 
-def make(track, n_worlds=1, n_cars=2, seed=0):
-    return World(track, get_car(track.default_car), n_worlds, n_cars, seed=seed)
+def make(track, n_worlds=1, n_cars=2):
+    return World(track, get_car(track.default_car), n_worlds, n_cars)
 
 
 @pytest.mark.parametrize("name", ["oval", "seaside", "maggiore", "sarthe"])
@@ -143,7 +143,7 @@ def test_determinism(tracks):
     t = tracks["maggiore"]
     runs = []
     for _ in range(2):
-        w = make(t, n_worlds=2, n_cars=6, seed=3)
+        w = make(t, n_worlds=2, n_cars=6)
         rng = np.random.default_rng(7)
         w.reset(np.ones((2, 6), bool), s=rng.uniform(0, 300, (2, 6)), speed=20.0)
         for _ in range(100):

@@ -45,7 +45,7 @@ def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]
     from sophy.sim.world import World
 
     track = get_track(track_name)
-    world = World(track, get_car(track.default_car), 2, 20, seed=seed)
+    world = World(track, get_car(track.default_car), 2, 20)
     rng = np.random.default_rng(seed)
     i = np.arange(20)
     s = np.stack([-8.0 * i - 30.0, -8.0 * i - 34.0])

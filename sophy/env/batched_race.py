@@ -69,7 +69,7 @@ class BatchedRace:
         time_limit_s: float = 150.0,
         seed: int = 0,
     ):
-        self.world = World(track, car, n_worlds, n_cars, seed=seed)
+        self.world = World(track, car, n_worlds, n_cars)
         self.features = FeatureComputer(self.world, features)
         self.rewards = RewardComputer(self.world, reward)
         self.stats = RaceStats(self.world)

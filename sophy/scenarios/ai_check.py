@@ -50,7 +50,7 @@ def check_ai_laps(track: Track, car: CarParams | None = None, cars: int = 4, lap
     """``pace`` (default: the track's ``ai_pace``) and the skill noise are :class:`BuiltinAI`'s."""
     car = car or get_car(track.default_car)
     ref = reference_lap(track, car)
-    world = World(track, car, 1, cars, seed=seed)
+    world = World(track, car, 1, cars)
     s, lateral = staggered_grid(track, cars, car_width_m=car.width_m)
     world.reset(np.ones((1, cars), bool), s=s[None], lateral=lateral[None], speed=0.0)
     ai = BuiltinAI(world, pace=pace, skill_std=skill_std, line_std_m=line_std_m, seed=seed, ref=ref)

@@ -25,7 +25,7 @@ WALL_TOLERANCE_M = 0.05
 
 def fuzz(track: Track, car: CarParams, car_steps: int, seed: int = 0, n_worlds: int = 4, n_cars: int = 20,
          max_speed_mps: float = 100.0, relaunch_steps: int = 80) -> dict[str, float]:
-    world = World(track, car, n_worlds, n_cars, seed=seed)
+    world = World(track, car, n_worlds, n_cars)
     rng = np.random.default_rng(seed)
     steps = max(1, -(-car_steps // (n_worlds * n_cars)))
     limit = 1.15 * max(max_speed_mps, car.top_speed_estimate_mps())

@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -104,50 +103,47 @@ CarConsts = namedtuple("CarConsts", (
     "long_peak_slip lat_peak_slip length half_len half_wid broad_r2 wheel_x wheel_y drive_share brake_share"))
 
 
-class TrackArrays(NamedTuple):
-    """The track, interleaved for the kernels' random access: ``xy[i]`` for the nearest-point
-    search and one row ``props[i]`` of every other field (columns ``T_*``)."""
-
-    xy: np.ndarray  # [n_points, 2]
-    props: np.ndarray  # [n_points, T_COLUMNS]
-    length_m: float
-    kerb_m: float
-    grass_grip: float
-    window: int
-    banked: bool
-
-
+#: The track, interleaved for the kernels' random access: ``xy[n_points, 2]`` for the nearest-point
+#: search and one row ``props[i]`` of every other field (``TRACK_COLUMNS``, indexed by ``T_*``);
+#: the lap's length, the kerb, the grass's grip, the search window (points) and whether it banks.
+TrackArrays = namedtuple("TrackArrays", "xy props length_m kerb_m grass_grip window banked")
 TRACK_COLUMNS = ("tan_x", "tan_y", "s", "heading", "curvature", "width_left", "width_right", "wall_left",
                  "wall_right", "slope", "bank", "section_id")
 (T_TAN_X, T_TAN_Y, T_S, T_HEADING, T_CURV, T_WIDTH_L, T_WIDTH_R, T_WALL_L, T_WALL_R, T_SLOPE, T_BANK,
  T_SECTION) = range(len(TRACK_COLUMNS))
 
 
-#: The world's per-car arrays (flat, ``worlds * cars``), the same objects the world holds: the
-#: car's state (:class:`~sophy.sim.dynamics.CarState`'s fields), then its place on the track,
-#: surface, timers, relative heading and slipstream (:class:`~sophy.sim.world.World`'s).
+#: The per-car arrays (flat, ``worlds * cars``), which the world holds as ``World.state``: the car's
+#: state (position, yaw, body-frame velocities in m/s with ``vx`` forward and ``vy`` left, the yaw
+#: rate (+ counter-clockwise), the road-wheel angle (+ left), the filtered body-frame specific
+#: force, each tyre's load (N), slip angle (rad) and estimated slip ratio, the pedals in [0, 1]);
+#: then whether the car races, its place on the track, its surface, timers, heading relative to
+#: the centre line and slipstream, which are the world's own attributes too.
 CarArrays = namedtuple("CarArrays", (
     "x y yaw vx vy yaw_rate steer ax ay tyre_load slip_angle slip_ratio throttle brake active s lateral track_heading "
     "track_index section tyre_out surface_grip off_course off_course_time lap_off_course_time wall_contact "
     "wall_contact_frame wall_time rel_cos rel_sin slipstream"))
+STATE_FIELDS = CarArrays._fields[:CarArrays._fields.index("active")]
+_TYRE_FIELDS = ("tyre_load", "slip_angle", "slip_ratio", "tyre_out", "surface_grip")
+_TYPES = dict(active=bool, track_index=np.int64, section=np.int64, tyre_out=bool, off_course=bool, wall_contact=bool,
+              wall_contact_frame=bool)
 
 
-class PairArrays(NamedTuple):
-    """Per-world pair state: the contact flags and kinds, ghosts, the step's broad-phase candidates
-    and the scratch of one world's frame of contacts."""
+def car_arrays(n: int) -> CarArrays:
+    """The arrays of ``n`` cars at rest: zeros, but the full grip of tarmac and a heading along
+    the centre line (tyre fields ``[n, 4]``, tyre order fl, fr, rl, rr)."""
+    ones = ("surface_grip", "rel_cos")
+    return CarArrays(**{f: np.full((n, 4) if f in _TYRE_FIELDS else n, 1 if f in ones else 0, _TYPES.get(f, np.float64))
+                        for f in CarArrays._fields})
 
-    contact: np.ndarray  # [w, c, c] bool
-    contact_kind: np.ndarray  # [w, c, c] int8
-    ghost: np.ndarray  # [w] bool
-    cand_n: np.ndarray  # [w] int64
-    cand_i: np.ndarray  # [w, pairs] int64
-    cand_j: np.ndarray
-    hit_f: np.ndarray  # [pairs, 5] float: nx, ny, depth, dx, dy
-    hit_ij: np.ndarray  # [pairs, 2] int64: i, j (in-world indices)
-    touched: np.ndarray  # [c] int64: slot of each car in this frame's impulses, -1 if none
-    vel: np.ndarray  # [c, 5] float: world vx, vy, yaw rate, cos and sin of yaw
-    axes: np.ndarray  # [4, 2] float: the separating axes of one pair
-    tyres: np.ndarray  # [3, 4] float: one car's tyre loads and forces
+
+#: Per-world pair state: the contact flags ``contact[w, c, c]`` and parts ``contact_kind`` (int8),
+#: ``ghost[w]``, the step's broad-phase candidates (``cand_n[w]``, ``cand_i``/``cand_j[w, pairs]``),
+#: and one world's frame of contacts: ``hit_f[pairs, 5]`` (nx, ny, depth, dx, dy), ``hit_ij[pairs,
+#: 2]`` (the in-world cars), ``touched[c]`` (whether each car is in this frame's impulses),
+#: ``vel[c, 5]`` (world vx, vy, yaw rate, cos and sin of yaw), ``axes[4, 2]`` (one pair's
+#: separating axes) and ``tyres[3, 4]`` (one car's tyre loads and forces).
+PairArrays = namedtuple("PairArrays", "contact contact_kind ghost cand_n cand_i cand_j hit_f hit_ij touched vel axes tyres")
 
 
 def car_consts(car) -> CarConsts:

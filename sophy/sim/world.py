@@ -19,7 +19,7 @@ import numpy as np
 
 from sophy.sim import kernel
 from sophy.sim.car import CarParams
-from sophy.sim.dynamics import CarState, rotate
+from sophy.sim.dynamics import rotate
 from sophy.sim.kernel import (  # noqa: F401  (the clock, the contact parts and the slipstream's cap are the world's API)
     CONTACT_FRONT, CONTACT_NONE, CONTACT_REAR, CONTACT_SIDE, FRAME_DT, FRAMES_PER_STEP, SLIP_MAX_CUT, STEP_DT,
 )
@@ -29,7 +29,7 @@ from sophy.sim.track import Track
 class World:
     """Batched race worlds. All arrays are allocated once and written in place."""
 
-    def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1, seed: int = 0):
+    def __init__(self, track: Track, car: CarParams, n_worlds: int = 1, n_cars: int = 1):
         if not 1 <= n_cars <= 20:
             raise ValueError(f"n_cars must be in 1..20 (the game's limit), got {n_cars}")
         if n_worlds < 1:
@@ -40,36 +40,21 @@ class World:
         self.n_worlds, self.n_cars = n_worlds, n_cars
         n = n_worlds * n_cars
         self.n = n
-        self.rng = np.random.default_rng(seed)
-        self.state = CarState.zeros(n)
-        self.active = np.zeros(n, bool)
+        #: The cars' state and their place on the track, by name: the kernels' arrays (never
+        #: replaced, written in place). All but the state proper are the world's attributes too.
+        self.state = self.arrays = kernel.car_arrays(n)
+        for name in kernel.CarArrays._fields[len(kernel.STATE_FIELDS):]:
+            setattr(self, name, getattr(self.arrays, name))
         #: Worlds whose cars pass through each other (time-trial ghosts): no contacts, no slipstream.
         self.ghost = np.zeros(n_worlds, bool)
-        # Track-relative state
-        self.s = np.zeros(n)
-        self.lateral = np.zeros(n)
-        self.track_heading = np.zeros(n)
-        self.track_index = np.zeros(n, np.int64)
-        self.section = np.zeros(n, np.int64)
         self.distance_m = np.zeros(n)  # unwrapped progress along the centre line
-        self.tyre_out = np.zeros((n, 4), bool)
-        self.surface_grip = np.ones((n, 4))
-        self.off_course = np.zeros(n, bool)
-        self.off_course_time = np.zeros(n)
-        self.wall_contact = np.zeros(n, bool)
-        self.wall_contact_frame = np.zeros(n, bool)
-        self.wall_time = np.zeros(n)
-        self.slipstream = np.zeros(n)
-        # Laps
         self.next_line_m = np.zeros(n)
         self.lap_start_time = np.full(n, np.nan)
         self.laps_completed = np.zeros(n, np.int64)
         self.last_lap_time = np.full(n, np.nan)
         self.best_lap_time = np.full(n, np.nan)  # best valid lap
-        self.lap_off_course_time = np.zeros(n)
         self.lap_completed = np.zeros(n, bool)  # a lap ended during the last step
         self.lap_valid = np.zeros(n, bool)  # validity of the lap that ended
-        # Pairs
         self.contact = np.zeros((n_worlds, n_cars, n_cars), bool)
         self.contact_kind = np.zeros((n_worlds, n_cars, n_cars), np.int8)
         self.time_s = 0.0
@@ -77,11 +62,6 @@ class World:
         self.energy_gaining_contacts = 0
         self.pair_mask = ~np.eye(n_cars, dtype=bool)  # [i, j]: two different cars
         self.last_actions = np.zeros((n, 2))
-        self.rel_cos = np.ones(n)  # cosine and sine of the heading relative to the centre line
-        self.rel_sin = np.zeros(n)
-        # The kernels' views, by name, of the world's own arrays (never replaced, written in place).
-        self.arrays = kernel.CarArrays(**{name: getattr(self.state, name) if hasattr(self.state, name)
-                                           else getattr(self, name) for name in kernel.CarArrays._fields})
         self._k_track = kernel.track_arrays(track, bool(np.any(track.bank != 0.0)))
         self._k_pairs = kernel.pair_arrays(n_worlds, n_cars, self.contact, self.contact_kind, self.ghost)
         self._no_hold = np.zeros(n, np.int64)
@@ -92,7 +72,7 @@ class World:
         return flat.reshape(self.n_worlds, self.n_cars, *flat.shape[1:])
 
     def speed(self) -> np.ndarray:
-        return self.state.speed()
+        return np.hypot(self.state.vx, self.state.vy)
 
     # ------------------------------------------------------------------ resets
     def reset(
@@ -120,10 +100,9 @@ class World:
         st.x[sel], st.y[sel] = x, y
         st.yaw[sel] = self.track.interp_heading(s_sel) + h_sel
         st.vx[sel] = np.maximum(v_sel, 0.0)
-        for arr in (st.vy, st.yaw_rate, st.steer, st.ax, st.ay, st.throttle, st.brake):
+        for arr in (st.vy, st.yaw_rate, st.steer, st.ax, st.ay, st.throttle, st.brake, st.slip_angle, st.slip_ratio,
+                    self.lap_off_course_time, self.off_course_time, self.wall_time, self.last_actions):
             arr[sel] = 0.0
-        st.slip_angle[sel] = 0.0
-        st.slip_ratio[sel] = 0.0
         self.active[sel] = True
         self.track_index[sel] = np.round(s_sel / self.track.ds_m).astype(np.int64) % self.track.n_points
         self.s[sel] = s_sel
@@ -135,11 +114,7 @@ class World:
         self.laps_completed[sel] = 0
         self.last_lap_time[sel] = np.nan
         self.best_lap_time[sel] = np.nan
-        self.lap_off_course_time[sel] = 0.0
-        self.off_course_time[sel] = 0.0
-        self.wall_time[sel] = 0.0
         self.lap_completed[sel] = False
-        self.last_actions[sel] = 0.0
         kernel.place(self.arrays, self._k_track, self.consts, np.flatnonzero(sel))
         st.tyre_load[sel] = self.consts.nominal_load  # a first estimate before the first frame
         cm = self.grid(sel)
@@ -150,9 +125,8 @@ class World:
         """Remove cars from the race: they stop and take no part in contacts or slipstream."""
         sel = np.asarray(mask, bool).reshape(-1)
         self.active[sel] = False
-        self.state.vx[sel] = 0.0
-        self.state.vy[sel] = 0.0
-        self.state.yaw_rate[sel] = 0.0
+        for arr in (self.state.vx, self.state.vy, self.state.yaw_rate):
+            arr[sel] = 0.0
 
     # ------------------------------------------------------------------ step
     def step(
