@@ -102,3 +102,19 @@ def test_no_import_circle():
         if m not in state:
             visit(m, [m])
     assert not circles, circles
+
+
+def test_the_rollout_worker_leaves_the_race_set_up_to_the_race():
+    """The worker launches, seats and parks cars through its race: it calls no method of the
+    world or of the delays, and sets no time limit of its own."""
+    tree = ast.parse((SOPHY / "rollout" / "worker.py").read_text())
+    wrong = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            owner = node.func.value
+            name = owner.attr if isinstance(owner, ast.Attribute) else getattr(owner, "id", "")
+            if name in ("world", "delay"):
+                wrong.append(f"line {node.lineno}: {name}.{node.func.attr}()")
+        if isinstance(node, ast.keyword) and node.arg == "time_limit_s":
+            wrong.append(f"line {node.lineno}: time_limit_s=")
+    assert not wrong, wrong

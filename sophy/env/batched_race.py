@@ -4,8 +4,10 @@
 ``agent_mask[worlds, cars]``; every other active car is driven by the opponent driver (the
 built-in AI by default, or any object with ``actions() -> [worlds, cars, 2]``). Observations,
 rewards and flags are returned for the agent cars only, as ``[n_agents, ...]`` arrays in the
-order of :attr:`BatchedRace.agent_cars` (flat ``world * cars + car`` indices). Resets are masked
-by world or car. Each world keeps its own clock and truncates at ``time_limit_s``.
+order of :attr:`BatchedRace.agent_cars` (flat ``world * cars + car`` indices). The race owns its
+set-up: :meth:`launch` places cars (racing or parked, agents or not, in ghost worlds or not) with
+their delays and statistics, :meth:`retire` parks them. Each world keeps its own clock and
+truncates at ``time_limit_s`` (None: never; a caller with tasks of its own ends them itself).
 
 One step::
 
@@ -66,7 +68,7 @@ class BatchedRace:
         features: FeatureConfig | None = None,
         delay: DelayConfig | None = None,
         opponents=None,
-        time_limit_s: float = 150.0,
+        time_limit_s: float | None = 150.0,
         seed: int = 0,
     ):
         self.world = World(track, car, n_worlds, n_cars)
@@ -74,7 +76,7 @@ class BatchedRace:
         self.rewards = RewardComputer(self.world, reward)
         self.stats = RaceStats(self.world)
         self.delay = ActionDelay(self.world.n, delay or DelayConfig(), seed=seed + 1)
-        self.time_limit_s = float(time_limit_s)
+        self.time_limit_s = None if time_limit_s is None else float(time_limit_s)
         self.world_time = np.zeros(n_worlds)
         self.set_agents(agent_mask)
         if opponents is None:
@@ -98,6 +100,40 @@ class BatchedRace:
         self.agent_mask = mask
         self.agent_cars = np.flatnonzero(mask.reshape(-1))
         self.agent_world = self.agent_cars // self.world.n_cars
+
+    def launch(self, cars: np.ndarray, s, lateral=0.0, speed=0.0, heading=0.0, active: np.ndarray | None = None,
+               agent: np.ndarray | None = None, ghost: bool | None = None) -> np.ndarray:
+        """Launch ``cars`` (flat indices) at their specs (per car, or scalars; those of
+        :meth:`~sophy.sim.world.World.reset`): the ``active`` ones (all by default) race, the others
+        are parked. ``agent`` (per car) makes them the policy's or not; ``ghost`` sets their worlds'
+        ghost flag. Their delays and statistics restart, and so do their worlds' clocks. Returns
+        the observations of the launched cars that are agents."""
+        w = self.world
+        cars = np.asarray(cars, np.int64).reshape(-1)
+        active = np.ones(cars.size, bool) if active is None else np.asarray(active, bool)
+        if ghost is not None:
+            w.ghost[np.unique(cars // w.n_cars)] = ghost
+        per_car = lambda v: _scatter(w.n, cars, np.broadcast_to(np.asarray(v, np.float64), cars.shape))  # noqa: E731
+        w.reset(_mask(w.n, cars[active]).reshape(w.n_worlds, w.n_cars),
+                *(per_car(v).reshape(w.n_worlds, w.n_cars) for v in (s, lateral, speed, heading)))
+        if not active.all():
+            w.deactivate(_mask(w.n, cars[~active]))
+        self.delay.reset(_mask(w.n, cars))
+        self.stats.reset(_mask(w.n, cars))
+        self.world_time[np.unique(cars // w.n_cars)] = 0.0
+        if agent is not None:
+            mask = self.agent_mask.reshape(-1).copy()
+            mask[cars] = agent
+            self.set_agents(mask)
+        return self.features(cars[self.agent_mask.reshape(-1)[cars]])
+
+    def retire(self, cars: np.ndarray) -> None:
+        """Park ``cars`` (a flat mask or indices): out of the race, its contacts and slipstream."""
+        self.world.deactivate(_mask(self.world.n, cars))
+
+    def speed(self) -> np.ndarray:
+        """Every car's speed (m/s, flat)."""
+        return self.world.speed()
 
     def reset(self, mask: np.ndarray, s, lateral=0.0, speed=0.0, heading_offset=0.0) -> np.ndarray:
         """Launch the cars of ``mask[worlds, cars]``; a world with any launched car restarts its clock.
@@ -147,7 +183,8 @@ class BatchedRace:
         self.timers["env_stats"] += t1 - ts
         self.timers["env_features"] += t2 - t1
         self.timers["env_rewards"] += t3 - t2
-        truncated = self.world_time[self.agent_world] >= self.time_limit_s - 1e-9
+        truncated = np.zeros(len(cars), bool) if self.time_limit_s is None else (
+            self.world_time[self.agent_world] >= self.time_limit_s - 1e-9)
         contact_any = w.contact.reshape(w.n, w.n_cars).any(axis=1)
         info = {
             "off_course": w.off_course[cars].copy(),
@@ -164,6 +201,18 @@ class BatchedRace:
             "delayed": delayed[cars],
         }
         return RaceStep(obs, reward, np.zeros(len(cars), bool), truncated, components, info)
+
+
+def _mask(n: int, cars: np.ndarray) -> np.ndarray:
+    """A flat mask of ``n`` cars from a mask or from indices."""
+    cars = np.asarray(cars)
+    return cars.reshape(-1).copy() if cars.dtype == bool else np.isin(np.arange(n), cars)
+
+
+def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
+    out = np.zeros(n)
+    out[cars] = values
+    return out
 
 
 __all__ = ["BatchedRace", "IdleDriver", "RaceStep"]

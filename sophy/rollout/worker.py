@@ -24,12 +24,12 @@ import numpy as np
 from sophy.agent.config import QRSACConfig
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
-from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.config import EnvConfig
 from sophy.env.rewards import COMPONENTS, RewardConfig
 from sophy.replay.nstep import NStepWriter
 from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_points, plan_scenario, plan_warmup
-from sophy.scenarios.opponents import MixedDriver, Population
+from sophy.scenarios.opponents import Population
+from sophy.scenarios.race import Lineup, Race
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
 from sophy.scenarios.teacher import make_teacher
@@ -153,12 +153,9 @@ class RolloutWorker:
         self.eval_laps = eval_laps
         self.track, self.car, self.mix, self.env = track, car, mix, env
         self.ref = reference_lap(track, car)
-        self.race = BatchedRace(track, car, n_worlds, n_cars, np.zeros((n_worlds, n_cars), bool), reward,
-                                features=env.features, delay=env.delay, opponents=IdleDriver(n_worlds, n_cars),
-                                time_limit_s=1e9, seed=seed)
-        self.world = self.race.world
-        self.driver = MixedDriver(self.world, self.ref, self.race.features, seed=seed + 11)
-        self.race.opponents = self.driver
+        self.race = Race(track, car, n_worlds, n_cars, reward, self.ref, features=env.features, delay=env.delay,
+                         seed=seed, driver_seed=seed + 11)
+        self.world = self.race.world  # read only: the race launches, drives and parks its cars
         # Demonstrations: the built-in AI drives agent cars of demo worlds (their transitions are
         # recorded like the policy's); a separate instance, so opponents keep their own paces.
         self.demo_ai = BuiltinAI(self.world, ref=self.ref, seed=seed + 19)
@@ -216,56 +213,46 @@ class RolloutWorker:
         # the cars sharing the world never touch or draft each other.
         alone = task.kind in (WARMUP, MISTAKE, DEMO) or (task.kind == EVAL and task.eval_opponents == 0) or (
             spec is not None and spec.opponents == 0 and spec.agents == 1)
-        self.world.ghost[w] = alone
-        self._apply(w, cars, plan, spec, rng, task)
+        self._apply(w, cars, plan, spec, rng, task, alone)
         self.tasks[w] = task
         self.task_time[w] = 0.0
         self.task_steps[w] = 0
         self.start_distance[cars] = self.world.distance_m[cars]
         self._stats[w] = TaskStats(self.version)
 
-    def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task) -> None:
+    def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task, ghost: bool) -> None:
         world = self.world
         self.writer.clear(np.isin(np.arange(world.n), cars))
-        idle = cars[~plan.active]
-        grid = lambda v: _scatter(world.n, cars, v).reshape(world.n_worlds, world.n_cars)  # noqa: E731
-        world.reset(np.isin(np.arange(world.n), cars[plan.active]).reshape(world.n_worlds, world.n_cars),
-                    grid(plan.s), grid(plan.lateral), grid(plan.speed), grid(plan.heading))
-        if idle.size:
-            world.deactivate(np.isin(np.arange(world.n), idle))
-        self.race.delay.reset(np.isin(np.arange(world.n), cars))
-        mask = self.race.agent_mask.copy()
-        mask[w] = plan.agent
-        self.race.set_agents(mask)
-        self.driver.clear(cars)
+        agent_obs = self.race.launch(cars, plan.s, plan.lateral, plan.speed, plan.heading, active=plan.active,
+                                     agent=plan.agent, ghost=ghost)
         if task.kind == DEMO:
             self.demo_ai.resample(np.isin(np.arange(world.n), cars))
             self.demo_ai.pace[cars] = rng.uniform(*self.demo_pace, cars.size)
-        opp = cars[plan.active & ~plan.agent]
-        if opp.size:
-            kind = "ai" if (task.kind == EVAL or spec is None) else spec.opponent_kind
-            pace = spec.ai_pace if (spec is not None and spec.ai_pace is not None) else self.ai_pace
-            if kind == "pid":
-                offsets = rng.choice(np.asarray(spec.pid_offsets_m, float), size=opp.size)
-                idx = (world.s[opp] / self.track.ds_m).astype(int) % self.track.n_points
-                self.driver.assign_pid(opp, offsets, spec.pid_speed_frac * self.ref.speed[idx])
-            elif kind == "population" and self.population is not None:
-                keys, probs = self.population.choices()
-                draws = rng.choice(len(keys), size=opp.size, p=probs)
-                ai = opp[np.array([keys[d] == "ai" for d in draws])]
-                if ai.size:
-                    self.driver.assign_ai(ai, rng.uniform(*pace, ai.size))
-                for d in set(draws.tolist()) - {keys.index("ai")}:
-                    self.driver.assign_policy(opp[draws == d], self.population.policy(keys[d], seed=task.seed))
-            else:
-                self.driver.assign_ai(opp, rng.uniform(*pace, opp.size))
+        self.race.seat(cars, self._lineup(cars[plan.active & ~plan.agent], spec, rng, task))
         self.obs[cars] = 0.0
-        self.race_stats.reset(np.isin(np.arange(world.n), cars))
-        agents = cars[plan.agent]
-        if agents.size:
-            self.obs[agents] = self.race.features(agents)
-        self.history[:, cars] = np.stack([world.s[cars], world.lateral[cars], world.speed()[cars],
+        self.obs[cars[plan.agent]] = agent_obs
+        self.history[:, cars] = np.stack([world.s[cars], world.lateral[cars], self.race.speed()[cars],
                                           np.zeros(cars.size)], axis=1)[None]
+
+    def _lineup(self, opp: np.ndarray, spec, rng, task: Task) -> Lineup:
+        """The opponents' drivers: the built-in AI in evals and by default, else the scenario's
+        kind (PID drivers on set lines, or a draw from the population)."""
+        if not opp.size:
+            return Lineup()
+        kind = "ai" if (task.kind == EVAL or spec is None) else spec.opponent_kind
+        pace = spec.ai_pace if (spec is not None and spec.ai_pace is not None) else self.ai_pace
+        if kind == "pid":
+            offsets = rng.choice(np.asarray(spec.pid_offsets_m, float), size=opp.size)
+            idx = (self.world.s[opp] / self.track.ds_m).astype(int) % self.track.n_points
+            return Lineup.of(pid=(opp, offsets, spec.pid_speed_frac * self.ref.speed[idx]))
+        if kind == "population" and self.population is not None:
+            keys, probs = self.population.choices()
+            draws = rng.choice(len(keys), size=opp.size, p=probs)
+            ai = opp[np.array([keys[d] == "ai" for d in draws])]
+            policies = [(opp[draws == d], self.population.policy(keys[d], seed=task.seed))
+                        for d in set(draws.tolist()) - {keys.index("ai")}]
+            return Lineup.of(ai=(ai, rng.uniform(*pace, ai.size)), policies=policies)
+        return Lineup.of(ai=(opp, rng.uniform(*pace, opp.size)))
 
     # ------------------------------------------------------------------ collect
     def collect(self, n_steps: int, next_task) -> Chunk:
@@ -331,7 +318,7 @@ class RolloutWorker:
 
     def _update_stuck(self, cars: np.ndarray) -> None:
         world = self.world
-        bad = world.off_course[cars] | (world.speed()[cars] < 3.0)
+        bad = world.off_course[cars] | (self.race.speed()[cars] < 3.0)
         self.stuck_s[cars] = np.where(bad, self.stuck_s[cars] + STEP_DT, 0.0)
 
     def _relaunch_mask(self, cars: np.ndarray, car_kind: np.ndarray) -> np.ndarray:
@@ -348,12 +335,10 @@ class RolloutWorker:
         idx = (s / self.track.ds_m).astype(int) % self.track.n_points
         mask = np.zeros(world.n, bool)
         mask[cars] = True
-        grid = lambda v: _scatter(world.n, cars, v).reshape(world.n_worlds, world.n_cars)  # noqa: E731
-        world.reset(mask.reshape(world.n_worlds, world.n_cars), grid(s), grid(self.ref.offset[idx] + self.rng.uniform(-1, 1, k)),
-                    grid(self.rng.uniform(0.3, 0.9, k) * self.ref.speed[idx]), grid(self.rng.normal(0, 0.02, k)))
-        self.race.delay.reset(mask)
+        lateral = self.ref.offset[idx] + self.rng.uniform(-1, 1, k)
+        speed = self.rng.uniform(0.3, 0.9, k) * self.ref.speed[idx]
+        self.obs[cars] = self.race.launch(cars, s, lateral, speed, self.rng.normal(0, 0.02, k))
         self.writer.clear(mask)
-        self.obs[cars] = self.race.features(cars)
         self.stuck_s[cars] = 0.0
         self.start_distance[cars] = world.distance_m[cars]
 
@@ -420,7 +405,7 @@ class RolloutWorker:
             return  # the lookback ring only serves evals; a launch fills it for the new cars
         world = self.world
         c = world.n_cars
-        state = np.stack([world.s, world.lateral, world.speed(),
+        state = np.stack([world.s, world.lateral, self.race.speed(),
                           np.angle(np.exp(1j * (world.state.yaw - world.track_heading)))], axis=1)
         slot = self._t % self.lookback  # the ring holds the last `lookback` steps of every car
         oldest = self.history[slot].copy()

@@ -26,12 +26,11 @@ import numpy as np
 import pandas as pd
 
 from sophy.agent.policy import Policy
-from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
-from sophy.scenarios.opponents import MixedDriver
+from sophy.scenarios.race import Lineup, Race
 from sophy.selection.stewards import Stewards, StewardsConfig, adjusted_standings
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
@@ -121,7 +120,7 @@ def run_race(
     judges = Stewards(world, stats, ref, stewards, [f"{e.name}@{k + 1}" for k, e in enumerate(entries)])
     start_dist = world.distance_m.copy()
     limit = time_limit_s or (laps * ref.standing_lap_time_s * 1.6 + 30.0)
-    flag = _Flag(world, laps, retire_after_s)
+    flag = _Flag(race, laps, retire_after_s)
     drive = _Drivers(race, entries, switch)
     obs = race.observe()
     gaps, trace = [], {key: [] for key in TRACE_KEYS}
@@ -136,7 +135,7 @@ def run_race(
         passes_before = stats.passes.copy()
         dist = world.distance_m.copy()
         flag.update(t, dist)
-        gaps.append(gaps_s(dist, np.where(world.active, world.speed(), 0.0)))
+        gaps.append(gaps_s(dist, np.where(world.active, race.speed(), 0.0)))
         if record:
             for key, (holder, attr) in TRACE_KEYS.items():
                 trace[key].append(getattr(holders[holder], attr).copy())
@@ -154,8 +153,9 @@ class _Flag:
     lap; a car retires when it has gained under ``RETIRE_M`` in ``retire_after_s``. Either way
     it is parked, out of contacts and slipstream."""
 
-    def __init__(self, world, laps: int, retire_after_s: float):
-        self.world = world
+    def __init__(self, race: Race, laps: int, retire_after_s: float):
+        self.race = race
+        world = race.world
         length = world.track.length_m
         self.finish_m = (np.floor(world.distance_m.max() / length) + 1 + laps) * length
         self.retire_steps = max(1, int(round(retire_after_s / STEP_DT)))
@@ -176,19 +176,16 @@ class _Flag:
         self.retired |= stuck
         self.ring[slot] = dist
         if (newly | stuck).any():
-            self.world.deactivate(newly | stuck)
+            self.race.retire(newly | stuck)
 
 
 def _start(track: Track, car: CarParams, entries: list[Entry], ref, reward: RewardConfig | None,
            features: FeatureConfig | None, seed: int, launch: Launch | None, start_distance_m: float | None,
-           rolling_start: float) -> BatchedRace:
+           rolling_start: float) -> Race:
     """The race on its grid (or at ``launch``), every non-policy entry given its driver."""
     n = len(entries)
     agents = np.array([[e.policy is not None for e in entries]])
-    race = BatchedRace(track, car, 1, n, agents, reward or RewardConfig(), features=features,
-                       opponents=IdleDriver(1, n), time_limit_s=1e9, seed=seed)
-    driver = MixedDriver(race.world, ref, race.features, seed=seed)
-    race.opponents = driver
+    race = Race(track, car, 1, n, reward or RewardConfig(), ref, features=features, seed=seed)
     rng = np.random.default_rng([seed, 1])  # the race's own draws: launch jitter, AI skill
     pid = np.array([e.policy is None and e.pid_offset_m is not None for e in entries])
     ai = np.flatnonzero(~agents[0] & ~pid)
@@ -201,13 +198,12 @@ def _start(track: Track, car: CarParams, entries: list[Entry], ref, reward: Rewa
         speed = rolling_start * track.interp(ref.speed, s)
     else:
         s, lateral, speed = (np.asarray(a, float) for a in (launch.s, launch.lateral, launch.speed))
-    race.reset(np.ones((1, n), bool), s[None], lateral[None], speed[None], 0.0)
-    if ai.size:
-        pace = np.array([e.pace or track.ai_pace for e in np.array(entries)[ai]])
-        driver.assign_ai(ai, np.clip(pace + driver.ai.skill_std * rng.standard_normal(ai.size), 0.1, 1.05))
-    if pid.any():
-        k = np.flatnonzero(pid)
-        driver.assign_pid(k, np.array([entries[i].pid_offset_m for i in k]), np.array([entries[i].pid_speed_mps for i in k]))
+    race.launch(np.arange(n), s, lateral, speed, 0.0, agent=agents[0])
+    pace = np.array([e.pace or track.ai_pace for e in np.array(entries)[ai]])
+    k = np.flatnonzero(pid)
+    race.seat(np.arange(n), Lineup.of(
+        ai=(ai, np.clip(pace + race.drivers.ai.skill_std * rng.standard_normal(ai.size), 0.1, 1.05)),
+        pid=(k, [entries[i].pid_offset_m for i in k], [entries[i].pid_speed_mps for i in k])))
     return race
 
 
@@ -215,7 +211,7 @@ class _Drivers:
     """The policies' actions for their cars, one batched call per distinct policy; with
     ``switch``, the first policy's cars hand over once they have driven its distance."""
 
-    def __init__(self, race: BatchedRace, entries: list[Entry], switch: tuple[Policy, float] | None):
+    def __init__(self, race: Race, entries: list[Entry], switch: tuple[Policy, float] | None):
         self.race, self.switch = race, switch
         self.by_policy: dict[int, tuple[Policy, np.ndarray]] = {}
         for k, e in enumerate(entries):
