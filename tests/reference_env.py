@@ -82,7 +82,9 @@ def _course_points(self, cars: np.ndarray, out: np.ndarray) -> None:
     m[:, 3, 1] = x * s - y * c
     m[:, 3, 2] = -z
     block = out[:, self.slices["course_left"].start : self.slices["course_right"].stop].reshape(n, 3, k, 3)
-    for line, table in enumerate(self._lines):
+    ones = np.ones((self._lines.shape[0], 1), np.float32)
+    for line in range(3):  # (x, y, z, 1) rows of each line, times the world-to-car matrix
+        table = np.concatenate([self._lines[:, line], ones], axis=1)
         np.matmul(np.take(table, idx, axis=0), m, out=block[:, line])
 
 def _nearby(self, cars: np.ndarray, out: np.ndarray) -> None:

@@ -6,7 +6,8 @@ import pytest
 
 from reference_dynamics import ReferenceCar
 from sophy.sim.car import AIR_DENSITY, GRAVITY, get_car
-from sophy.sim.dynamics import FRAME_DT, LooseCars, peak_friction
+from sophy.sim.dynamics import LooseCars, peak_friction
+from sophy.sim.kernel import FRAME_DT
 
 
 def scripted(k: int) -> tuple[float, float]:

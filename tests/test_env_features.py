@@ -1,9 +1,11 @@
 """Observation features: spec, egocentric frame, span, standardisation, nearby cars."""
 
+import math
+
 import numpy as np
 import pytest
 
-from sophy.env.features import CLIP, FeatureComputer, FeatureConfig, FeatureSpec, standardise
+from sophy.env.features import CLIP, FeatureComputer, FeatureConfig, FeatureSpec
 from sophy.sim.car import get_car
 from sophy.sim.world import World
 
@@ -13,6 +15,12 @@ PAPER_FEATURES = [
     "wall_contact", "off_course", "steering", "throttle", "brake", "car_contact", "slipstream",
     "nearby_position", "nearby_velocity", "nearby_acceleration", "nearby_present",
 ]
+
+
+def standardise(raw, lo, hi):
+    """``(x - mean) / std`` of a uniform variable on ``[lo, hi]``, clipped to ``[-CLIP, CLIP]``."""
+    z = (raw - (lo + hi) / 2.0) * (math.sqrt(12.0) / (hi - lo))
+    return np.clip(z, -CLIP, CLIP)
 
 
 def world_on(track, n_cars=1):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sophy.core.errors import SophyInputError
-from sophy.sim.dynamics import FRAME_DT
+from sophy.sim.kernel import FRAME_DT
 from sophy.sim.world import FRAMES_PER_STEP
 
 MAX_DELAY_MS = 250.0

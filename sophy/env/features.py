@@ -149,12 +149,6 @@ def course_point_ranges(cfg: FeatureConfig) -> tuple[tuple[float, ...], tuple[fl
     return tuple(lo.reshape(-1)), tuple(hi.reshape(-1))
 
 
-def standardise(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """``(x - mean) / std`` of a uniform variable on ``[lo, hi]``, clipped to ``[-CLIP, CLIP]``."""
-    z = (raw - (lo + hi) / 2.0) * (math.sqrt(12.0) / (hi - lo))
-    return np.clip(z, -CLIP, CLIP)
-
-
 class FeatureComputer:
     """Computes the standardised observation of chosen cars of a :class:`World` in one call."""
 
@@ -167,17 +161,16 @@ class FeatureComputer:
         self._mean = ((lo + hi) / 2).astype(np.float32)
         self._inv_std = (math.sqrt(12.0) / (hi - lo)).astype(np.float32)
         track: Track = world.track
-        # Course lines sampled every ds/4 (nearest point: at most ds/8 along the track off), in
-        # homogeneous (x, y, z, 1) rows, one table per line, float32. The egocentric transform
-        # is then one batched [k, 4] @ [4, 3] matmul per car and line, with no interpolation.
+        # The course lines sampled every ds/4 (the nearest point is at most ds/8 along the track
+        # off), (x, y, z) rows in float32, ``[points, 3 lines, 3]``: a course point is a look-up.
         self._sub = 4
         s_fine = np.arange(track.n_points * self._sub) * (track.ds_m / self._sub)
         z = track.interp(track.z, s_fine)
-        one = np.ones_like(z)
         left = track.position(s_fine, track.interp(track.width_left, s_fine))
         centre = track.position(s_fine, 0.0)
         right = track.position(s_fine, -track.interp(track.width_right, s_fine))
-        self._lines = [np.ascontiguousarray(np.column_stack([x, y, z, one]), np.float32) for x, y in (left, centre, right)]
+        self._lines = np.ascontiguousarray(np.stack([np.column_stack([x, y, z]) for x, y in (left, centre, right)], 1),
+                                           np.float32)
         self._inv_fine_ds = self._sub / track.ds_m
         self._frac = np.arange(cfg.n_course_points) / max(cfg.n_course_points - 1, 1)
         self._dslope = np.gradient(track.slope, track.ds_m)
@@ -189,18 +182,17 @@ class FeatureComputer:
         scratch, and the kernel itself, all made once."""
         from sophy.env import kernels
 
-        w, st, track, cfg = self.world, self.world.state, self.world.track, self.config
+        w, track, cfg = self.world, self.world.track, self.config
         starts = np.array([sl.start for sl in self.slices.values()], np.int64)
-        return (
-            (st.vx, st.vy, st.yaw_rate, st.yaw, st.ax, st.ay, st.tyre_load, st.slip_angle, st.steer, st.throttle,
-             st.brake, st.x, st.y),
-            (w.track_index, w.track_heading, w.s, w.wall_contact, w.off_course, w.slipstream, w.distance_m, w.active),
-            (track.slope, track.bank, self._dbank, self._dslope, track.z),
-            (float(track.length_m), float(self._inv_fine_ds), float(cfg.lookahead_s), float(cfg.min_span_m),
-             float(cfg.rear_m), float(cfg.forward_m)),
-            np.ascontiguousarray(np.stack(self._lines, axis=1)[:, :, :3]), self._frac.astype(np.float64), w.contact, starts,
-            self._mean, self._inv_std, (int(w.n_cars), int(cfg.max_nearby)),
-        ), (np.empty(w.n_cars, np.int64), np.empty(w.n_cars)), kernels.features
+        ft = kernels.FeatureTrack(
+            slope=track.slope, bank=track.bank, dbank=self._dbank, dslope=self._dslope, z=track.z,
+            lines=self._lines, frac=self._frac.astype(np.float64))
+        fp = kernels.FeatureParams(
+            length=float(track.length_m), inv_fine_ds=float(self._inv_fine_ds), lookahead_s=float(cfg.lookahead_s),
+            min_span_m=float(cfg.min_span_m), rear_m=float(cfg.rear_m), forward_m=float(cfg.forward_m),
+            n_cars=int(w.n_cars), max_nearby=int(cfg.max_nearby))
+        return (w.arrays, w.contact, ft, fp, starts, self._mean, self._inv_std), \
+            (np.empty(w.n_cars, np.int64), np.empty(w.n_cars)), kernels.features
 
     def _run_kernel(self, cars: np.ndarray, standardise: bool, out: np.ndarray | None) -> np.ndarray:
         args, scratch, kernel = self._packs

@@ -119,11 +119,9 @@ def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_stra
 
 def pair_fouls(world: World) -> np.ndarray:
     """``[worlds, cars, cars]``: car i broke the unsporting rule against car j this step."""
-    L = world.track.length_m
     d = world.grid(world.distance_m)
-    ahead = (np.mod(d[:, None, :] - d[:, :, None] + L / 2, L) - L / 2) > 0
-    straight = np.array([sec.kind == "straight" for sec in world.track.sections])
-    on_straight = world.grid(straight[world.section])[:, :, None]
+    ahead = world.track.along_gap(d[:, None, :], d[:, :, None]) > 0
+    on_straight = world.grid(world.track.straight[world.section])[:, :, None]
     n, v = world.grid(world.lateral), world.grid(world.lateral_speed())
     return unsporting(world.contact, world.contact_kind, ahead, on_straight, n[:, :, None], n[:, None, :],
                       v[:, :, None], v[:, None, :])

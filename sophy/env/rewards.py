@@ -39,21 +39,20 @@ which a reward table may replace with its own ``masks:``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import NamedTuple
 
 import numpy as np
 import yaml
 
 from sophy.core.errors import SophyInputError
 from sophy.core.paths import CONF_DIR
+from sophy.env.layout import REWARD_COLUMNS
 from sophy.sim.world import World
 
-COMPONENTS = (
-    "progress", "off_course", "off_course_linear", "wall", "tyre_slip",
-    "passing", "collision", "rear_end", "unsporting", "foul",
-)
-#: The components of the reward kernel (:func:`sophy.env.kernels.rewards`), in its column order;
-#: ``foul`` comes from the race's statistics.
-KERNEL_COMPONENTS = COMPONENTS[:9]
+#: The components of the reward kernel (:func:`sophy.env.kernels.rewards`), in its column order.
+KERNEL_COMPONENTS = REWARD_COLUMNS
+#: Every component: the kernel's, then ``foul``, which comes from the race's statistics.
+COMPONENTS = KERNEL_COMPONENTS + ("foul",)
 MASK_KINDS = ("off_course_double", "passing_off")
 
 
@@ -125,9 +124,8 @@ def load_reward(name_or_values: str | dict | RewardConfig) -> RewardConfig:
     return RewardConfig.from_dict(yaml.safe_load(path.read_text()))
 
 
-@dataclass
-class RaceSnapshot:
-    """What the rewards need from state s, copied before the step."""
+class RaceSnapshot(NamedTuple):
+    """What the rewards need from state s, copied before the step (a record the kernel reads by name)."""
 
     distance_m: np.ndarray
     off_course_time: np.ndarray
@@ -150,7 +148,7 @@ class RewardComputer:
             for name in names:
                 m[track.section_index(name)] = True
             self.section_masks[kind] = m
-        self._straight = np.array([sec.kind == "straight" for sec in track.sections])
+        self._straight = track.straight
         self.weights = config.weights.as_array()
         self._packs = self._kernel_packs()
 
@@ -158,24 +156,20 @@ class RewardComputer:
         """The compiled path's kernel and its fixed arguments (views of the world's arrays), made once."""
         from sophy.env import kernels
 
-        w, st, cfg = self.world, self.world.state, self.config
-        return kernels.rewards, (
-            (st.vx, st.vy, st.yaw, w.track_heading),
-            (w.off_course, w.off_course_time, w.wall_time, w.distance_m, st.slip_ratio, st.slip_angle),
-        ), (
-            w.active, w.contact, w.contact_kind, self._straight,
-            (self.section_masks["off_course_double"], self.section_masks["passing_off"]), w.section, w.lateral,
-            (float(cfg.behind_m), float(cfg.ahead_m)), float(w.track.length_m),
-        )
+        w, cfg = self.world, self.config
+        return kernels.rewards, kernels.RewardParams(
+            straight=self._straight, off_course_double=self.section_masks["off_course_double"],
+            passing_off=self.section_masks["passing_off"], behind_m=float(cfg.behind_m), ahead_m=float(cfg.ahead_m),
+            length=float(w.track.length_m), n_cars=int(w.n_cars))
 
     def components(self, before: RaceSnapshot, cars: np.ndarray, stats=None) -> dict[str, np.ndarray]:
         """Each component for the flat car indices ``cars``, from ``before`` to the world now;
         ``foul`` from ``stats`` (the race's :class:`~sophy.env.race_stats.RaceStats`, updated
         for this step), 0 without them."""
-        kernel, (st, own), rest = self._packs
+        kernel, params = self._packs
+        w = self.world
         res = np.empty((len(cars), len(KERNEL_COMPONENTS)))
-        kernel(res, np.ascontiguousarray(cars, np.int64), self.world.n_cars, st, own,
-               (before.distance_m, before.off_course_time, before.wall_time), *rest)
+        kernel(res, np.ascontiguousarray(cars, np.int64), w.arrays, before, w.contact, w.contact_kind, params)
         out = dict(zip(KERNEL_COMPONENTS, res.T))
         out["foul"] = -stats.last_fault_charge_s[cars] if stats is not None else np.zeros(len(cars))
         return out

@@ -29,7 +29,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from sophy.sim.dynamics import STEP_DT, rotate  # noqa: E402
+from sophy.sim.dynamics import rotate  # noqa: E402
+from sophy.sim.kernel import STEP_DT  # noqa: E402
 from sophy.sim.track import Track  # noqa: E402
 
 FORMATS = ("mp4", "gif", "none")

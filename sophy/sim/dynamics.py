@@ -11,7 +11,6 @@ import numpy as np
 
 from sophy.sim import kernel
 from sophy.sim.car import CarParams
-from sophy.sim.kernel import FRAME_DT, FRAMES_PER_STEP, STEP_DT  # noqa: F401  (the simulator's clock)
 
 def rotate(x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(x, y)`` rotated by the angle whose cosine and sine are ``c`` and ``s``: with a car's yaw,

@@ -118,11 +118,11 @@ TRACK_COLUMNS = ("tan_x", "tan_y", "s", "heading", "curvature", "width_left", "w
 #: rate (+ counter-clockwise), the road-wheel angle (+ left), the filtered body-frame specific
 #: force, each tyre's load (N), slip angle (rad) and estimated slip ratio, the pedals in [0, 1]);
 #: then whether the car races, its place on the track, its surface, timers, heading relative to
-#: the centre line and slipstream, which are the world's own attributes too.
+#: the centre line, slipstream and unwrapped progress (m), which are the world's own attributes too.
 CarArrays = namedtuple("CarArrays", (
     "x y yaw vx vy yaw_rate steer ax ay tyre_load slip_angle slip_ratio throttle brake active s lateral track_heading "
     "track_index section tyre_out surface_grip off_course off_course_time lap_off_course_time wall_contact "
-    "wall_contact_frame wall_time rel_cos rel_sin slipstream"))
+    "wall_contact_frame wall_time rel_cos rel_sin slipstream distance_m"))
 STATE_FIELDS = CarArrays._fields[:CarArrays._fields.index("active")]
 _TYRE_FIELDS = ("tyre_load", "slip_angle", "slip_ratio", "tyre_out", "surface_grip")
 _TYPES = dict(active=bool, track_index=np.int64, section=np.int64, tyre_out=bool, off_course=bool, wall_contact=bool,
@@ -226,9 +226,10 @@ def wrap(x, length):
 
 @njit(inline="always", _nrt=False)
 def along_gap(s_a, s_b, length):
-    """How far arc length ``s_a`` is ahead of ``s_b`` along the lap, the shorter way (signed; both
-    in ``[0, length)``): the one along-lap gap of the kernels and the drivers."""
-    return _mod(s_a - s_b + length / 2, length) - length / 2
+    """How far ``s_a`` is ahead of ``s_b`` along the lap, the shorter way (signed; arc lengths or
+    unwrapped distances): the one along-lap gap of the kernels, the drivers and the env's kernels
+    (``Track.along_gap`` is its array form)."""
+    return wrap(s_a - s_b + length / 2, length) - length / 2
 
 
 @njit(inline="always", _nrt=False)

@@ -148,9 +148,8 @@ class Track:
                     f"expected one of {SECTION_KINDS}"
                 )
             self.section_id[sec.contains(self.s, self.length_m)] = i
-        self.section_kind_id = np.array(
-            [SECTION_KINDS.index(sec.kind) for sec in sections], np.int64
-        )
+        self.section_kind_id = np.array([SECTION_KINDS.index(sec.kind) for sec in sections], np.int64)
+        self.straight = np.array([sec.kind == "straight" for sec in sections])  # per section
 
     # ------------------------------------------------------------------ look-ups
     def section_names(self) -> list[str]:
@@ -164,6 +163,11 @@ class Track:
 
     def wrap(self, s: np.ndarray) -> np.ndarray:
         return np.mod(s, self.length_m)
+
+    def along_gap(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """How far ``a`` is ahead of ``b`` along the lap, the shorter way (signed, m; arc lengths or
+        distances): the array form of :func:`sophy.sim.kernel.along_gap`."""
+        return np.mod(a - b + self.length_m / 2, self.length_m) - self.length_m / 2
 
     def interp(self, field: np.ndarray, s: np.ndarray, angle: bool = False) -> np.ndarray:
         """Periodic linear interpolation of a per-point field at arc lengths ``s`` (any shape)."""

@@ -47,7 +47,6 @@ class World:
             setattr(self, name, getattr(self.arrays, name))
         #: Worlds whose cars pass through each other (time-trial ghosts): no contacts, no slipstream.
         self.ghost = np.zeros(n_worlds, bool)
-        self.distance_m = np.zeros(n)  # unwrapped progress along the centre line
         self.next_line_m = np.zeros(n)
         self.lap_start_time = np.full(n, np.nan)
         self.laps_completed = np.zeros(n, np.int64)
@@ -176,7 +175,7 @@ class World:
     # ------------------------------------------------------------------ laps
     def _laps(self, s_before: np.ndarray) -> None:
         L = self.track.length_m
-        ds = np.mod(self.s - s_before + L / 2, L) - L / 2
+        ds = self.track.along_gap(self.s, s_before)
         old = self.distance_m.copy()
         self.distance_m += ds * self.active
         crossed = (self.distance_m >= self.next_line_m) & self.active
