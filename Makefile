@@ -19,8 +19,8 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -c "from sophy.agent.kernels import warm_up; print(f'sophy: learner loss kernel compiled in {warm_up():.1f} s (cached on disk)')"
 	touch $(STAMP)
 
-# The layer contract of DESIGN.md first (pyproject.toml [tool.importlinter]): an upward import,
-# Ray outside orchestration or MLflow outside reports fails the build.
+# The layer contracts first (pyproject.toml [tool.importlinter]): an upward import, an import
+# circle, Ray outside orchestration or MLflow outside reports fails the build.
 # Two xdist workers (--dist loadgroup keeps the tests that start a Ray cluster on one of them).
 # No test waits on the clock: each polls for the state it checks.
 test: install

@@ -1,10 +1,10 @@
-"""N-step windows against a loop reference; stratified counts; the rate limiter; table storage."""
+"""N-step windows against a loop reference; stratified counts; the minimum fill; table storage."""
 
 import numpy as np
 import pytest
 
 from sophy.core.batch import TransitionBatch
-from sophy.replay import MultiTableReplay, NStepWriter, RateLimiter, ReplayConfig, ReplayTable, StratifiedSampler, largest_remainder
+from sophy.replay import MultiTableReplay, NStepWriter, ReplayConfig, ReplayTable, StratifiedSampler, largest_remainder
 
 
 def reference_windows(traj, n, gamma):
@@ -151,26 +151,15 @@ def test_table_ring_float16_and_unwritten_rows():
         ReplayTable("y", 5, 2, 1, obs_dtype="int8")
 
 
-def test_rate_limiter_and_min_fill():
-    lim = RateLimiter(samples_per_insert=2.0, min_fill=100, tolerance=10)
-    assert not lim.can_sample(99, 0, 1)
-    assert lim.can_sample(100, 0, 8)  # within the tolerance at the start
-    assert not lim.can_sample(100, 0, 20)
-    assert lim.can_sample(110, 0, 30) and not lim.can_sample(110, 20, 11)
-    assert lim.can_insert(110, 20) and not lim.can_insert(200, 0)
-    free = RateLimiter(0.0, 10, 0)
-    assert free.can_sample(10, 10**9, 256) and not free.can_sample(9, 0, 1)
-
-
-def test_replay_waits_for_min_fill_then_follows_the_ratio():
-    cfg = ReplayConfig(capacity_per_table=1000, min_fill=40, samples_per_insert=1.0, tolerance=0.0)
+def test_replay_waits_for_min_fill_then_gives_the_batches_asked_for():
+    cfg = ReplayConfig(capacity_per_table=1000, min_fill=40)
     replay = MultiTableReplay(cfg, {"a": 1.0, "b": 1.0}, 2, 1, batch_size=10)
     fill(replay.tables["a"], 39, 0.0)
-    assert not replay.ready() and list(replay.batches()) == []
-    fill(replay.tables["b"], 21, 1.0)  # 60 inserted: 20 past the fill, so two batches of 10
-    batches = list(replay.batches())
-    assert len(batches) == 2 and all(len(b) == 10 for b in batches)
-    assert replay.sampled == 20
+    assert not replay.ready() and list(replay.batches(5)) == []
+    fill(replay.tables["b"], 1, 1.0)  # 40 inserted: the minimum fill
+    batches = list(replay.batches(3))
+    assert len(batches) == 3 and all(len(b) == 10 for b in batches)
+    assert replay.sampled == 30
     with pytest.raises(KeyError):
         replay.add("nowhere", batches[0])
 

@@ -30,5 +30,5 @@ teacher_decay_updates: 20000 # ... its weight decaying linearly over this many u
 teacher_floor: 0.2         # ... to this share of teacher_weight
 batch_size: 256
 precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
-threads: 0
+threads: 2                # the learner's torch threads: it is the bottleneck on 2 cores (0: torch's default)
 seed: ${seed}             # follows the run seed (sophy train seed=K)

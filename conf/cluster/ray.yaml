@@ -8,6 +8,5 @@ cars_per_world: 20
 cpus_per_worker: 1.0
 cpus_learner: 2.0
 max_restarts: 3
-learner_threads: 2
 rollout_niceness: 10          # the rollout runs in what the learner leaves (orchestration/config.py)
 job_cpus: 1.0                # one sweep job under hydra/launcher=sophy_ray (it runs in-process)

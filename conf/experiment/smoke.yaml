@@ -4,6 +4,7 @@ defaults:
   - override /track: oval
 algo:
   hidden: [32, 32]
+  threads: 1                # a 32x32 network gains nothing from a second thread
   batch_size: 64
 replay:
   capacity_total: 20000
@@ -24,6 +25,5 @@ trainer:
   teacher_pace: 0.9         # the teacher at a set pace: no pace search in every test's fresh runs folder
 cluster:
   rollout_workers: 1
-  learner_threads: 1        # a 32x32 network gains nothing from a second thread
   worlds_per_worker: 1
   cars_per_world: 8

@@ -4,7 +4,5 @@ capacity_per_table: 200000    # used when capacity_total is null
 capacity_total: 400000
 obs_dtype: float16
 min_fill: 5000
-samples_per_insert: 4.0       # the gym loop's limiter; sophy train uses trainer.car_steps_per_update
-tolerance: 10000.0
 min_table_rows: 1
 seed: ${seed}             # follows the run seed (sophy train seed=K)

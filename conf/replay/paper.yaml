@@ -3,7 +3,5 @@ capacity_per_table: 1000000
 capacity_total: 10000000
 obs_dtype: float16
 min_fill: 40000
-samples_per_insert: 0.0
-tolerance: 0.0
 min_table_rows: 1
 seed: ${seed}             # follows the run seed (sophy train seed=K)

@@ -1,7 +1,7 @@
 """A plain single-env QR-SAC loop on a gymnasium task: the learner's sanity check.
 
 It wires the same pieces as ``sophy train`` (N-step writer, one replay table, stratified sampler,
-rate limiter, :class:`QRSACLearner`) around a gymnasium env, so a broken loss or replay shows up
+:class:`QRSACLearner`; ``updates_per_step`` its ratio of updates to data) around a gymnasium env, so a broken loss or replay shows up
 on a task with a known answer (``Pendulum-v1``) before hours of racing are spent.
 """
 
@@ -64,7 +64,7 @@ def train_gym(
 ) -> GymLoopResult:
     """Train until ``total_steps`` env steps, or until an eval reaches ``target_return``."""
     algo = algo or QRSACConfig(seed=seed)
-    replay_cfg = replay or ReplayConfig(capacity_per_table=total_steps, min_fill=random_steps, samples_per_insert=0, seed=seed)
+    replay_cfg = replay or ReplayConfig(capacity_per_table=total_steps, min_fill=random_steps, seed=seed)
     env, eval_env = gym.make(env_id), gym.make(env_id)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     low, high = env.action_space.low, env.action_space.high

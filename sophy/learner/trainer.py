@@ -123,7 +123,6 @@ class Trainer:
         cloning = config.demo and algo.bc_weight > 0
         self._demo_index = self.replay.sampler.names.index(DEMO_TABLE) if cloning else None
         # The ratio lives in the trainer (car-steps per update); the replay keeps only its min fill.
-        self.replay.set_ratio(0.0)
         self.run_dir = Path(run_dir)
         self.epoch = 0
         self.updates_in_epoch = 0

@@ -20,7 +20,6 @@ class ClusterConfig:
     cpus_per_worker: float = 1.0
     cpus_learner: float = 1.0
     max_restarts: int = 3
-    learner_threads: int = 1
     #: Niceness added to each rollout actor. The learner's intra-op threads wait for each other at
     #: every op, so a rollout that takes one of their cores stalls both; a nicer rollout runs in
     #: what the learner leaves, and the replay ratio (car-steps per update) keeps the two in step.

@@ -66,9 +66,7 @@ class TaskServerActor:
 @ray.remote
 class LearnerActor:
     def __init__(self, spec: RunSpec, sink_factory: Callable[[], Any] | None, task_server):
-        import torch
-
-        torch.set_num_threads(max(1, spec.cluster.learner_threads))
+        # The learner's torch threads are algo.threads (QRSACLearner sets them).
         sink = sink_factory() if sink_factory is not None else _NullSink()
         self.sink = sink
         self.session = RunSession(spec, sink)

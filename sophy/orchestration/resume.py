@@ -14,7 +14,7 @@ from sophy.core.errors import CheckpointError, SophyInputError
 #: What a resumed run may change: its time limits and the cluster's size.
 RESUME_SAFE = (
     "trainer.max_minutes", "trainer.max_epochs", "cluster.runner", "cluster.address", "cluster.num_cpus",
-    "cluster.rollout_workers", "cluster.cpus_per_worker", "cluster.cpus_learner", "cluster.learner_threads",
+    "cluster.rollout_workers", "cluster.cpus_per_worker", "cluster.cpus_learner", "algo.threads",
     "cluster.rollout_niceness",
     "cluster.max_restarts",
 )

@@ -1,4 +1,4 @@
-"""The learner's replay: one table per scenario, the stratified sampler and the rate limiter.
+"""The learner's replay: one table per scenario and the stratified sampler, gated by a minimum fill.
 
 The learner sees only :meth:`MultiTableReplay.batches`, an iterator of stratified
 :class:`TransitionBatch`; the rollouts only :meth:`MultiTableReplay.add`.
@@ -13,7 +13,6 @@ import numpy as np
 
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import SophyInputError
-from sophy.replay.limiter import RateLimiter
 from sophy.replay.sampler import StratifiedSampler
 from sophy.replay.table import ReplayTable
 
@@ -28,10 +27,6 @@ class ReplayConfig:
     obs_dtype: str = "float32"
     #: Transitions in all tables before the first update (paper preset: 40,000).
     min_fill: int = 2_000
-    #: Sampled transitions per inserted transition; 0 disables the limiter.
-    samples_per_insert: float = 4.0
-    #: Slack of the limiter, in sampled transitions.
-    tolerance: float = 10_000.0
     #: A table with fewer rows than this is short; its share moves to the ready tables.
     min_table_rows: int = 1
     seed: int = 0
@@ -41,8 +36,8 @@ class ReplayConfig:
             raise SophyInputError("replay.capacity_per_table and replay.capacity_total must be >= 1")
         if self.obs_dtype not in ("float16", "float32"):
             raise SophyInputError(f"replay.obs_dtype must be float16 or float32, got {self.obs_dtype!r}")
-        if self.min_fill < 0 or self.samples_per_insert < 0 or self.tolerance < 0:
-            raise SophyInputError("replay.min_fill, samples_per_insert and tolerance must be >= 0")
+        if self.min_fill < 0:
+            raise SophyInputError(f"replay.min_fill must be >= 0, got {self.min_fill}")
 
 
 class MultiTableReplay:
@@ -57,7 +52,6 @@ class MultiTableReplay:
             return max(10_000, int(config.capacity_total * shares[name] / total_share))
         self.tables = {name: ReplayTable(name, capacity(name), obs_dim, act_dim, config.obs_dtype) for name in shares}
         self.sampler = StratifiedSampler(self.tables, shares, batch_size, config.seed, config.min_table_rows)
-        self.limiter = RateLimiter(config.samples_per_insert, config.min_fill, config.tolerance)
         self.batch_size = int(batch_size)
 
     @property
@@ -77,11 +71,9 @@ class MultiTableReplay:
         self.tables[table].add(batch)
 
     def ready(self) -> bool:
-        """The minimum fill is reached and the limiter allows one more batch."""
-        return self.limiter.can_sample(self.inserted, self.sampled, self.batch_size)
-
-    def wants_data(self) -> bool:
-        return self.limiter.can_insert(self.inserted, self.sampled)
+        """The minimum fill is reached. (The ratio of updates to data is the caller's: the
+        trainer's car-steps per update, the gym loop's updates per step.)"""
+        return self.inserted >= self.config.min_fill
 
     def sample(self) -> TransitionBatch:
         return self.sampler.sample()
@@ -90,19 +82,15 @@ class MultiTableReplay:
         """New batch shares for the same tables (a decaying demonstration share, say)."""
         self.sampler.set_shares(shares)
 
-    def batches(self, limit: int | None = None) -> Iterator[TransitionBatch]:
-        """Stratified batches while the limiter allows, up to ``limit`` of them."""
+    def batches(self, limit: int) -> Iterator[TransitionBatch]:
+        """Up to ``limit`` stratified batches, once the minimum fill is reached."""
         count = 0
-        while (limit is None or count < limit) and self.ready():
+        while count < limit and self.ready():
             yield self.sample()
             count += 1
 
     def fill(self) -> dict[str, int]:
         return {name: len(t) for name, t in self.tables.items()}
-
-    def set_ratio(self, samples_per_insert: float) -> None:
-        """The limiter's sample-to-insert ratio (0: only the minimum fill gates sampling)."""
-        self.limiter.samples_per_insert = float(samples_per_insert)
 
     def last_batch_counts(self) -> dict[str, int]:
         """Rows per table in the last stratified batch ({} before the first)."""

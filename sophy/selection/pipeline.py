@@ -18,7 +18,7 @@ import pandas as pd
 
 from sophy.selection.candidates import Candidate, load_candidates
 from sophy.selection.config import SelectConfig
-from sophy.selection.stages import Arena, _serial, committee, filter_stage, nathlon_stage, round_robin_stage
+from sophy.selection.stages import Arena, committee, filter_stage, nathlon_stage, round_robin_stage, serial
 
 
 @dataclass
@@ -64,7 +64,7 @@ def run_selection(arena: Arena, cands: list[Candidate], scfg: SelectConfig, doub
                   mapper: Callable | None = None, say: Callable[[str], None] = print) -> Selection:
     """Run every stage on ``cands`` in ``arena`` and return the standings. ``mapper(fn, items)``
     spreads the races (in order, in-process by default); ``double`` counts a team's double."""
-    mapper = mapper or _serial
+    mapper = mapper or serial
     by_name = {c.name: c for c in cands}
     filt = filter_stage(arena, cands, scfg, say, mapper)
     frontier = _top_up(filt, by_name, scfg)

@@ -99,12 +99,12 @@ def _filter_row(arena: Arena, c: Candidate, cfg: SelectConfig) -> dict:
     }
 
 
-def _serial(fn, items):
+def serial(fn, items):
     return [fn(x) for x in items]
 
 
 def filter_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None,
-                 mapper=_serial) -> pd.DataFrame:
+                 mapper=serial) -> pd.DataFrame:
     """Each candidate races the common eval race (from the back of a grid of built-in AI) over
     the configured seeds; the table holds the means and the Pareto flag. ``mapper(fn, items)``
     runs the per-candidate races (in order; on Ray workers with ``select.parallel``)."""
@@ -181,7 +181,7 @@ def _nathlon_row(arena: Arena, c: Candidate, cfg: SelectConfig) -> dict:
 
 
 def nathlon_stage(arena: Arena, cands: list[Candidate], cfg: SelectConfig, progress: Progress | None = None,
-                  mapper=_serial) -> pd.DataFrame:
+                  mapper=serial) -> pd.DataFrame:
     """One row per candidate: each test's mean score over the seeds, the overall score, the rank."""
     rows = mapper(lambda c: _nathlon_row(arena, c, cfg), cands)
     if progress:

@@ -10,7 +10,7 @@ from sophy.core.errors import TrackError
 from sophy.sim.track import Section, Track
 
 
-def _smooth_periodic(v: np.ndarray, width: int) -> np.ndarray:
+def smooth_periodic(v: np.ndarray, width: int) -> np.ndarray:
     if width <= 1:
         return v
     kernel = np.ones(width) / width
@@ -38,15 +38,15 @@ def build_from_segments(spec: dict[str, Any], name: str) -> Track:
     table = np.array([p[1:] for p in pieces])
     kappa = table[piece_of, 0]
     trans = int(round(float(spec.get("transition_m", 30.0)) / (total / n)))
-    kappa = _smooth_periodic(kappa, trans)
+    kappa = smooth_periodic(kappa, trans)
     x, y = _closed_centre_line(kappa, total / n, spec, name, total)
     frac = np.arange(n) / n
     smooth_w = max(1, int(round(10.0 / (total / n))))
-    wl = _smooth_periodic(table[piece_of, 1], smooth_w)
-    wr = _smooth_periodic(table[piece_of, 2], smooth_w)
+    wl = smooth_periodic(table[piece_of, 1], smooth_w)
+    wr = smooth_periodic(table[piece_of, 2], smooth_w)
     wall = table[piece_of, 3]
-    bank = _smooth_periodic(table[piece_of, 4], trans)
-    z = _elevation(spec.get("elevation"), frac, name)
+    bank = smooth_periodic(table[piece_of, 4], trans)
+    z = elevation_profile(spec.get("elevation"), frac, name)
     sections = []
     cum = np.concatenate([[0.0], np.cumsum(lengths)])
     # Rescale section boundaries to the resampled, gap-corrected length.
@@ -153,7 +153,7 @@ def _closed_centre_line(kappa: np.ndarray, step: float, spec: dict[str, Any], na
     return x - gap_x * frac, y - gap_y * frac
 
 
-def _elevation(knots: Any, frac: np.ndarray, name: str) -> np.ndarray:
+def elevation_profile(knots: Any, frac: np.ndarray, name: str) -> np.ndarray:
     """Periodic elevation profile from ``[[lap_fraction, z_m], ...]`` knots, cosine-eased."""
     if not knots:
         return np.zeros_like(frac)

@@ -13,7 +13,7 @@ import yaml
 from sophy.core.errors import TrackError
 from sophy.core.paths import CONF_DIR
 from sophy.sim.track import Section, Track
-from sophy.sim.track_build import _elevation, _smooth_periodic, build_from_segments
+from sophy.sim.track_build import build_from_segments, elevation_profile, smooth_periodic
 
 
 #: A CSV centre line whose ends are further apart than this many track widths is open, not a loop.
@@ -37,7 +37,7 @@ def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwa
     wl = np.full(n, float(side["width_left_m"])) if side.get("width_left_m") is not None else wl
     wr = np.full(n, float(side["width_right_m"])) if side.get("width_right_m") is not None else wr
     common = dict(
-        z=_elevation(side.get("elevation"), frac, name),
+        z=elevation_profile(side.get("elevation"), frac, name),
         wall_offset=float(side.get("wall_offset_m", 4.0)), kerb_m=float(side.get("kerb_m", 1.0)),
         grass_grip=float(side.get("grass_grip", 0.6)), default_car=str(side.get("car", "gt3")),
         description=str(side.get("description", f"centre line from {path.name}")),
@@ -95,7 +95,7 @@ def _resampled_centre_line(a: np.ndarray, ds_m: float) -> tuple[np.ndarray, ...]
     cols = [np.interp(u, cum, closed[:, j]) for j in range(4)]
     # Light smoothing removes the kinks of hand-digitised centre lines.
     w = max(1, int(round(6.0 / (total / n))))
-    return u / total, _smooth_periodic(cols[0], w), _smooth_periodic(cols[1], w), cols[2], cols[3]
+    return u / total, smooth_periodic(cols[0], w), smooth_periodic(cols[1], w), cols[2], cols[3]
 
 
 #: What a CSV's sidecar YAML may set (all optional).
