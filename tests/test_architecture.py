@@ -6,7 +6,7 @@ import ast
 from pathlib import Path
 
 SOPHY = Path(__file__).resolve().parents[1] / "sophy"
-MAX_LINES = 66  # "about 60"
+MAX_LINES = 60
 REASON = "Over 60 lines on purpose"
 
 

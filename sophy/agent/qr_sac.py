@@ -116,6 +116,9 @@ class QRSACLearner:
         return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
 
     # ------------------------------------------------------------------ update
+    # Over 60 lines on purpose: one gradient step in the paper's order (critics, then the actor
+    # with the teacher and cloning terms, then the temperature and the targets), whose phases
+    # share the batch's tensors and the metrics they report.
     def update(self, batch: TransitionBatch, demo_rows: np.ndarray | None = None) -> dict[str, float]:
         """One gradient step on the critics, then the policy (and alpha), then Polyak.
 

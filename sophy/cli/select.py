@@ -61,6 +61,17 @@ def validate(overrides: list[str]) -> None:
     build(compose_checked("select", [overrides])[0])
 
 
+def _log_tables(sink, tables: dict, plot_paths: list, out_dir: Path) -> None:
+    """Each table as CSV and HTML in the job folder and the MLflow run, and the plots."""
+    for name, table in tables.items():
+        table.to_csv(out_dir / f"{name}.csv", index=False)
+        (out_dir / f"{name}.html").write_text(table.to_html(index=False, float_format=lambda v: f"{v:.3f}"))
+        sink.log_artifact(out_dir / f"{name}.csv", "tables")
+        sink.log_artifact(out_dir / f"{name}.html", "tables")
+    for p in plot_paths:
+        sink.log_artifact(p, "plots")
+
+
 def run_job(cfg) -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
@@ -107,13 +118,7 @@ def run_job(cfg) -> None:
         if sel.round_robin is not None:
             standings = sel.round_robin["standings"]
             sink({f"round_robin.points.{_safe(n)}": float(p) for n, p in zip(standings["candidate"], standings["points"])}, 0)
-        for name, table in tables.items():
-            table.to_csv(out_dir / f"{name}.csv", index=False)
-            (out_dir / f"{name}.html").write_text(table.to_html(index=False, float_format=lambda v: f"{v:.3f}"))
-            sink.log_artifact(out_dir / f"{name}.csv", "tables")
-            sink.log_artifact(out_dir / f"{name}.html", "tables")
-        for p in plot_paths:
-            sink.log_artifact(p, "plots")
+        _log_tables(sink, tables, plot_paths, out_dir)
         sink.log_params({"track": track.name, "car": car.name, "candidates": str(len(cands)),
                          "round_robin": str(scfg.round_robin), "winner": winner,
                          "no_clean_lap": str(sel.no_clean_lap)})

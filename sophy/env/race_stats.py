@@ -118,13 +118,18 @@ def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_stra
 
 
 def pair_fouls(world: World) -> np.ndarray:
-    """``[worlds, cars, cars]``: car i broke the unsporting rule against car j this step."""
-    d = world.grid(world.distance_m)
-    ahead = world.track.along_gap(d[:, None, :], d[:, :, None]) > 0
-    on_straight = world.grid(world.track.straight[world.section])[:, :, None]
-    n, v = world.grid(world.lateral), world.grid(world.lateral_speed())
-    return unsporting(world.contact, world.contact_kind, ahead, on_straight, n[:, :, None], n[:, None, :],
-                      v[:, :, None], v[:, None, :])
+    """``[worlds, cars, cars]``: car i broke the unsporting rule against car j this step (judged
+    on the pairs in contact only: without contact there is no foul)."""
+    out = np.zeros(world.contact.shape, bool)
+    w, i, j = np.nonzero(world.contact)
+    if w.size:
+        gi, gj = w * world.n_cars + i, w * world.n_cars + j
+        d, vlat = world.distance_m, world.lateral_speed()
+        ahead = world.track.along_gap(d[gj], d[gi]) > 0
+        on_straight = world.track.straight[world.section[gi]]
+        out[w, i, j] = unsporting(np.ones(w.size, bool), world.contact_kind[w, i, j], ahead, on_straight,
+                                  world.lateral[gi], world.lateral[gj], vlat[gi], vlat[gj])
+    return out
 
 
 class RaceStats:
