@@ -242,11 +242,11 @@ def _along_apart(s_a, s_b, length):
 def interp_at(field, s, length, ds, angle=False):
     """Periodic linear interpolation of a per-point field (points ``ds`` apart on a lap of
     ``length``) at arc length ``s``; an ``angle`` field is interpolated across the +-pi seam."""
-    u = wrap(s, length) / ds
-    i0 = int(math.floor(u))
+    u = wrap(s, length) / ds  # >= 0: the floor is the integer part
+    i0 = int(u)
     w = u - i0
     n = field.shape[0]
-    i0 %= n
+    i0 = i0 - n if i0 >= n else i0
     i1 = 0 if i0 + 1 == n else i0 + 1
     if angle:
         return field[i0] + w * ((field[i1] - field[i0] + math.pi) % (2 * math.pi) - math.pi)
