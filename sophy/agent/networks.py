@@ -133,10 +133,11 @@ class SquashedGaussianPolicy(nn.Module):
     @torch.no_grad()
     def exploit(self, obs: torch.Tensor) -> torch.Tensor:
         """The evaluation action: the squashed mean, with dropout off."""
-        was_training = self.training
+        if not self.training:
+            return torch.tanh(self.distribution(obs)[0])
         self.eval()
         mean, _ = self.distribution(obs)
-        self.train(was_training)
+        self.train(True)
         return torch.tanh(mean)
 
 

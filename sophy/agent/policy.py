@@ -48,6 +48,9 @@ class Policy:
         o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
         with torch.no_grad():
             if explore:
-                self.net.train()
+                if not self.net.training:  # a mode switch walks every module: only when it changes
+                    self.net.train()
                 return self.net.sample(o, self.generator)[0].numpy()
+            if self.net.training:
+                self.net.eval()
             return self.net.exploit(o).numpy()

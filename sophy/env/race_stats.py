@@ -249,6 +249,9 @@ class RaceStats:
         act = w.grid(w.active)
         live = act[:, :, None] & act[:, None, :] & w.pair_mask & ~w.ghost[:, None, None]  # ghosts do not race
         changed = live & self._ahead_now() & ~self.settled  # i is ahead of j, the order says behind
+        if not changed.any():  # no pair out of its order: nothing pending, nothing new
+            self.pass_start[:] = NEVER
+            return
         self.pass_start[~changed] = NEVER
         new = changed & (self.pass_start == NEVER)
         self.pass_start[new] = t
