@@ -132,6 +132,68 @@ def pair_fouls(world: World) -> np.ndarray:
     return out
 
 
+@njit(cache=True, nogil=True)
+def _count(t, quiet, window, touching, fouled, last_contact, onset_step, episode_fault, last_foul, collisions,
+           at_fault, onset, new_fault, off_s, wall_s, off_time, wall_time, prev_off, prev_wall):
+    """One step's collisions (an onset after ``quiet`` steps clear; at fault when the car broke
+    the rule within ``window`` steps of its onset) and off-course and wall time, per car."""
+    for g in range(touching.shape[0]):
+        onset[g] = touching[g] and t - last_contact[g] > quiet
+        if onset[g]:
+            collisions[g] += 1
+            episode_fault[g] = False
+            onset_step[g] = t
+        new_fault[g] = fouled[g] and not episode_fault[g] and t - onset_step[g] < window
+        at_fault[g] += new_fault[g]
+        episode_fault[g] |= fouled[g]
+        if touching[g]:
+            last_contact[g] = t
+        if fouled[g]:
+            last_foul[g] = t
+        off_s[g] += max(off_time[g] - prev_off[g], 0.0)
+        wall_s[g] += max(wall_time[g] - prev_wall[g], 0.0)
+        prev_off[g] = off_time[g]
+        prev_wall[g] = wall_time[g]
+
+
+@njit(cache=True, nogil=True)
+def _count_passes(t, hold, d, active, ghost, last_foul, settled, pass_start, pass_fault, passes, clean, held):
+    """One step's passes: a car that went ahead of another (by distance) and stayed ahead for
+    ``hold`` steps passed it, cleanly unless it fouled within ``hold`` steps before going ahead
+    or while ahead. ``held`` is ``[cars, cars]`` scratch."""
+    n_worlds, n_cars = settled.shape[0], settled.shape[1]
+    for w in range(n_worlds):
+        any_held = False
+        for i in range(n_cars):
+            gi = w * n_cars + i
+            for j in range(n_cars):
+                gj = w * n_cars + j
+                held[i, j] = False
+                changed = (i != j and active[gi] and active[gj] and not ghost[w] and d[gi] > d[gj]
+                           and not settled[w, i, j])
+                if not changed:
+                    pass_start[w, i, j] = NEVER
+                    continue
+                if pass_start[w, i, j] == NEVER:
+                    pass_start[w, i, j] = t
+                    pass_fault[w, i, j] = t - last_foul[gi] <= hold
+                else:
+                    pass_fault[w, i, j] |= last_foul[gi] == t
+                if t - pass_start[w, i, j] >= hold:
+                    held[i, j] = True
+                    any_held = True
+                    passes[gi] += 1
+                    clean[gi] += not pass_fault[w, i, j]
+        if any_held:
+            for i in range(n_cars):
+                for j in range(n_cars):
+                    if held[i, j]:
+                        settled[w, i, j] = True
+                        pass_start[w, i, j] = NEVER
+                    if held[j, i]:
+                        settled[w, i, j] = False
+
+
 class RaceStats:
     """Per-car race statistics of every car of ``world``, updated after each step."""
 
@@ -164,6 +226,7 @@ class RaceStats:
         self.settled = np.zeros((w, c, c), bool)  # [w, i, j]: i ahead of j in the order held
         self.pass_start = np.full((w, c, c), NEVER)  # i went ahead of j at this step (pending)
         self.pass_fault = np.zeros((w, c, c), bool)
+        self._held = np.zeros((c, c), bool)
         self.reset(np.ones(n, bool))
 
     def reset(self, cars: np.ndarray) -> None:
@@ -187,9 +250,14 @@ class RaceStats:
         self.pass_start[pair] = NEVER
         self.pass_fault[pair] = False
 
-    def _remember(self, sel: np.ndarray) -> None:
-        """The world-frame position and velocity of the selected cars: the step before the next."""
+    def _remember(self, sel: np.ndarray | None = None) -> None:
+        """The world-frame position and velocity of the selected cars (all by default): the step
+        before the next."""
         st = self.world.state
+        if sel is None:  # every car, each step: written in place
+            self.prev_pos[:, 0], self.prev_pos[:, 1] = st.x, st.y
+            self.prev_vel[:, 0], self.prev_vel[:, 1] = rotate(st.vx, st.vy, np.cos(st.yaw), np.sin(st.yaw))
+            return
         self.prev_pos[sel] = np.stack([st.x[sel], st.y[sel]], axis=1)
         self.prev_vel[sel] = np.stack(rotate(st.vx[sel], st.vy[sel], np.cos(st.yaw[sel]), np.sin(st.yaw[sel])), axis=1)
 
@@ -218,53 +286,22 @@ class RaceStats:
     def update(self) -> None:
         """Count the step the world has just taken."""
         w, t = self.world, self.t
-        fouls = pair_fouls(w)
         touching = w.contact.any(axis=2).reshape(-1)
-        fouled = fouls.any(axis=2).reshape(-1)
-        onset = touching & (t - self.last_contact > self.quiet)
-        self.collisions += onset
-        self.episode_fault[onset] = False
-        self.onset_step[onset] = t
-        new_fault = fouled & ~self.episode_fault & (t - self.onset_step < self.fault_window)
-        self.at_fault_collisions += new_fault
-        self.last_onset, self.last_new_fault = onset, new_fault
-        if onset.any():
-            self._onsets(onset)
+        fouled = pair_fouls(w).any(axis=2).reshape(-1) if touching.any() else np.zeros(w.n, bool)
+        self.last_onset, self.last_new_fault = np.zeros(w.n, bool), np.zeros(w.n, bool)
+        _count(t, self.quiet, self.fault_window, touching, fouled, self.last_contact, self.onset_step,
+               self.episode_fault, self.last_foul, self.collisions, self.at_fault_collisions, self.last_onset,
+               self.last_new_fault, self.off_course_s, self.wall_s, w.off_course_time, w.wall_time, self.prev_off,
+               self.prev_wall)
+        if self.last_onset.any():
+            self._onsets(self.last_onset)
         self.last_fault_charge_s = np.zeros(w.n)
-        for i in np.flatnonzero(new_fault):  # a few cars a race: the rule once, in FoulPrice.verdict
+        for i in np.flatnonzero(self.last_new_fault):  # a few cars a race: the rule once, in FoulPrice.verdict
             self.last_fault_charge_s[i] = self.price.verdict(float(self.onset_closing[i]))[1]
-        self.episode_fault |= fouled
-        self.last_contact[touching] = t
-        self.last_foul[fouled] = t
-        self.off_course_s += np.maximum(w.off_course_time - self.prev_off, 0.0)
-        self.wall_s += np.maximum(w.wall_time - self.prev_wall, 0.0)
-        self.prev_off[:] = w.off_course_time
-        self.prev_wall[:] = w.wall_time
-        self._passes(t)
-        self._remember(np.ones(w.n, bool))
+        _count_passes(t, self.hold, w.distance_m, w.active, w.ghost, self.last_foul, self.settled, self.pass_start,
+                      self.pass_fault, self.passes, self.clean_passes, self._held)
+        self._remember()
         self.t += 1
-
-    def _passes(self, t: int) -> None:
-        w = self.world
-        act = w.grid(w.active)
-        live = act[:, :, None] & act[:, None, :] & w.pair_mask & ~w.ghost[:, None, None]  # ghosts do not race
-        changed = live & self._ahead_now() & ~self.settled  # i is ahead of j, the order says behind
-        if not changed.any():  # no pair out of its order: nothing pending, nothing new
-            self.pass_start[:] = NEVER
-            return
-        self.pass_start[~changed] = NEVER
-        new = changed & (self.pass_start == NEVER)
-        self.pass_start[new] = t
-        recent_foul = w.grid(t - self.last_foul <= self.hold)[:, :, None]
-        foul_now = w.grid(self.last_foul == t)[:, :, None]
-        self.pass_fault = np.where(new, recent_foul, self.pass_fault | (changed & foul_now))
-        held = changed & (t - self.pass_start >= self.hold)
-        if held.any():
-            self.passes += held.sum(axis=2).reshape(-1)
-            self.clean_passes += (held & ~self.pass_fault).sum(axis=2).reshape(-1)
-            self.settled |= held
-            self.settled &= ~held.transpose(0, 2, 1)
-            self.pass_start[held] = NEVER
 
     def per_car(self, cars: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The counts of the flat cars ``cars`` (indices; all by default)."""
