@@ -187,17 +187,17 @@ class BatchedRace:
             self.world_time[self.agent_world] >= self.time_limit_s - 1e-9)
         contact_any = w.contact.reshape(w.n, w.n_cars).any(axis=1)
         info = {
-            "off_course": w.off_course[cars].copy(),
-            "wall_contact": w.wall_contact[cars].copy(),
+            "off_course": w.off_course[cars],
+            "wall_contact": w.wall_contact[cars],
             "car_contact": contact_any[cars],
-            "lap_completed": w.lap_completed[cars].copy(),
-            "lap_valid": w.lap_valid[cars].copy(),
-            "last_lap_time": w.last_lap_time[cars].copy(),
-            "best_lap_time": w.best_lap_time[cars].copy(),
-            "laps_completed": w.laps_completed[cars].copy(),
-            "off_course_time": w.off_course_time[cars].copy(),
-            "wall_time": w.wall_time[cars].copy(),
-            "distance_m": w.distance_m[cars].copy(),
+            "lap_completed": w.lap_completed[cars],
+            "lap_valid": w.lap_valid[cars],
+            "last_lap_time": w.last_lap_time[cars],
+            "best_lap_time": w.best_lap_time[cars],
+            "laps_completed": w.laps_completed[cars],
+            "off_course_time": w.off_course_time[cars],
+            "wall_time": w.wall_time[cars],
+            "distance_m": w.distance_m[cars],
             "delayed": delayed[cars],
         }
         return RaceStep(obs, reward, np.zeros(len(cars), bool), truncated, components, info)
