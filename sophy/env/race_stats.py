@@ -32,12 +32,14 @@ time behind the leader.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 
-from dataclasses import dataclass
-
 from sophy.sim.dynamics import rotate
+from sophy.sim.kernel import along_gap
 from sophy.sim.world import CONTACT_FRONT, CONTACT_REAR, CONTACT_SIDE, STEP_DT, World
 
 QUIET_S = 1.0
@@ -117,19 +119,42 @@ def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_stra
     return out
 
 
-def pair_fouls(world: World) -> np.ndarray:
-    """``[worlds, cars, cars]``: car i broke the unsporting rule against car j this step (judged
-    on the pairs in contact only: without contact there is no foul)."""
-    out = np.zeros(world.contact.shape, bool)
-    w, i, j = np.nonzero(world.contact)
-    if w.size:
-        gi, gj = w * world.n_cars + i, w * world.n_cars + j
-        d, vlat = world.distance_m, world.lateral_speed()
-        ahead = world.track.along_gap(d[gj], d[gi]) > 0
-        on_straight = world.track.straight[world.section[gi]]
-        out[w, i, j] = unsporting(np.ones(w.size, bool), world.contact_kind[w, i, j], ahead, on_straight,
-                                  world.lateral[gi], world.lateral[gj], vlat[gi], vlat[gj])
-    return out
+@njit(cache=True, nogil=True)
+def _fouled(contact, kind, d, lateral, vlat, section, straight, length, out):
+    """Per car: it broke the unsporting rule against a car it touched this step (``d``: the cars'
+    distances, ``vlat``: their speeds across the track)."""
+    n_worlds, n_cars = contact.shape[0], contact.shape[1]
+    for w in range(n_worlds):
+        for i in range(n_cars):
+            gi = w * n_cars + i
+            out[gi] = False
+            for j in range(n_cars):
+                gj = w * n_cars + j
+                if contact[w, i, j] and fouls(kind[w, i, j], along_gap(d[gj], d[gi], length) > 0, straight[section[gi]],
+                                              closes_in(lateral[gi], lateral[gj], vlat[gi], vlat[gj])):
+                    out[gi] = True
+
+
+@njit(cache=True, nogil=True)
+def _onset_closing(onset, contact, prev_pos, prev_vel, closing, other):
+    """Each new collision's closing speed (the relative velocity along the line between the
+    centres, the step before), with the car it closed on fastest (the first on ties)."""
+    n_cars = contact.shape[1]
+    for gi in range(onset.shape[0]):
+        if not onset[gi]:
+            continue
+        w, i = gi // n_cars, gi % n_cars
+        best, arg = -np.inf, -1
+        for j in range(n_cars):
+            if contact[w, i, j]:
+                gj = w * n_cars + j
+                gx, gy = prev_pos[gj, 0] - prev_pos[gi, 0], prev_pos[gj, 1] - prev_pos[gi, 1]
+                rx, ry = prev_vel[gi, 0] - prev_vel[gj, 0], prev_vel[gi, 1] - prev_vel[gj, 1]
+                c = (rx * gx + ry * gy) / max(math.hypot(gx, gy), 1e-6)
+                if c > best:
+                    best, arg = c, gj
+        closing[gi] = best if arg >= 0 else 0.0
+        other[gi] = arg
 
 
 @njit(cache=True, nogil=True)
@@ -227,6 +252,7 @@ class RaceStats:
         self.pass_start = np.full((w, c, c), NEVER)  # i went ahead of j at this step (pending)
         self.pass_fault = np.zeros((w, c, c), bool)
         self._held = np.zeros((c, c), bool)
+        self._fouled = np.zeros(n, bool)
         self.reset(np.ones(n, bool))
 
     def reset(self, cars: np.ndarray) -> None:
@@ -261,24 +287,6 @@ class RaceStats:
         self.prev_pos[sel] = np.stack([st.x[sel], st.y[sel]], axis=1)
         self.prev_vel[sel] = np.stack(rotate(st.vx[sel], st.vy[sel], np.cos(st.yaw[sel]), np.sin(st.yaw[sel])), axis=1)
 
-    def closing_speed(self, i: int, j: int) -> float:
-        """How fast flat cars i and j closed on each other in the step before the last one counted
-        (m/s, > 0 closing): their relative velocity along the line between their centres."""
-        gap = self.prev_pos[j] - self.prev_pos[i]
-        rel = self.prev_vel[i] - self.prev_vel[j]
-        return float(rel @ gap / max(float(np.hypot(*gap)), 1e-6))
-
-    def _onsets(self, onset: np.ndarray) -> None:
-        """Each new collision's closing speed, with the car it closed on fastest."""
-        w = self.world
-        for i in np.flatnonzero(onset):
-            base = (i // w.n_cars) * w.n_cars
-            others = base + np.flatnonzero(w.contact[i // w.n_cars, i % w.n_cars])
-            closing = [self.closing_speed(int(i), int(j)) for j in others]
-            best = int(np.argmax(closing)) if closing else -1
-            self.onset_closing[i] = closing[best] if closing else 0.0
-            self.onset_other[i] = others[best] if closing else -1
-
     def _ahead_now(self) -> np.ndarray:
         d = self.world.grid(self.world.distance_m)
         return d[:, :, None] > d[:, None, :]
@@ -287,14 +295,20 @@ class RaceStats:
         """Count the step the world has just taken."""
         w, t = self.world, self.t
         touching = w.contact.any(axis=2).reshape(-1)
-        fouled = pair_fouls(w).any(axis=2).reshape(-1) if touching.any() else np.zeros(w.n, bool)
+        fouled = self._fouled
+        if touching.any():
+            _fouled(w.contact, w.contact_kind, w.distance_m, w.lateral, w.lateral_speed(), w.section,
+                    w.track.straight, float(w.track.length_m), fouled)
+        else:
+            fouled[:] = False
         self.last_onset, self.last_new_fault = np.zeros(w.n, bool), np.zeros(w.n, bool)
         _count(t, self.quiet, self.fault_window, touching, fouled, self.last_contact, self.onset_step,
                self.episode_fault, self.last_foul, self.collisions, self.at_fault_collisions, self.last_onset,
                self.last_new_fault, self.off_course_s, self.wall_s, w.off_course_time, w.wall_time, self.prev_off,
                self.prev_wall)
         if self.last_onset.any():
-            self._onsets(self.last_onset)
+            _onset_closing(self.last_onset, w.contact, self.prev_pos, self.prev_vel, self.onset_closing,
+                           self.onset_other)
         self.last_fault_charge_s = np.zeros(w.n)
         for i in np.flatnonzero(self.last_new_fault):  # a few cars a race: the rule once, in FoulPrice.verdict
             self.last_fault_charge_s[i] = self.price.verdict(float(self.onset_closing[i]))[1]
