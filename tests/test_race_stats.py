@@ -165,7 +165,11 @@ def test_ghost_cars_do_not_pass_each_other(tracks):
 
 def test_the_unsporting_rule_against_its_slow_reference():
     from reference_env import swiping, unsporting as reference
-    from sophy.env.race_stats import unsporting
+    from sophy.env.race_stats import closes_in, fouls
+
+    def unsporting(contact, kind, ahead, straight, li, lj, vi, vj):  # the compiled rule, pair by pair
+        return np.array([bool(c) and fouls(int(k), bool(a), bool(s), closes_in(*x))
+                         for c, k, a, s, *x in zip(contact, kind, ahead, straight, li, lj, vi, vj)])
 
     rng = np.random.default_rng(0)
     shape = (4000,)

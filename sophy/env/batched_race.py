@@ -140,11 +140,10 @@ class BatchedRace:
 
         Returns the observations of all agent cars.
         """
-        mask = np.asarray(mask, bool).reshape(self.world.n_worlds, self.world.n_cars)
-        self.world.reset(mask, s, lateral, speed, heading_offset)
-        self.delay.reset(mask)
-        self.stats.reset(mask)
-        self.world_time[mask.any(axis=1)] = 0.0
+        w = self.world
+        cars = np.flatnonzero(np.asarray(mask, bool).reshape(-1))
+        pick = lambda v: np.broadcast_to(np.asarray(v, np.float64), (w.n_worlds, w.n_cars)).reshape(-1)[cars]  # noqa: E731
+        self.launch(cars, *(pick(v) for v in (s, lateral, speed, heading_offset)))
         return self.features(self.agent_cars)
 
     def observe(self) -> np.ndarray:

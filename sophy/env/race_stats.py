@@ -8,7 +8,7 @@ benches count.
   least ``quiet_s`` without contact, and lasts until it has been ``quiet_s`` clear again, so
   rubbing that flickers from step to step is one collision.
 - ``at_fault_collisions``: collisions in which the car broke the unsporting rule of docs/paper.md §4
-  (:func:`unsporting`) within their first ``fault_window_s``: who caused a contact is decided
+  (:func:`fouls`) within their first ``fault_window_s``: who caused a contact is decided
   as it starts, not by how the cars part. Each collision is at fault at most once, so
   ``at_fault_collisions <= collisions`` by construction. The rule is :func:`fouls`, which the
   reward kernel uses too.
@@ -84,7 +84,7 @@ def fouls(kind: int, ahead: bool, on_straight: bool, closing: bool) -> bool:
     (side contact while ``closing``: see :func:`closes_in`); in a curve or chicane, any contact
     except being rear-ended (its rear touched by a car behind). ``kind``: the car's part that
     touches the other (``CONTACT_FRONT``, ``CONTACT_SIDE``, ``CONTACT_REAR``); ``ahead``: the
-    other car is ahead. The env's reward kernel and :func:`unsporting` both judge with it."""
+    other car is ahead. The env's reward kernel and the race statistics both judge with it."""
     if on_straight:
         return (kind == CONTACT_FRONT and ahead) or (kind == CONTACT_SIDE and closing)
     return not (kind == CONTACT_REAR and not ahead)
@@ -97,26 +97,6 @@ def closes_in(lateral_i: float, lateral_j: float, vlat_i: float, vlat_j: float) 
     d = lateral_j - lateral_i
     towards = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
     return towards * vlat_i >= -towards * vlat_j
-
-
-@njit(cache=True, nogil=True)
-def _judge_all(out, contact, kind, ahead, on_straight, li, lj, vi, vj):
-    for e in range(out.shape[0]):
-        if contact[e]:
-            out[e] = fouls(kind[e], ahead[e], on_straight[e], closes_in(li[e], lj[e], vi[e], vj[e]))
-
-
-def unsporting(contact: np.ndarray, kind: np.ndarray, ahead: np.ndarray, on_straight: np.ndarray,
-               lateral_i: np.ndarray, lateral_j: np.ndarray, vlat_i: np.ndarray, vlat_j: np.ndarray) -> np.ndarray:
-    """:func:`fouls` elementwise over broadcast arrays of (car, other car) pairs: which contacts
-    break the unsporting rule. ``lateral_*`` and ``vlat_*``: the two cars' lateral offsets and
-    speeds (for :func:`closes_in`)."""
-    arrays = np.broadcast_arrays(contact, kind, ahead, on_straight, lateral_i, lateral_j, vlat_i, vlat_j)
-    flat = [np.ascontiguousarray(a).reshape(-1) for a in arrays]
-    flat[1] = flat[1].astype(np.int64)
-    out = np.zeros(arrays[0].shape, bool)
-    _judge_all(out.reshape(-1), *flat)
-    return out
 
 
 @njit(cache=True, nogil=True)
