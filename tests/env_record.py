@@ -18,8 +18,9 @@ WORLDS, CARS, AGENTS = 2, 8, 4
 OBS_EVERY = 10  # the file keeps the observations of every this many steps (the rewards of all)
 
 
-def build_race():
-    """The recorded race on today's API: the one function to follow an API change."""
+def build_race(car=None):
+    """The recorded race on today's API: the one function to follow an API change. ``car``
+    replaces the track's car (a changed constant)."""
     from sophy.env.batched_race import BatchedRace
     from sophy.env.delay import DelayConfig
     from sophy.env.rewards import load_reward
@@ -30,16 +31,21 @@ def build_race():
     agents = np.zeros((WORLDS, CARS), bool)
     agents[:, :AGENTS] = True
     delay = DelayConfig(perception_ms=20.0, action_ms=50.0, jitter_prob=0.1)
-    return BatchedRace(track, get_car(track.default_car), WORLDS, CARS, agents, load_reward("maggiore"),
+    return BatchedRace(track, car or get_car(track.default_car), WORLDS, CARS, agents, load_reward("maggiore"),
                        delay=delay, seed=3)
 
 
-def record() -> dict[str, np.ndarray]:
-    race = build_race()
+def record(start_ulps: int = 0, car=None) -> dict[str, np.ndarray]:
+    """The run's arrays; ``start_ulps`` moves every car's start that many floats up
+    (``np.nextafter``, what a CPU's different rounding does to a state)."""
+    race = build_race(car)
     i = np.arange(CARS)
     s = np.tile(-9.0 * i - 20.0, (WORLDS, 1)) - np.arange(WORLDS)[:, None] * 3.0
     lateral = np.tile(np.where(i % 2 == 0, 1.5, -1.5), (WORLDS, 1))
-    obs0 = race.reset(np.ones((WORLDS, CARS), bool), s, lateral, speed=30.0)
+    speed = np.full((WORLDS, CARS), 30.0)
+    for _ in range(start_ulps):
+        s, lateral, speed = (np.nextafter(a, np.inf) for a in (s, lateral, speed))
+    obs0 = race.reset(np.ones((WORLDS, CARS), bool), s, lateral, speed=speed)
     rng = np.random.default_rng(7)
     noise = np.zeros((race.n_agents, 2))
     obs, reward, comps = [obs0], [], {}

@@ -1,14 +1,9 @@
 """The built-in AI laps every shipped track and the real circuits validly: 4 cars, 2 laps."""
 
-from pathlib import Path
-
 import pytest
 
 from sophy.scenarios.ai_check import check_ai_laps
-from sophy.sim.track_io import get_track, track_names
-
-REAL = Path(__file__).resolve().parents[2] / "shared" / "tracks"
-CIRCUITS = ("Monza", "Suzuka", "Silverstone", "Spa")
+from sophy.sim.track_io import circuit_names, get_track, track_names
 
 
 def _assert_valid(check):
@@ -25,9 +20,6 @@ def test_four_ai_cars_finish_two_valid_laps_on_every_shipped_track(name):
     _assert_valid(check_ai_laps(get_track(name)))
 
 
-@pytest.mark.parametrize("name", CIRCUITS)
+@pytest.mark.parametrize("name", circuit_names())
 def test_four_ai_cars_finish_two_valid_laps_on_the_real_circuits(name):
-    path = REAL / f"{name}.csv"
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    _assert_valid(check_ai_laps(get_track(str(path))))
+    _assert_valid(check_ai_laps(get_track(name)))

@@ -39,7 +39,7 @@ class _Parsed(Exception):
 
 @pytest.fixture
 def sandbox(tmp_path, monkeypatch):
-    """A runs folder, a fetched real circuit and a user's CSV track, for the README's examples."""
+    """A runs folder, a fetched TUM circuit and a user's CSV track, for the README's examples."""
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path / "runs"))
     monkeypatch.setenv("SOPHY_CIRCUITS_DIR", str(tmp_path / "circuits"))
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
@@ -47,7 +47,7 @@ def sandbox(tmp_path, monkeypatch):
     (tmp_path / "circuits").mkdir()
     a = np.linspace(0.0, 2 * np.pi, 300, endpoint=False)
     rows = "\n".join(f"{400 * np.cos(t):.4f},{250 * np.sin(t):.4f},5.0,5.0" for t in a)
-    for path in (tmp_path / "circuits" / "Monza.csv", tmp_path / "Track.csv"):
+    for path in (tmp_path / "circuits" / "Austin.csv", tmp_path / "Track.csv"):
         path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + rows + "\n")
     return tmp_path
 

@@ -1,16 +1,15 @@
 """Track geometry, sections, projection, CSV import and bad input."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from sophy.core.errors import TrackError
+from sophy.core.paths import SHIPPED_CIRCUITS_DIR
 from sophy.sim.car import get_car
 from sophy.sim.track_io import build_track, get_track, load_csv
 from sophy.sim.world import World
 
-MONZA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Monza.csv"
+MONZA = SHIPPED_CIRCUITS_DIR / "Monza.csv"
 
 
 @pytest.mark.parametrize("name,stated", [("seaside", 5209), ("maggiore", 5800), ("sarthe", 13626)])
@@ -89,7 +88,6 @@ def test_projection_reports_sections(tracks):
     assert t.sections[w.section[0]].name == "mulsanne_2"
 
 
-@pytest.mark.skipif(not MONZA.is_file(), reason="shared/tracks/Monza.csv absent")
 def test_monza_csv_import_length():
     t = load_csv(MONZA)
     assert 5600 < t.length_m < 6000

@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 
 from sophy.cli.schema import build_run_spec
 from sophy.core.errors import SophyInputError
-from sophy.core.paths import CONF_DIR
+from sophy.core.paths import CONF_DIR, SHIPPED_CIRCUITS_DIR
 
 GROUPS = ["track", "car", "reward", "scenarios", "algo", "replay", "trainer", "opponents", "cluster", "mlflow", "env", "experiment"]
 SMOKE = ["experiment=smoke", "cluster.runner=inprocess"]
@@ -36,16 +36,8 @@ def ring_csv(path):
 
 
 @pytest.mark.parametrize("group", GROUPS)
-def test_every_config_group_option_composes_and_builds(group, tmp_path, monkeypatch):
-    from sophy.sim import track_io
-
+def test_every_config_group_option_composes_and_builds(group, tmp_path):
     assert options(group), group
-    # the real circuits build from their fetched files: here stand-ins in a circuits folder of the test's own
-    monkeypatch.setenv("SOPHY_CIRCUITS_DIR", str(tmp_path / "circuits"))
-    monkeypatch.setattr(track_io, "_CACHE", {})
-    (tmp_path / "circuits").mkdir()
-    for name in track_io.circuit_names():
-        ring_csv(tmp_path / "circuits" / f"{track_io.circuit_of(name)}.csv")
     for option in options(group):
         # a section-based mix needs its own track (a mix naming another track's sections is an error)
         track = [f"track={option}"] if group == "scenarios" and option in options("track") else []
@@ -114,7 +106,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["algo.teacher_weight=-1"], "teacher_weight must be >= 0"),
     (["algo.teacher_floor=2"], "teacher_floor must be in [0, 1]"),
     (["trainer.teacher_pace=2"], "trainer.teacher_pace must be within [0.1, 1.05]"),
-    (["track=monza"], "sophy tracks fetch monza"),  # a real circuit not fetched yet
+    (["track=sepang"], "sophy tracks fetch sepang"),  # a circuit of the TUM database not fetched yet
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):
     """In this process, through the same ``main`` the ``sophy`` script calls (tests/test_cli.py
@@ -450,10 +442,9 @@ def test_a_csv_track_trains_on_the_generic_mix(tmp_path):
         expand_track_path([f"track={tmp_path / 'nope.csv'}"])
 
 
-SUZUKA = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "Suzuka.csv"
+SUZUKA = SHIPPED_CIRCUITS_DIR / "Suzuka.csv"
 
 
-@pytest.mark.skipif(not SUZUKA.is_file(), reason="../shared/tracks is absent")
 def test_a_real_csv_track_races_on_its_own_sections_and_nothing_of_maggiore_leaks():
     from sophy.cli.hydra_entry import compose_checked, expand_track_path, overrides_of
 

@@ -37,20 +37,27 @@ def _field(world, name):
     return getattr(world.state, name) if hasattr(world.state, name) else getattr(world, name)
 
 
-def record(track_name: str, driver: str, seed: int = 0) -> dict[str, np.ndarray]:
-    """The arrays of one run, keyed ``NAME@STEP`` (and ``actions`` for every step)."""
+def record(track_name: str, driver: str, seed: int = 0, start_ulps: int = 0, car=None) -> dict[str, np.ndarray]:
+    """The arrays of one run, keyed ``NAME@STEP`` (and ``actions`` for every step).
+
+    ``start_ulps`` moves every car's start (place, lateral offset, speed) that many floats up
+    (``np.nextafter``, what a CPU's different rounding does to a state); ``car`` replaces the
+    track's car (a changed constant).
+    """
     from sophy.sim.car import get_car
     from sophy.sim.drivers import BuiltinAI
     from sophy.sim.track_io import get_track
     from sophy.sim.world import World
 
     track = get_track(track_name)
-    world = World(track, get_car(track.default_car), 2, 20)
+    world = World(track, car or get_car(track.default_car), 2, 20)
     rng = np.random.default_rng(seed)
     i = np.arange(20)
     s = np.stack([-8.0 * i - 30.0, -8.0 * i - 34.0])
     lateral = np.tile(np.where(i % 2 == 0, 1.8, -1.8), (2, 1))
     speed = np.tile(np.linspace(45.0, 25.0, 20), (2, 1))
+    for _ in range(start_ulps):
+        s, lateral, speed = (np.nextafter(a, np.inf) for a in (s, lateral, speed))
     world.ghost[1] = True
     world.reset(np.ones((2, 20), bool), s, lateral, speed)
     ai = BuiltinAI(world, skill_std=0.08 if driver == "ai_mixed" else 0.015, seed=seed)

@@ -1,7 +1,7 @@
 # Silverstone: a real circuit, its centre line and widths from the TUM racetrack-database
 # (https://github.com/TUMFTM/racetrack-database, LGPL-3.0; centre lines from OpenStreetMap,
-# widths from satellite images). The data is not part of this repository:
-# `sophy tracks fetch silverstone` downloads it (docs/tracks.md). It drives the GT3 with Maggiore's
+# widths from satellite images). The file ships unmodified in
+# circuits/ under its own licence (circuits/NOTICE, docs/tracks.md). It drives the GT3 with Maggiore's
 # reward table on a racing mix from its own sections, like any CSV track (conf/track/csv.yaml).
 defaults:
   - /car@_global_.car: gt3

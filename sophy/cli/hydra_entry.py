@@ -15,14 +15,21 @@ HYDRA_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "-
 
 def expand_track_path(argv: list[str]) -> list[str]:
     """``track=<file>.csv`` becomes the ``csv`` track config with that file and its name
-    (``track=csv track.geometry.csv=/abs/Suzuka.csv track.name=suzuka``); other args pass."""
+    (``track=csv track.geometry.csv=/abs/Suzuka.csv track.name=suzuka``), and so does
+    ``track=austin`` for a TUM circuit ``sophy tracks fetch`` downloaded; other args pass."""
     from pathlib import Path
+
+    from sophy.sim.track_io import fetched_circuit, not_fetched
 
     out = []
     for a in argv:
         key, _, value = a.partition("=")
-        if key == "track" and value.lower().endswith(".csv"):
-            path = Path(value).expanduser().resolve()
+        named = key == "track" and (CONF_DIR / "track" / f"{value}.yaml").is_file()
+        if key == "track" and not named and (why := not_fetched(value)):
+            raise SophyInputError(why)
+        fetched = fetched_circuit(value) if key == "track" and not named else None
+        if key == "track" and (value.lower().endswith(".csv") or fetched is not None):
+            path = fetched or Path(value).expanduser().resolve()
             if not path.is_file():
                 raise SophyInputError(f"track file {value!r} not found")
             out += ["track=csv", f"track.geometry.csv={path}", f"track.name={path.stem.lower()}"]

@@ -1,6 +1,7 @@
-"""``sophy tracks list|show|fetch``: track layouts, sections, reference laps and maps, and the
-real circuits' centre lines (the TUM racetrack-database, LGPL-3.0), which ``fetch`` downloads
-into :func:`~sophy.core.paths.circuits_dir` (docs/tracks.md)."""
+"""``sophy tracks list|show|fetch``: track layouts, sections, reference laps and maps. The real
+circuits Monza, Suzuka, Silverstone and Spa are shipped (the repository's ``circuits/``); ``fetch``
+downloads the rest of the TUM racetrack-database (LGPL-3.0) into
+:func:`~sophy.core.paths.circuits_dir` (docs/tracks.md)."""
 
 from __future__ import annotations
 
@@ -14,26 +15,31 @@ from rich.table import Table
 
 from sophy.cli.args import Parser as _Parser
 from sophy.core.errors import SophyInputError
-from sophy.core.paths import CIRCUITS_URL, circuits_dir, runs_dir
+from sophy.core.paths import CIRCUITS_URL, SHIPPED_CIRCUITS_DIR, circuits_dir, runs_dir
 from sophy.sim.car import car_names, get_car
 from sophy.sim.reference import reference_lap
-from sophy.sim.track_io import circuit_names, circuit_of, get_track, load_csv, track_names
+from sophy.sim.track_io import TUM_CIRCUITS, circuit_names, fetched_circuit, get_track, load_csv, track_names
 
-NOTICE = """# Real circuits
+NOTICE = """# Circuits from the TUM racetrack-database
 
 These centre lines and widths are from the TUM racetrack-database
 (https://github.com/TUMFTM/racetrack-database), licensed LGPL-3.0: centre lines from
-OpenStreetMap, widths from satellite images. `sophy tracks fetch` put them here; they are not
-part of sophy's repository.
+OpenStreetMap, widths from satellite images. `sophy tracks fetch` downloaded them here,
+unmodified; sophy reads them as data.
 """
+
+
+def _shipped() -> set[str]:
+    return {p.stem for p in SHIPPED_CIRCUITS_DIR.glob("*.csv")}
 
 
 def run(argv: list[str]) -> int:
     parser = _Parser(prog="sophy tracks")
     sub = parser.add_subparsers(dest="action", required=True)
     sub.add_parser("list", help="list the tracks")
-    fetch = sub.add_parser("fetch", help="download the real circuits' centre lines (TUM racetrack-database, LGPL-3.0)")
-    fetch.add_argument("circuits", nargs="*", help=f"which (default: all of {', '.join(circuit_names())})")
+    fetch = sub.add_parser("fetch", help="download more of the TUM racetrack-database's circuits (LGPL-3.0)")
+    fetch.add_argument("circuits", nargs="*",
+                       help=f"which, by database name (default: all not shipped); one of {', '.join(TUM_CIRCUITS)}")
     fetch.add_argument("--from", dest="source", default=None, metavar="DIR",
                        help="copy them from a folder (a clone's tracks/) instead of downloading")
     show = sub.add_parser("show", help="show one track")
@@ -44,23 +50,24 @@ def run(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     console = Console(width=max(100, Console().width))
     if args.action == "fetch":
-        return _fetch(args.circuits or circuit_names(), args.source)
+        return _fetch(args.circuits or [c for c in TUM_CIRCUITS if c not in _shipped()], args.source)
     return _list(console) if args.action == "list" else _show(console, args)
 
 
 def _fetch(names: list[str], source: str | None) -> int:
     """Each circuit's CSV into the circuits folder, checked as a track before it lands there."""
-    unknown = [n for n in names if n not in circuit_names()]
+    by_lower = {c.lower(): c for c in TUM_CIRCUITS}
+    unknown = [n for n in names if n.lower() not in by_lower]
     if unknown:
-        raise SophyInputError(f"not a real circuit: {', '.join(unknown)}; real circuits: {', '.join(circuit_names())}")
+        raise SophyInputError(f"not in the TUM racetrack-database: {', '.join(unknown)}; "
+                              f"its circuits: {', '.join(TUM_CIRCUITS)}")
     if source is not None and not Path(source).is_dir():
         raise SophyInputError(f"--from {source}: not a folder")
     out = circuits_dir()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "NOTICE.md").write_text(NOTICE)
-    for name in names:
-        tum = circuit_of(name)
-        dest = out / f"{tum}.csv"
+    for tum in dict.fromkeys(by_lower[n.lower()] for n in names):
+        if tum in _shipped():
+            print(f"{tum.lower()}: shipped in {SHIPPED_CIRCUITS_DIR} (sophy train track={tum.lower()})")
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             part = Path(tmp) / f"{tum}.csv"
             if source is not None:
@@ -69,10 +76,13 @@ def _fetch(names: list[str], source: str | None) -> int:
                 shutil.copyfile(Path(source) / f"{tum}.csv", part)
             else:
                 _download(os.environ.get("SOPHY_CIRCUITS_URL", CIRCUITS_URL).format(name=tum), part)
-            load_csv(part, name=name)  # a broken file is an error here, not a half-made track
-            shutil.copyfile(part, dest)
-        print(f"{name}: {dest}")
-    print(f"licence and source: {out / 'NOTICE.md'}")
+            load_csv(part, name=tum.lower())  # a broken file is an error here, not a half-made track
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "NOTICE.md").write_text(NOTICE)
+            shutil.copyfile(part, out / f"{tum}.csv")
+        print(f"{tum.lower()}: {out / f'{tum}.csv'} (sophy train track={tum.lower()})")
+    if (out / "NOTICE.md").is_file():
+        print(f"licence and source: {out / 'NOTICE.md'}")
     return 0
 
 
@@ -90,23 +100,22 @@ def _download(url: str, path: Path) -> None:
 
 def _list(console: Console) -> int:
     table = Table(title="tracks")
-    for col in ("track", "length (km)", "sections", "default car", "reference lap (s)"):
+    for col in ("track", "length (km)", "sections", "default car", "reference lap (s)", "source"):
         table.add_column(col)
-    missing = []
-    for name in track_names() + circuit_names():
-        if circuit_of(name) is not None and not (circuits_dir() / f"{circuit_of(name)}.csv").is_file():
-            missing.append(name)
-            table.add_row(name, "-", "-", "gt3", "not fetched")
-            continue
+    fetched = [c.lower() for c in TUM_CIRCUITS if c not in _shipped() and fetched_circuit(c) is not None]
+    for name in track_names() + circuit_names() + fetched:
         track = get_track(name)
         ref = reference_lap(track, get_car(track.default_car))
+        source = "fetched (TUM, LGPL-3.0)" if name in fetched else (
+            "shipped (TUM, LGPL-3.0)" if name in circuit_names() else "sophy")
         table.add_row(
             name, f"{track.length_m / 1000:.3f}", str(len(track.sections)),
-            track.default_car, f"{ref.lap_time_s:.2f}",
+            track.default_car, f"{ref.lap_time_s:.2f}", source,
         )
     console.print(table)
-    if missing:
-        print(f"real circuits not fetched yet: {', '.join(missing)} (sophy tracks fetch)")
+    rest = len(TUM_CIRCUITS) - len(_shipped()) - len(fetched)
+    if rest:
+        print(f"{rest} more circuits of the TUM racetrack-database: sophy tracks fetch [NAME ...]")
     return 0
 
 

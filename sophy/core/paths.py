@@ -37,13 +37,17 @@ def writable_runs_dir() -> Path:
     return root
 
 
-#: The real circuits' centre lines (the TUM racetrack-database, LGPL-3.0): not part of the
-#: repository, downloaded by ``sophy tracks fetch`` (docs/tracks.md).
+#: The real circuits shipped with the repository: Monza, Suzuka, Silverstone and Spa, the TUM
+#: racetrack-database's files unmodified (LGPL-3.0, a separate work read as data; the folder's
+#: NOTICE and LICENSE.LGPL-3.0 say so). The named tracks (``conf/track/monza.yaml``, ...) read them.
+SHIPPED_CIRCUITS_DIR = Path(__file__).resolve().parents[2] / "circuits"
+
+#: The rest of the TUM racetrack-database, which ``sophy tracks fetch`` downloads (docs/tracks.md).
 CIRCUITS_URL = "https://raw.githubusercontent.com/TUMFTM/racetrack-database/master/tracks/{name}.csv"
 
 
 def circuits_dir() -> Path:
-    """Where the real circuits' CSVs are kept: ``$SOPHY_CIRCUITS_DIR``, else ``circuits/`` under
+    """Where fetched circuits' CSVs are kept: ``$SOPHY_CIRCUITS_DIR``, else ``circuits/`` under
     :func:`runs_dir`. Always absolute."""
     env = os.environ.get("SOPHY_CIRCUITS_DIR")
     return Path(env).expanduser().resolve() if env else runs_dir() / "circuits"

@@ -167,8 +167,16 @@ def track_names() -> list[str]:
 
 
 def circuit_names() -> list[str]:
-    """The real circuits: named here, their centre lines fetched (``sophy tracks fetch``)."""
+    """The real circuits named here (shipped in the repository's ``circuits/``)."""
     return [n for n in _named() if circuit_of(n) is not None]
+
+
+#: The TUM racetrack-database's circuits, by their file names; four are shipped
+#: (:data:`~sophy.core.paths.SHIPPED_CIRCUITS_DIR`), ``sophy tracks fetch`` downloads the rest.
+TUM_CIRCUITS = ("Austin", "BrandsHatch", "Budapest", "Catalunya", "Hockenheim", "IMS", "Melbourne", "MexicoCity",
+                "Montreal", "Monza", "MoscowRaceway", "Norisring", "Nuerburgring", "Oschersleben", "Sakhir",
+                "SaoPaulo", "Sepang", "Shanghai", "Silverstone", "Sochi", "Spa", "Spielberg", "Suzuka",
+                "YasMarina", "Zandvoort")
 
 
 _CACHE: dict[str, Track] = {}
@@ -177,7 +185,7 @@ _CACHE: dict[str, Track] = {}
 def load_track_spec(name: str) -> dict[str, Any]:
     path = CONF_DIR / "track" / f"{name}.yaml"
     if not path.is_file():
-        raise TrackError(f"unknown track {name!r}; known tracks: {', '.join(_named())}")
+        raise TrackError(not_fetched(name) or f"unknown track {name!r}; known tracks: {', '.join(_named())}")
     return _read_yaml(path)
 
 
@@ -210,16 +218,16 @@ def build_track(spec: dict[str, Any], name: str | None = None) -> Track:
 
 
 def circuit_path(track: str, circuit: str) -> Path:
-    """The CSV of a real circuit (``geometry.circuit``: its name in the TUM racetrack-database),
-    where ``sophy tracks fetch`` puts it; a missing one is a one-line TrackError that says how
-    to get it."""
-    from sophy.core.paths import circuits_dir
+    """The CSV of a real circuit (``geometry.circuit``: its name in the TUM racetrack-database):
+    the shipped one, else one ``sophy tracks fetch`` put in the circuits folder; a missing one is
+    a one-line TrackError that says how to get it."""
+    from sophy.core.paths import SHIPPED_CIRCUITS_DIR, circuits_dir
 
-    path = circuits_dir() / f"{circuit}.csv"
-    if not path.is_file():
-        raise TrackError(f"track {track!r}: its centre line {path} is not here (the TUM racetrack-database, "
-                         f"LGPL-3.0, is not part of the repository); `sophy tracks fetch {track}` downloads it")
-    return path
+    for folder in (SHIPPED_CIRCUITS_DIR, circuits_dir()):
+        if (folder / f"{circuit}.csv").is_file():
+            return folder / f"{circuit}.csv"
+    raise TrackError(f"track {track!r}: its centre line {circuit}.csv is neither in {SHIPPED_CIRCUITS_DIR} nor in "
+                     f"{circuits_dir()}; `sophy tracks fetch {circuit}` downloads it (TUM racetrack-database, LGPL-3.0)")
 
 
 def circuit_of(name: str) -> str | None:
@@ -231,8 +239,28 @@ def circuit_of(name: str) -> str | None:
     return str(geom["circuit"]) if isinstance(geom, dict) and "circuit" in geom else None
 
 
+def fetched_circuit(name: str) -> Path | None:
+    """The CSV of a TUM circuit that ``sophy tracks fetch`` downloaded (by its database name, in
+    any case: ``austin``, ``Austin``), or None."""
+    from sophy.core.paths import circuits_dir
+
+    tum = {c.lower(): c for c in TUM_CIRCUITS}.get(str(name).lower())
+    path = circuits_dir() / f"{tum}.csv" if tum else None
+    return path if path is not None and path.is_file() else None
+
+
+def not_fetched(name: str) -> str | None:
+    """The one-line reason a TUM circuit's name is not a track yet (it is not fetched), or None."""
+    tum = {c.lower(): c for c in TUM_CIRCUITS}.get(str(name).lower())
+    if tum is None or fetched_circuit(name) is not None:
+        return None
+    return (f"track {name!r}: a circuit of the TUM racetrack-database not fetched yet; "
+            f"`sophy tracks fetch {tum.lower()}` downloads it (LGPL-3.0)")
+
+
 def get_track(name_or_path: str) -> Track:
-    """A track by config name (``conf/track/NAME.yaml``), or from a ``.csv``/``.yaml`` path."""
+    """A track by config name (``conf/track/NAME.yaml``), a fetched TUM circuit's name, or from a
+    ``.csv``/``.yaml`` path."""
     key = str(name_or_path)
     if key in _CACHE:
         return _CACHE[key]
@@ -243,6 +271,8 @@ def get_track(name_or_path: str) -> Track:
         if not path.is_file():
             raise TrackError(f"track file {key!r} not found")
         track = build_track(_read_yaml(path), path.stem)
+    elif key not in _named() and (fetched := fetched_circuit(key)) is not None:
+        track = load_csv(fetched, name=key.lower())
     else:
         track = build_track(load_track_spec(key), key)
     _CACHE[key] = track
