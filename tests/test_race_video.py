@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sophy.reports.race_render import (BOARD_AT_PX, BOARD_MAX_PX, CLASSIFICATION_S, INSET_AT_PX, MAIN_W_PX, SIZE_PX,
+from sophy.reports.race_render import (BOARD_AT_PX, BOARD_EVERY_STEPS, BOARD_MAX_PX, CLASSIFICATION_S, INSET_AT_PX, MAIN_W_PX, SIZE_PX,
                                        TITLE_S, _Scene, parse_follow, render_race, short_name)
 from sophy.selection.race import Entry, run_race
 from sophy.sim.car import get_car
@@ -131,3 +131,39 @@ def test_the_video_opens_on_its_title_and_holds_the_classification_at_the_end(ra
         held += ms / 1000
     assert held >= CLASSIFICATION_S - 1e-6  # the last 3 s are the classification...
     assert not np.array_equal(frames[0], last) and frames[0].mean() < 60  # ...and the first, the (dark) title card
+
+
+@pytest.fixture(scope="module")
+def two_laps():
+    """Three AI cars, 2 laps of the oval, recorded to the last car's flag: the winner drives on
+    through its cool-down, and by the end the car classified last has driven the furthest."""
+    track = get_track("oval")
+    res = run_race(track, get_car("gt3"), [Entry("builtin_ai")] * 3, laps=2, record=True, seed=1)
+    return track, res
+
+
+def test_after_the_flag_the_board_keeps_the_finishing_order_and_no_lap_past_the_race(two_laps):
+    track, res = two_laps
+    trace, cars = res.trace, res.cars.sort_values("place")
+    winner_grid = int(cars["grid"].iloc[0])
+    flag = int((trace["laps"][:, winner_grid - 1] >= 2).argmax())
+    last = len(trace["x"]) - 1
+    assert np.argmax(trace["distance"][last]) != winner_grid - 1  # distance alone would head the board wrongly
+    scene = _Scene(track, trace, ["alpha", "beta", "gamma"], "leader", res.gap_s, (4.6, 2.0), laps=2)
+    redrawn = lambda t: -(-t // BOARD_EVERY_STEPS) * BOARD_EVERY_STEPS  # noqa: E731  (the board's next redraw)
+    for t in sorted({redrawn(flag), redrawn(flag + 1), redrawn((flag + last) // 2), last}):
+        scene.frame(t)
+        rows = [line.split() for line in scene.rows.get_text().splitlines()[1:]]
+        assert rows[0][1] == str(winner_grid) and rows[0][3] == "winner" and rows[0][4] == "fin", (t, rows)
+        assert all(r[4] == "fin" or int(r[4]) <= 2 for r in rows), (t, rows)
+        assert "lap 3" not in scene.clock.get_text() and "finish" in scene.clock.get_text()
+    # At the end the board is the classification: every car flagged, in its place.
+    assert [r[1] for r in rows] == [str(g) for g in cars["grid"]] and all(r[4] == "fin" for r in rows)
+    gaps = [float(r[3].strip("+s")) for r in rows[1:]]
+    want = (cars["total_time_s"].iloc[1:] - cars["total_time_s"].iloc[0]).to_numpy()
+    assert np.allclose(gaps, want, atol=0.11)  # the gaps at the line, to the trace's 0.1 s step
+    # Before the flag, no car's lap counter reads past the race's laps either.
+    scene.frame(redrawn(flag) - BOARD_EVERY_STEPS)
+    laps_shown = [line.split()[4] for line in scene.rows.get_text().splitlines()[1:]]
+    assert all(lap.isdigit() and 1 <= int(lap) <= 2 for lap in laps_shown)
+    assert "lap 2/2" in scene.clock.get_text()

@@ -88,7 +88,7 @@ def _pictures(args, track, car, res, names: list[str], follow, out: Path):
     size = (car.length_m, car.width_m)
     for at in args.still:
         path = render_still(track, res.trace, names, out / f"still_{at:g}s.png", at, follow, gap_s=res.gap_s,
-                            car_size_m=size, line_m=line_m)
+                            car_size_m=size, line_m=line_m, laps=args.laps)
         print(f"still: {path}")
     if args.video == "none" or args.no_video:
         return None

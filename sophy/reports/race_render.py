@@ -86,7 +86,7 @@ def render_race(track: Track, trace: dict[str, np.ndarray], labels: list[str], p
     if fmt not in FORMATS[:2]:
         raise ValueError(f"video format must be one of {', '.join(FORMATS[:2])}")
     t0 = time.perf_counter()
-    scene = _Scene(track, trace, labels, follow, gap_s, car_size_m, line_m)
+    scene = _Scene(track, trace, labels, follow, gap_s, car_size_m, line_m, laps=(title or {}).get("laps"))
     steps = range(0, len(trace["x"]), max(1, every))
     opening = [title_card(title, labels)] * int(round(TITLE_S * fps)) if title is not None else []
     closing = [classification_card(results, labels, track.name)] * int(round(CLASSIFICATION_S * fps)) \
@@ -104,11 +104,13 @@ def render_race(track: Track, trace: dict[str, np.ndarray], labels: list[str], p
 
 def render_still(track: Track, trace: dict[str, np.ndarray], labels: list[str], path: Path, at_s: float,
                  follow: str | int = "leader", gap_s: np.ndarray | None = None,
-                 car_size_m: tuple[float, float] = (4.6, 2.0), line_m: np.ndarray | None = None) -> Path:
-    """One frame of the race, ``at_s`` into it (the last step if the race is shorter), as a PNG."""
+                 car_size_m: tuple[float, float] = (4.6, 2.0), line_m: np.ndarray | None = None,
+                 laps: int | None = None) -> Path:
+    """One frame of the race, ``at_s`` into it (the last step if the race is shorter), as a PNG;
+    ``laps``: the race's, so that finishers show as finished."""
     from PIL import Image
 
-    scene = _Scene(track, trace, labels, follow, gap_s, car_size_m, line_m)
+    scene = _Scene(track, trace, labels, follow, gap_s, car_size_m, line_m, laps=laps)
     t = min(max(int(round(at_s / STEP_DT)) - 1, 0), len(trace["x"]) - 1)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -202,11 +204,20 @@ class Board:
 
 
 class _Scene:
-    """One figure whose artists are moved from frame to frame."""
+    """One figure whose artists are moved from frame to frame.
+
+    ``laps`` (the race's) ends each car's race where the trace's lap count reaches it: from then
+    on the car is a finisher. Finishers head the order in the order they took the flag (cars
+    drive on through the cool-down, so the distance alone would re-order them), show ``fin`` for
+    their lap and their gap to the winner at the line, and no lap counter reads past ``laps``.
+    """
 
     def __init__(self, track: Track, trace: dict[str, np.ndarray], labels: list[str], follow: str | int,
-                 gap_s: np.ndarray | None, car_size_m: tuple[float, float], line_m: np.ndarray | None = None):
+                 gap_s: np.ndarray | None, car_size_m: tuple[float, float], line_m: np.ndarray | None = None,
+                 laps: int | None = None):
         self.track, self.trace, self.labels, self.follow, self.gap_s = track, trace, labels, follow, gap_s
+        self.race_laps = int(laps) if laps else None
+        self.finish_step = finish_steps(trace.get("laps"), self.race_laps, len(labels))
         self.names = [short_name(label) for label in labels]
         n = len(labels)
         palette = plt.cm.tab10 if n <= 10 else plt.cm.tab20
@@ -312,10 +323,8 @@ class _Scene:
             patch.set_xy(np.column_stack([px + x[k], py + y[k]]))
         order = self._order(t)
         self._camera(t, x, y, order)
-        laps = self.trace.get("laps")
-        lap_now = int(laps[t][order[0]]) + 1 if laps is not None else None
-        self.clock.set_text(f"{t * STEP_DT:6.1f} s" + (f"   lap {lap_now}" if lap_now else ""))
-        if self._board_rgb is None or t % BOARD_EVERY_STEPS == 0:
+        self.clock.set_text(f"{t * STEP_DT:6.1f} s" + self._clock_lap(t, order[0]))
+        if self._board_rgb is None or t % BOARD_EVERY_STEPS == 0 or t == len(self.trace["x"]) - 1:
             self.rows.set_text(self._leaderboard(t, order))
             self._board_rgb = self.rows.image(self.board.size_px, border=True,
                                               swatches=[None] + [self._rgb255[k] for k in order])
@@ -344,11 +353,29 @@ class _Scene:
                 self._rgb255[k]
         return img
 
+    def _finished(self, t: int) -> np.ndarray:
+        return self.finish_step <= t
+
+    def _clock_lap(self, t: int, leader: int) -> str:
+        laps = self.trace.get("laps")
+        if laps is None:
+            return ""
+        if self._finished(t).any():
+            return "   finish"
+        lap = int(laps[t][leader]) + 1
+        return f"   lap {min(lap, self.race_laps)}/{self.race_laps}" if self.race_laps else f"   lap {lap}"
+
     def _order(self, t: int) -> np.ndarray:
+        """Finishers by the step they took the flag (the one further on first within a step),
+        then the cars still racing by distance."""
         dist = self.trace.get("distance")
         if dist is None:
             return np.arange(len(self.labels))
-        return np.argsort(-dist[t], kind="stable")
+        done = self._finished(t)
+        by_flag = np.lexsort((-dist[np.minimum(self.finish_step, t)[done], np.flatnonzero(done)],
+                              self.finish_step[done]))
+        racing = np.flatnonzero(~done)
+        return np.concatenate([np.flatnonzero(done)[by_flag], racing[np.argsort(-dist[t][racing], kind="stable")]])
 
     def _camera(self, t: int, x: np.ndarray, y: np.ndarray, order: np.ndarray) -> None:
         aspect = MAIN_W_PX / SIZE_PX[1]  # the main view's width over its height
@@ -366,15 +393,34 @@ class _Scene:
         lines = [Board.HEADER]
         laps, last = self.trace.get("laps"), self.trace.get("last_lap")
         pen, warn = self.trace.get("penalty_s"), self.trace.get("warnings")
+        done = self._finished(t)
         for place, k in enumerate(order, 1):
-            gap = "leader" if place == 1 else (f"+{min(self.gap_s[t][k], 999.9):.1f}s" if self.gap_s is not None else "")
-            lap = f"{int(laps[t][k]) + 1}" if laps is not None else "-"
+            lap = "fin" if done[k] else "-" if laps is None else str(min(int(laps[t][k]) + 1, self.race_laps or 10**6))
+            if done[k]:  # the gap to the winner at the line, to the trace's step
+                flag_gap = (self.finish_step[k] - self.finish_step[order[0]]) * STEP_DT
+                gap = "winner" if place == 1 else f"+{min(flag_gap, 999.9):.1f}s"
+            elif done.any():  # still racing after the winner's flag: at least the time since it
+                gap = f"+{min((t - self.finish_step[order[0]]) * STEP_DT, 999.9):.1f}s"
+            else:
+                gap = "leader" if place == 1 else (f"+{min(self.gap_s[t][k], 999.9):.1f}s" if self.gap_s is not None else "")
             lt = last[t][k] if last is not None else np.nan
             p = float(pen[t][k]) if pen is not None else 0.0
             w = int(warn[t][k]) if warn is not None else 0
             lines.append(self.board.row(place, k + 1, self.names[k], gap, lap, _lap_text(lt),
                                         f"{p:.0f}s" if p > 0 else "", str(w) if w else ""))
         return "\n".join(lines)
+
+
+def finish_steps(laps: np.ndarray | None, race_laps: int | None, n_cars: int) -> np.ndarray:
+    """Each car's step of the flag: the first where its lap count reaches ``race_laps``
+    (``[cars]``; a step past the trace for a car that never does, and for every car when the
+    race's laps or the lap counts are not known)."""
+    never = np.full(n_cars, np.iinfo(np.int64).max // 2, np.int64)
+    if laps is None or not race_laps:
+        return never
+    laps = np.asarray(laps)
+    reached = laps >= race_laps
+    return np.where(reached.any(axis=0), reached.argmax(axis=0), never)
 
 
 def _card(lines: list[tuple[str, int, tuple]], top: int = 40) -> np.ndarray:
