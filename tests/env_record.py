@@ -1,6 +1,7 @@
 """A recorded 150-step race of the env: what the agent learns from (observations, rewards and
-each reward component), recorded before the race's set-up moved into one owner (commit
-e7e8e02), and replayed by ``tests/test_trajectories.py``.
+each reward component), ``data/env_race_racing_ai.npz``, recorded when the built-in AI became a
+racer (first recorded on e7e8e02, before the race's set-up moved into one owner), and replayed
+by ``tests/test_trajectories.py``.
 
 Maggiore, two worlds of 8 cars: cars 0-3 of each world are agents on smoothed random actions
 with a forward bias and the paper's delays, cars 4-7 the built-in AI. ``python

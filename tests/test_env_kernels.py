@@ -40,10 +40,17 @@ def test_features_and_rewards_match_their_references(tracks, name, features):
     race = _race(tracks[name], features)
     f, rc, cars = race.features, race.rewards, race.agent_cars
     ai, rng = BuiltinAI(race.world, seed=0), np.random.default_rng(0)
+    # The built-in AI with steering noise, and every third car on smoothed random actions: the
+    # AI alone avoids the others, and each component must fire to be compared.
+    wild = np.arange(20) % 3 == 0
+    noise = np.zeros((3, 20, 2))
     nonzero = dict.fromkeys(KERNEL_COMPONENTS, 0)
     for _ in range(40):
         before = RaceSnapshot.take(race.world)
-        race.world.step(np.clip(ai.actions() + rng.normal(0, 0.3, (3, 20, 2)), -1, 1))
+        noise = 0.7 * noise + 0.3 * rng.uniform(-1.0, 1.0, noise.shape)
+        actions = ai.actions() + rng.normal(0, 0.3, (3, 20, 2))
+        actions[:, wild] = noise[:, wild] + np.array([0.0, 0.6])
+        race.world.step(np.clip(actions, -1, 1))
         ref = features_raw(f, cars)
         np.testing.assert_allclose(f.raw(cars), ref, rtol=0, atol=2e-4)
         z_ref = np.clip((ref - f._mean) * f._inv_std, -5, 5)

@@ -105,9 +105,9 @@ def test_a_cut_across_a_chicane_is_penalised_and_the_same_car_on_the_line_is_not
     results = {}
     for cut in (False, True):
         w = World(track, car, 1, 1)
-        s0 = sa - 280.0  # on the line at 0.93 of the limit until sa
-        w.reset(np.ones((1, 1), bool), np.array([[s0]]), np.zeros((1, 1)), 0.93 * track.interp(ref.speed, np.array([[s0]])))
-        ai = BuiltinAI(w, pace=0.93, skill_std=0.0, line_std_m=0.0, ref=ref)
+        s0 = sa - 280.0  # on the line at 0.85 of the limit until sa (where the cut at 36 m/s gains)
+        w.reset(np.ones((1, 1), bool), np.array([[s0]]), np.zeros((1, 1)), 0.85 * track.interp(ref.speed, np.array([[s0]])))
+        ai = BuiltinAI(w, pace=0.85, skill_std=0.0, line_std_m=0.0, ref=ref)
         cutter = PIDDriver(w)
         stats = RaceStats(w)
         stewards = Stewards(w, stats, ref)

@@ -1,32 +1,38 @@
-"""The simulator, the built-in AI and the env against runs recorded on older commits.
+"""The simulator, the built-in AI and the env against recorded runs.
 
-- ``data/trajectories_601b5ca.npz`` (``trajectories.py``): every shipped track, 20-car worlds for
-  10 s, the built-in AI's actions and random ones, recorded when the simulator still had its
-  numpy twin, and the built-in AI was numpy too.
-- ``data/env_race_e7e8e02.npz`` (``env_record.py``): 150 steps of a race with agents, AI
-  opponents and delays, recorded before the race's set-up had one owner: the observations,
-  rewards and every reward component.
+- ``data/trajectories_racing_ai.npz`` (``trajectories.py``): every shipped track, 20-car worlds
+  for 10 s, the built-in AI's actions and random ones;
+- ``data/env_race_racing_ai.npz`` (``env_record.py``): 150 steps of a race with agents, AI
+  opponents and delays: the observations, rewards and every reward component.
 
-Both were recorded on an AMD EPYC (AVX2). They must hold on any x86-64 CPU, and still catch a
-physics change, so each run is held as tightly as every CPU can hold it, and no tighter:
+Both were recorded on an Intel Xeon (AVX-512) when the built-in AI became a racer (its speed
+law, its slipstream passes, its standing starts). The random-action runs are bitwise those of
+601b5ca (recorded on an AMD EPYC), so the physics did not change with the AI. They must hold on
+any x86-64 CPU, and still catch a physics change, so each run is held as tightly as every CPU can
+hold it, and no tighter:
 
 - Every flag, contact part, index and lap count, and the AI's passing sides (its decisions),
   are exact everywhere.
 - The compiled physics rounds the same on every CPU (numba builds it from the same scalar
   code), so the **random-action runs** are held bitwise. Sarthe's set-up smooths its geometry
   with ``np.convolve``, whose inner products go through OpenBLAS, and OpenBLAS's AVX-512 and
-  AVX2 kernels sum in different orders: its random run drifts 2e-11 on an Intel Xeon.
-- The **AI's runs** follow the reference lap, which numpy and OpenBLAS compute (a sparse
-  solve, vectorised sums and transcendental functions), so it differs in its last bits from CPU
-  to CPU, and the AI's feedback grows that. Measured on an Intel Xeon (AVX-512) against the
-  recording, over the 10 s: at most 5e-8 (Maggiore), 2e-6 (the oval), 2.5e-5 (Sarthe), 4e-7
-  (Seaside); a start moved by 1-3 ulps drifts at most 1e-9. A 0.1 % change to a lateral tyre
-  constant moves them by 8e-3 or more within the first second, and by 3e-2 or more over the
-  run. ``AI_TOL`` sits 40x above the largest drift and 8x below the smallest change.
-- The **env race** is chaotic after its cars collide: the first 100 steps drift at most 1.5e-8
-  on an Intel Xeon; the last 50 by 7e-3, and a start moved by 3 ulps drifts 1e-3 there too. So
-  the first ``ENV_STEPS`` steps are held to ``ENV_TOL``, 60x the drift, where a 0.1 % change
-  to any tyre constant moves them by 2e-5 (longitudinal shape) to 1e-1 (lateral grip) or more.
+  AVX2 kernels sum in different orders: its random run drifts 2e-11 between the two.
+- The **AI's runs** follow the reference lap, which numpy and OpenBLAS compute (a sparse solve,
+  vectorised sums and transcendental functions), so it differs in its last bits from CPU to
+  CPU, and the AI's feedback grows that. Measured against the recording with the AVX2
+  numerics (``OPENBLAS_CORETYPE=Haswell NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL
+  AVX512_SPR"``, which replays the AMD EPYC's recording of 601b5ca bitwise on an Intel Xeon):
+  in the first ``AI_STEPS`` steps at most 1e-8 (Maggiore), 1e-6 (the oval), 6e-7 (Seaside,
+  Sarthe); after that the racing grows it, to 2.5e-4 on the oval and 2e-4 at the Sarthe by 10 s,
+  so the later steps are not held. A start moved by one ulp drifts at most 4e-9 in the held
+  steps. A 0.1 % change to a lateral tyre constant moves them by 1e-2 or more within the first
+  second. ``AI_TOL`` sits 100x above the largest drift and 100x below the smallest change.
+- The **env race** drifts at most 4e-11 across the two numerics over its first ``ENV_STEPS``
+  steps (its float32 observations bitwise there; 1e-9, and 3e-8 for a float32 observation
+  rounding the other way, after them), 2e-12 from a start moved by one ulp; a 0.1 % change to
+  any tyre constant moves those steps by 3e-5 (the longitudinal shape, which acts only under
+  wheel slip) to 1e3 (grip). ``ENV_TOL`` leaves room for an observation rounding the other way
+  (1.2e-7 at most) and sits 30x below the smallest change.
 
 ``test_tolerances_hold_rounding_and_catch_physics`` holds both halves of that claim.
 """
@@ -44,7 +50,8 @@ import trajectories
 
 DATA = Path(__file__).parent / "data"
 TRACKS = ("maggiore", "oval", "sarthe", "seaside")
-AI_TOL = 1e-3
+AI_TOL = 1e-4
+AI_STEPS = 60  # the AI's runs are held for their first 6 s (the module docstring says why)
 RANDOM_TOL = {"sarthe": 1e-9}  # 45x its measured drift; the others: 0, bitwise
 ENV_TOL = 1e-6
 ENV_STEPS = 100
@@ -64,12 +71,23 @@ def _mismatch(name, got, want, tol) -> str | None:
     return None if err.size == 0 or err.max() <= tol else f"{name}: off by {err.max():.2e} (tolerance {tol:g})"
 
 
-def _run_mismatch(run, recorded, prefix, tol) -> str | None:
+def _step_of(key: str) -> int:
+    return int(key.rsplit("@", 1)[1]) if "@" in key else 0
+
+
+def _run_mismatch(run, recorded, prefix, tol, steps=trajectories.STEPS) -> str | None:
+    """Why a run is not its recording over its first ``steps`` steps (the per-step ``actions``
+    too), or None."""
     keys = [k for k in recorded.files if k.startswith(prefix)]
     if not keys or set(keys) != {prefix + k for k in run}:
         return f"{prefix}: the run's arrays are not the recording's"
-    for key in sorted(keys, key=lambda k: int(k.rsplit("@", 1)[1]) if "@" in k else 0):
-        if why := _mismatch(key, run[key.removeprefix(prefix)], recorded[key], tol):
+    for key in sorted(keys, key=_step_of):
+        got, want = run[key.removeprefix(prefix)], recorded[key]
+        if key.endswith("/actions"):
+            got, want = got[:steps], want[:steps]
+        elif (_step_of(key) or trajectories.STEPS) > steps:  # a state after the horizon, or a total of the run
+            continue
+        if why := _mismatch(key, got, want, tol):
             return why
     return None
 
@@ -85,25 +103,28 @@ def _env_mismatch(run, want) -> str | None:
     return None
 
 
-def _tol(track, driver):
-    return AI_TOL if driver.startswith("ai") else RANDOM_TOL.get(track, 0.0)
+def _held(track, driver):
+    """The tolerance and the horizon (steps) a recorded run is held to."""
+    if driver.startswith("ai"):
+        return AI_TOL, AI_STEPS
+    return RANDOM_TOL.get(track, 0.0), trajectories.STEPS
 
 
 @pytest.fixture(scope="module")
 def recorded():
-    return np.load(DATA / "trajectories_601b5ca.npz")
+    return np.load(DATA / "trajectories_racing_ai.npz")
 
 
 @pytest.fixture(scope="module")
 def env_recorded():
-    return np.load(DATA / "env_race_e7e8e02.npz")
+    return np.load(DATA / "env_race_racing_ai.npz")
 
 
 @pytest.mark.parametrize("driver", trajectories.DRIVERS)
 @pytest.mark.parametrize("track", TRACKS)
-def test_trajectories_of_601b5ca(recorded, track, driver):
+def test_recorded_trajectories(recorded, track, driver):
     run = trajectories.record(track, driver)
-    assert not (why := _run_mismatch(run, recorded, f"{track}/{driver}/", _tol(track, driver))), why
+    assert not (why := _run_mismatch(run, recorded, f"{track}/{driver}/", *_held(track, driver))), why
     # The run did what it was recorded to exercise.
     last = trajectories.STEPS
     assert run[f"contact@{last}"].dtype == bool
@@ -126,12 +147,12 @@ def test_tolerances_hold_rounding_and_catch_physics(recorded, track):
     for driver in ("ai", "ai_mixed"):
         prefix = f"{track}/{driver}/"
         nudged = trajectories.record(track, driver, start_ulps=1)
-        assert not (why := _run_mismatch(nudged, recorded, prefix, AI_TOL)), why
+        assert not (why := _run_mismatch(nudged, recorded, prefix, *_held(track, driver))), why
         for field in ("tyre_mu", "lat_shape_c"):
             changed = trajectories.record(track, driver, car=_changed(car, field))
-            assert _run_mismatch(changed, recorded, prefix, AI_TOL), f"{driver}: {field} 0.1 % off passed"
+            assert _run_mismatch(changed, recorded, prefix, *_held(track, driver)), f"{driver}: {field} 0.1 % off passed"
     changed = trajectories.record(track, "random", car=_changed(car, "long_shape_c"))
-    assert _run_mismatch(changed, recorded, f"{track}/random/", _tol(track, "random")), "long_shape_c 0.1 % off passed"
+    assert _run_mismatch(changed, recorded, f"{track}/random/", *_held(track, "random")), "long_shape_c 0.1 % off passed"
 
 
 def test_recorded_runs_touch_walls_and_cars(recorded):
@@ -150,12 +171,12 @@ def test_recorded_runs_touch_walls_and_cars(recorded):
         assert passing > 50, track  # the AI's traffic rules decide in the mixed-pace runs
 
 
-def test_env_race_of_e7e8e02(env_recorded):
+def test_recorded_env_race(env_recorded):
     got = env_record.kept(env_record.record())
     assert not (why := _env_mismatch(got, env_recorded)), why
     # The held steps are a real race: agents and AI cars touch and leave the track in them.
     comps = {k: env_recorded[k][:ENV_STEPS] for k in env_recorded.files if k.startswith("component/")}
-    assert (comps["component/rear_end"] < 0).any() and (comps["component/off_course"] < 0).any()
+    assert (comps["component/collision"] < 0).any() and (comps["component/off_course"] < 0).any()
 
 
 def test_env_race_tolerance_holds_rounding_and_catches_physics(env_recorded):

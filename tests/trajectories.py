@@ -1,5 +1,7 @@
 """Recorded simulator trajectories: the check that the physics (and the built-in AI's decisions)
-stay what they were when the simulator had two paths (recorded on commit 601b5ca).
+stay what they were recorded as (``data/trajectories_racing_ai.npz``, recorded when the
+built-in AI became a racer; its random-action runs are bitwise those recorded on 601b5ca, when
+the simulator still had two paths).
 
 Each shipped track: two worlds of 20 cars on a tight, staggered grid, 10 s (100 agent steps).
 World 1 is a ghost world (no contacts, no slipstream), one car retires at 3 s, and every car's

@@ -4,8 +4,8 @@
 name: maggiore_passing
 scenarios:
   - {name: race_1v0, share: 0.10, opponents: 0}
-  - {name: behind_slow_1v1, share: 0.15, opponents: 1, opponent_kind: ai, formation: behind, ai_pace: [0.80, 0.95], time_limit_s: 40.0}
-  - {name: behind_slow_1v3, share: 0.15, opponents: 3, opponent_kind: ai, formation: behind, ai_pace: [0.85, 0.95], time_limit_s: 60.0}
+  - {name: behind_slow_1v1, share: 0.15, opponents: 1, opponent_kind: ai, formation: behind, ai_pace: [0.79, 0.91], time_limit_s: 40.0}
+  - {name: behind_slow_1v3, share: 0.15, opponents: 3, opponent_kind: ai, formation: behind, ai_pace: [0.84, 0.91], time_limit_s: 60.0}
   - {name: abreast_1v1, share: 0.10, opponents: 1, opponent_kind: ai, formation: abreast, speed_frac: [0.6, 0.85], time_limit_s: 20.0}
   - {name: abreast_hairpin, share: 0.05, opponents: 1, opponent_kind: ai, formation: abreast, section: hairpin_4, launch_before_m: 150.0, speed_frac: [0.7, 0.9], time_limit_s: 15.0}
   - {name: back_of_1v7, share: 0.10, opponents: 7, opponent_kind: ai, formation: behind, time_limit_s: 90.0}

@@ -22,4 +22,4 @@ geometry:
   width_left_m: null
   width_right_m: null
   elevation: null           # [[lap_fraction, z_m], ...]; null: the sidecar's, or flat
-  ai_pace: null             # null: the sidecar's, or 0.9
+  ai_pace: null             # null: the sidecar's, or 0.88

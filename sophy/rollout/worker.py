@@ -139,7 +139,7 @@ class RolloutWorker:
         n_worlds: int,
         n_cars: int,
         pid_speed_default: float = 0.85,
-        ai_pace: tuple[float, float] = (0.85, 0.97),
+        ai_pace: tuple[float, float] = (0.84, 0.92),
         mistake_lookback_s: float = 2.0,
         warmup_speed_mph: tuple[float, float] = (0.0, 60.0),
         stuck_reset_s: float = 5.0,

@@ -27,7 +27,7 @@ KIND_NONE, KIND_AI, KIND_PID, KIND_POLICY = 0, 1, 2, 3
 @dataclass
 class BuiltinAIConfig:
     weight: float = 0.7
-    pace: list[float] = field(default_factory=lambda: [0.85, 0.97])
+    pace: list[float] = field(default_factory=lambda: [0.84, 0.92])
     skill_std: float = 0.015
 
 

@@ -31,7 +31,7 @@ from sophy.sim.world import World
 
 #: Paces tried, fastest first (fractions of the reference speed profile).
 PACES = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.94, 0.92, 0.90, 0.85, 0.80)
-_VERSION = 2  # part of the cache entry: a change to the check or the AI rebuilds it
+_VERSION = 3  # part of the cache entry: a change to the check or the AI rebuilds it
 
 
 @dataclasses.dataclass(frozen=True)

@@ -122,7 +122,7 @@ TRACK_COLUMNS = ("tan_x", "tan_y", "s", "heading", "curvature", "width_left", "w
 CarArrays = namedtuple("CarArrays", (
     "x y yaw vx vy yaw_rate steer ax ay tyre_load slip_angle slip_ratio throttle brake active s lateral track_heading "
     "track_index section tyre_out surface_grip off_course off_course_time lap_off_course_time wall_contact "
-    "wall_contact_frame wall_time rel_cos rel_sin slipstream distance_m"))
+    "wall_contact_frame wall_time rel_cos rel_sin slipstream distance_m step_yaw_rate"))
 STATE_FIELDS = CarArrays._fields[:CarArrays._fields.index("active")]
 _TYRE_FIELDS = ("tyre_load", "slip_angle", "slip_ratio", "tyre_out", "surface_grip")
 _TYPES = dict(active=bool, track_index=np.int64, section=np.int64, tyre_out=bool, off_course=bool, wall_contact=bool,

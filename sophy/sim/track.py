@@ -72,7 +72,7 @@ class Track:
         stated_length_m: float | None = None,
         description: str = "",
         masks: dict[str, list[str]] | None = None,
-        ai_pace: float = 0.9,
+        ai_pace: float = 0.88,
         default_reward: str = "maggiore",
         default_scenarios: str = "time_trial",
     ):

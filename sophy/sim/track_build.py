@@ -71,7 +71,7 @@ def build_from_segments(spec: dict[str, Any], name: str) -> Track:
         stated_length_m=spec.get("stated_length_m"),
         description=str(spec.get("description", "")),
         masks=spec.get("masks"),
-        ai_pace=float(spec.get("ai_pace", 0.9)),
+        ai_pace=float(spec.get("ai_pace", 0.88)),
         default_reward=str(spec.get("reward", "maggiore")),
         default_scenarios=str(spec.get("scenarios", "time_trial")),
     )

@@ -41,7 +41,7 @@ def load_csv(path: str | Path, name: str | None = None, ds_m: float = 2.0, **kwa
         wall_offset=float(side.get("wall_offset_m", 4.0)), kerb_m=float(side.get("kerb_m", 1.0)),
         grass_grip=float(side.get("grass_grip", 0.6)), default_car=str(side.get("car", "gt3")),
         description=str(side.get("description", f"centre line from {path.name}")),
-        ai_pace=float(side.get("ai_pace", 0.9)),
+        ai_pace=float(side.get("ai_pace", 0.88)),
     )
     track = Track(name, x, y, wl, wr, **common)
     sections = _sidecar_sections(track, side, path.name)  # needs the built track's curvature

@@ -100,7 +100,8 @@ class World:
         st.yaw[sel] = self.track.interp_heading(s_sel) + h_sel
         st.vx[sel] = np.maximum(v_sel, 0.0)
         for arr in (st.vy, st.yaw_rate, st.steer, st.ax, st.ay, st.throttle, st.brake, st.slip_angle, st.slip_ratio,
-                    self.lap_off_course_time, self.off_course_time, self.wall_time, self.last_actions):
+                    self.lap_off_course_time, self.off_course_time, self.wall_time, self.last_actions,
+                    self.step_yaw_rate):
             arr[sel] = 0.0
         self.active[sel] = True
         self.track_index[sel] = np.round(s_sel / self.track.ds_m).astype(np.int64) % self.track.n_points
@@ -124,7 +125,7 @@ class World:
         """Remove cars from the race: they stop and take no part in contacts or slipstream."""
         sel = np.asarray(mask, bool).reshape(-1)
         self.active[sel] = False
-        for arr in (self.state.vx, self.state.vy, self.state.yaw_rate):
+        for arr in (self.state.vx, self.state.vy, self.state.yaw_rate, self.step_yaw_rate):
             arr[sel] = 0.0
 
     # ------------------------------------------------------------------ step
@@ -147,6 +148,7 @@ class World:
             held, hold = a, None
         self.last_actions[:] = a if hold is None else np.where((hold >= FRAMES_PER_STEP)[:, None], held, a)
         s_before = self.s.copy()
+        yaw_before = self.state.yaw.copy()
         self.contact[:] = False
         self.contact_kind[:] = 0
         self.wall_contact[:] = False
@@ -156,6 +158,9 @@ class World:
             self.arrays, self._k_track, self.consts, self._k_pairs, self.n_cars, np.ascontiguousarray(a),
             np.ascontiguousarray(held), hold)
         self._laps(s_before)
+        # The yaw rate over the step (its mean, not the last frame's): the built-in AI damps its
+        # steering on it (sim/drivers.py says why).
+        self.step_yaw_rate[:] = ((self.state.yaw - yaw_before + np.pi) % (2 * np.pi) - np.pi) / STEP_DT
         self.time_s += STEP_DT
         self.steps += 1
 
