@@ -27,7 +27,7 @@ hold it, and no tighter:
   so the later steps are not held. A start moved by one ulp drifts at most 4e-9 in the held
   steps. A 0.1 % change to a lateral tyre constant moves them by 1e-2 or more within the first
   second. ``AI_TOL`` sits 100x above the largest drift and 100x below the smallest change.
-- The **env race** drifts at most 4e-11 across the two numerics over its first ``ENV_STEPS``
+- The **env race** drifts at most 5e-10 across the two numerics over its first ``ENV_STEPS``
   steps (its float32 observations bitwise there; 1e-9, and 3e-8 for a float32 observation
   rounding the other way, after them), 2e-12 from a start moved by one ulp; a 0.1 % change to
   any tyre constant moves those steps by 3e-5 (the longitudinal shape, which acts only under

@@ -347,14 +347,22 @@ def _hold_lane(gi, base, n_cars, st, line, sk, tn, tv, straight_ahead):
     s_i, n_i = st.s[gi], st.lateral[gi]
     keep = sk.width + LANE_GAP_M
     upper, lower = np.inf, -np.inf
+    squeezed_by = np.inf  # the speed of the slowest car alongside, level or ahead, too close across
     for j in range(n_cars):
         gj = base + j
         side = st.lateral[gj] - n_i
-        if gj != gi and st.active[gj] and _alongside(along_gap(st.s[gj], s_i, line.length_m), side, sk):
+        gap = along_gap(st.s[gj], s_i, line.length_m)
+        if gj != gi and st.active[gj] and _alongside(gap, side, sk):
             if side > 0:
                 upper = min(upper, st.lateral[gj] - keep)
             else:
                 lower = max(lower, st.lateral[gj] + keep)
+            if abs(side) < sk.width + 0.5 * LANE_GAP_M and gap > -0.5:
+                squeezed_by = min(squeezed_by, math.hypot(st.vx[gj], st.vy[gj]))
+    # Closer across than the lane allows (in a fast bend neither can move over in time): the car
+    # not ahead lifts, so the two come apart along the track instead.
+    if squeezed_by < np.inf:
+        tv = min(tv, squeezed_by - YIELD_MPS)
     if lower > upper:  # boxed in on both sides: hold the present line
         held = n_i
     else:
