@@ -24,10 +24,11 @@ def expand_track_path(argv: list[str]) -> list[str]:
     out = []
     for a in argv:
         key, _, value = a.partition("=")
-        named = key == "track" and (CONF_DIR / "track" / f"{value}.yaml").is_file()
-        if key == "track" and not named and (why := not_fetched(value)):
-            raise SophyInputError(why)
-        fetched = fetched_circuit(value) if key == "track" and not named else None
+        fetched = None
+        if key == "track" and not (CONF_DIR / "track" / f"{value}.yaml").is_file():
+            if why := not_fetched(value):
+                raise SophyInputError(why)
+            fetched = fetched_circuit(value)
         if key == "track" and (value.lower().endswith(".csv") or fetched is not None):
             path = fetched or Path(value).expanduser().resolve()
             if not path.is_file():

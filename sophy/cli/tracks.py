@@ -18,7 +18,8 @@ from sophy.core.errors import SophyInputError
 from sophy.core.paths import CIRCUITS_URL, SHIPPED_CIRCUITS_DIR, circuits_dir, runs_dir
 from sophy.sim.car import car_names, get_car
 from sophy.sim.reference import reference_lap
-from sophy.sim.track_io import TUM_CIRCUITS, circuit_names, fetched_circuit, get_track, load_csv, track_names
+from sophy.sim.track_io import (TUM_CIRCUITS, circuit_names, fetched_circuit, get_track, load_csv, shipped_circuits,
+                                 track_names, tum_name)
 
 NOTICE = """# Circuits from the TUM racetrack-database
 
@@ -27,10 +28,6 @@ These centre lines and widths are from the TUM racetrack-database
 OpenStreetMap, widths from satellite images. `sophy tracks fetch` downloaded them here,
 unmodified; sophy reads them as data.
 """
-
-
-def _shipped() -> set[str]:
-    return {p.stem for p in SHIPPED_CIRCUITS_DIR.glob("*.csv")}
 
 
 def run(argv: list[str]) -> int:
@@ -50,22 +47,21 @@ def run(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     console = Console(width=max(100, Console().width))
     if args.action == "fetch":
-        return _fetch(args.circuits or [c for c in TUM_CIRCUITS if c not in _shipped()], args.source)
+        return _fetch(args.circuits or [c for c in TUM_CIRCUITS if c not in shipped_circuits()], args.source)
     return _list(console) if args.action == "list" else _show(console, args)
 
 
 def _fetch(names: list[str], source: str | None) -> int:
     """Each circuit's CSV into the circuits folder, checked as a track before it lands there."""
-    by_lower = {c.lower(): c for c in TUM_CIRCUITS}
-    unknown = [n for n in names if n.lower() not in by_lower]
+    unknown = [n for n in names if tum_name(n) is None]
     if unknown:
         raise SophyInputError(f"not in the TUM racetrack-database: {', '.join(unknown)}; "
                               f"its circuits: {', '.join(TUM_CIRCUITS)}")
     if source is not None and not Path(source).is_dir():
         raise SophyInputError(f"--from {source}: not a folder")
     out = circuits_dir()
-    for tum in dict.fromkeys(by_lower[n.lower()] for n in names):
-        if tum in _shipped():
+    for tum in dict.fromkeys(tum_name(n) for n in names):
+        if tum in shipped_circuits():
             print(f"{tum.lower()}: shipped in {SHIPPED_CIRCUITS_DIR} (sophy train track={tum.lower()})")
             continue
         with tempfile.TemporaryDirectory() as tmp:
@@ -102,7 +98,7 @@ def _list(console: Console) -> int:
     table = Table(title="tracks")
     for col in ("track", "length (km)", "sections", "default car", "reference lap (s)", "source"):
         table.add_column(col)
-    fetched = [c.lower() for c in TUM_CIRCUITS if c not in _shipped() and fetched_circuit(c) is not None]
+    fetched = [c.lower() for c in TUM_CIRCUITS if c not in shipped_circuits() and fetched_circuit(c) is not None]
     for name in track_names() + circuit_names() + fetched:
         track = get_track(name)
         ref = reference_lap(track, get_car(track.default_car))
@@ -113,7 +109,7 @@ def _list(console: Console) -> int:
             track.default_car, f"{ref.lap_time_s:.2f}", source,
         )
     console.print(table)
-    rest = len(TUM_CIRCUITS) - len(_shipped()) - len(fetched)
+    rest = len(TUM_CIRCUITS) - len(shipped_circuits()) - len(fetched)
     if rest:
         print(f"{rest} more circuits of the TUM racetrack-database: sophy tracks fetch [NAME ...]")
     return 0

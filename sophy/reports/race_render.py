@@ -372,10 +372,10 @@ class _Scene:
         if dist is None:
             return np.arange(len(self.labels))
         done = self._finished(t)
-        by_flag = np.lexsort((-dist[np.minimum(self.finish_step, t)[done], np.flatnonzero(done)],
-                              self.finish_step[done]))
-        racing = np.flatnonzero(~done)
-        return np.concatenate([np.flatnonzero(done)[by_flag], racing[np.argsort(-dist[t][racing], kind="stable")]])
+        finishers, racing = np.flatnonzero(done), np.flatnonzero(~done)
+        at_flag = dist[self.finish_step[finishers], finishers]  # each finisher's distance at its flag
+        finishers = finishers[np.lexsort((-at_flag, self.finish_step[finishers]))]
+        return np.concatenate([finishers, racing[np.argsort(-dist[t][racing], kind="stable")]])
 
     def _camera(self, t: int, x: np.ndarray, y: np.ndarray, order: np.ndarray) -> None:
         aspect = MAIN_W_PX / SIZE_PX[1]  # the main view's width over its height

@@ -64,8 +64,8 @@ SLIDE_EASE_RAD = math.radians(2.5)  # side-slip beyond this eases the pedal, to 
 ALONGSIDE_M = 1.0  # a car whose centre is within a car length plus this is alongside
 PASS_MAX_CURVATURE = 1 / 250  # the AI pulls out to pass only where the next 2 s are this straight
 LANE_GAP_M = 1.25  # the clearance the AI keeps to a car alongside
-AI_EDGE_EXTRA_M = 0.25
-BIAS_FADE_RADIUS_M = 500.0  # a car's line bias is gone where the racing line bends tighter than this radius  # the AI keeps this much further from the edges than the racing line does
+AI_EDGE_EXTRA_M = 0.25  # the AI keeps this much further from the edges than the racing line does
+BIAS_FADE_RADIUS_M = 500.0  # a car's line bias is gone where the racing line bends tighter than this radius
 YIELD_MPS = 2.0  # a car whose line is blocked by a car alongside and ahead drops this far below its speed
 FOLLOW_GAP_M = 2.0  # the bumper gap the AI keeps to a car ahead at rest (a grid slot's is 3.4 m)...
 FOLLOW_TIME_S = 0.25  # ... plus this many seconds of its speed
@@ -221,12 +221,13 @@ def _follow_line(k, st, ck, path_offset, path_heading, path_curvature, yaw_rate,
     fade = min(1.0, FADE_SPEED / v)
     # The front tyres' slip at the line's lateral acceleration, as a share of the peak slip.
     load = (ck.m * GRAVITY + ck.k_down * v * v) / 4
-    grip_share = clamp(v * v * path_curvature * ck.m / (peak_friction(ck, load) * 4 * load), -1.0, 1.0)
+    grip_force = peak_friction(ck, load) * 4 * load
+    grip_share = clamp(v * v * path_curvature * ck.m / grip_force, -1.0, 1.0)
     slip = UNDERSTEER_SHARE * grip_share * ck.lat_peak_slip
+    grip_accel = grip_force / ck.m
     # The corrections ask for no more than CORRECTION_SHARE of the grip: the wheel angle of a
     # lateral acceleration is about (L / v^2 + the understeer fed forward per m/s^2) per m/s^2, so
     # at 60 m/s a degree of wheel is most of a road car's grip.
-    grip_accel = peak_friction(ck, load) * 4 * load / ck.m
     per_accel = ck.L / (v * v) + UNDERSTEER_SHARE * ck.lat_peak_slip / grip_accel
     cap = CORRECTION_SHARE * grip_accel * per_accel
     correction = clamp(-fade * HEADING_GAIN * heading_error - lateral, -cap, cap)
@@ -245,12 +246,6 @@ def pid_actions(st, line, ck, cars, offset, speed, out):
 
 
 # ---------------------------------------------------------------------- the built-in AI
-
-@njit(inline="always", **JIT)
-def _blocking(gap, side, width):
-    """Whether a car ``gap`` m ahead (bumper to bumper) and ``side`` m across is in the way."""
-    return gap > -1.0 and gap < AHEAD_M and abs(side) < width + 0.6
-
 
 @njit(inline="always", **JIT)
 def _bumper_gap(s_i, s_j, length_m, car_length):
@@ -341,9 +336,10 @@ def _pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahe
 def _hold_lane(gi, base, n_cars, st, line, sk, tn, tv, straight_ahead):
     """Never steer into a car alongside: with a car overlapping (centres within a car length
     plus ALONGSIDE_M), keep the target at least a car width plus LANE_GAP_M off its side (the
-    lane's bounds are returned with the target and the speed). On a
-    straight the two run side by side (a standing grid moves off so, two by two); into a bend a
-    car whose line is blocked so by a car ahead of it lifts, to tuck in behind."""
+    lane's bounds are returned with the target and the speed). On a straight the two run side
+    by side (a standing grid moves off so, two by two); into a bend a car whose line is blocked
+    so by a car ahead of it lifts, to tuck in behind; a car squeezed closer than the lane allows
+    by a car level or ahead lifts anywhere."""
     s_i, n_i = st.s[gi], st.lateral[gi]
     keep = sk.width + LANE_GAP_M
     upper, lower = np.inf, -np.inf
@@ -386,8 +382,8 @@ def _hold_lane(gi, base, n_cars, st, line, sk, tn, tv, straight_ahead):
 @njit(inline="always", **JIT)
 def _alongside(centre_gap, side, sk):
     """Whether a car ``centre_gap`` m along and ``side`` m across is alongside: beside within a
-    car length plus ALONGSIDE_M, or so close across that the bodies overlap within most of a car
-    length (a squeeze, which must open again, not a car to follow)."""
+    car length plus ALONGSIDE_M, or so close across that the bodies would touch within a car
+    length plus 0.2 m along (a squeeze, which must open again, not a car to follow)."""
     beside = abs(side) > sk.width + 0.2 and abs(side) < 2 * sk.width + 2 * LANE_GAP_M
     squeezed = abs(side) <= sk.width + 0.2 and abs(centre_gap) < sk.length + 0.2
     return (abs(centre_gap) < sk.length + ALONGSIDE_M and beside) or squeezed

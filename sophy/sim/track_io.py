@@ -239,20 +239,33 @@ def circuit_of(name: str) -> str | None:
     return str(geom["circuit"]) if isinstance(geom, dict) and "circuit" in geom else None
 
 
+def tum_name(name: str) -> str | None:
+    """A TUM database circuit's file name for ``name`` in any case (``austin``: ``Austin``), or None."""
+    return {c.lower(): c for c in TUM_CIRCUITS}.get(str(name).lower())
+
+
+def shipped_circuits() -> set[str]:
+    """The TUM circuits the repository ships (:data:`~sophy.core.paths.SHIPPED_CIRCUITS_DIR`)."""
+    from sophy.core.paths import SHIPPED_CIRCUITS_DIR
+
+    return {p.stem for p in SHIPPED_CIRCUITS_DIR.glob("*.csv")}
+
+
 def fetched_circuit(name: str) -> Path | None:
     """The CSV of a TUM circuit that ``sophy tracks fetch`` downloaded (by its database name, in
     any case: ``austin``, ``Austin``), or None."""
     from sophy.core.paths import circuits_dir
 
-    tum = {c.lower(): c for c in TUM_CIRCUITS}.get(str(name).lower())
+    tum = tum_name(name)
     path = circuits_dir() / f"{tum}.csv" if tum else None
     return path if path is not None and path.is_file() else None
 
 
 def not_fetched(name: str) -> str | None:
-    """The one-line reason a TUM circuit's name is not a track yet (it is not fetched), or None."""
-    tum = {c.lower(): c for c in TUM_CIRCUITS}.get(str(name).lower())
-    if tum is None or fetched_circuit(name) is not None:
+    """The one-line reason a TUM circuit's name is not a track yet (neither shipped nor
+    fetched), or None."""
+    tum = tum_name(name)
+    if tum is None or tum in shipped_circuits() or fetched_circuit(name) is not None:
         return None
     return (f"track {name!r}: a circuit of the TUM racetrack-database not fetched yet; "
             f"`sophy tracks fetch {tum.lower()}` downloads it (LGPL-3.0)")
