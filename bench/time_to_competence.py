@@ -20,6 +20,10 @@ run's ``summary.json``. Per seed and as the median:
 - ``updates_per_s``: learner updates per second between the first and the last eval;
 - ``held``: the mean clean share of *every* eval from 1,000 updates on (how the run holds, not
   only its end), and ``worst_after_1k``, the least clean share of those evals;
+- ``margin_at_10k`` ... ``margin_at_60k``: the best clean lap by that update mark over the
+  teacher's (below 1.0 is past the teacher); ``best_policy_ratio``: the lap of the best clean
+  policy the run kept (``checkpoints/best/``, from an eval with every car clean);
+  ``handover_at``: the update at which the hand-over from the teacher began, if it did;
 - ``teacher_ratio`` (once, not per seed): the teacher's clean lap over the reference lap on that
   track and car, the built-in AI at its fastest clean pace (``sophy/scenarios/teacher.py``): the
   bar a learned driver must beat.
@@ -101,9 +105,13 @@ def _finite(x) -> bool:
     return x is not None and x == x and x not in (float("inf"), float("-inf"))
 
 
-def seed_figures(summary: dict) -> dict:
+def seed_figures(summary: dict, teacher: float | None = None) -> dict:
+    """One seed's figures; with ``teacher`` (the teacher's lap / the reference) also the margin
+    over the teacher at each update mark: the best clean lap so far / the teacher's lap (below 1
+    is faster than the teacher)."""
     evals, ref = summary["evals"], summary["reference_lap_s"]
     best = summary["best_lap_s"]
+    policy_lap = summary.get("best_policy_lap_s")
     first = first_clean(evals)
     share, cars = consistency(evals)
     kept, worst = held(evals)
@@ -118,6 +126,8 @@ def seed_figures(summary: dict) -> dict:
            for m in MARKS_UPDATES},
         **{f"ratio_at_{int(m)}": ratio_at(evals, ref, m) if summary["minutes"] >= m - 0.5 else None for m in MARKS_MIN},
         "best_ratio": round(best / ref, 4) if _finite(best) else None,
+        # the best clean policy the run kept (checkpoints/best/: an eval with every car clean)
+        "best_policy_ratio": round(policy_lap / ref, 4) if _finite(policy_lap) else None,
         "consistency": share,
         "consistency_cars": cars,
         "held": kept,
@@ -126,7 +136,18 @@ def seed_figures(summary: dict) -> dict:
         "updates": summary["updates"],
         "minutes": round(summary["minutes"], 1),
         "evals": len(evals),
+        **margins(evals, ref, summary["updates"], teacher),
+        "handover_at": next((e.get("handover_at") for e in evals if e.get("handover_at") is not None), None),
     }
+
+
+def margins(evals: list[dict], reference_s: float, updates: int, teacher: float | None) -> dict:
+    """``margin_at_<k>k``: the best clean lap by each update mark over the teacher's lap."""
+    out = {}
+    for m in MARKS_UPDATES[1:]:
+        r = ratio_at(evals, reference_s, m, "updates") if updates >= m * 0.99 else None
+        out[f"margin_at_{m // 1000}k"] = round(r / teacher, 4) if r is not None and teacher else None
+    return out
 
 
 def median(values: list) -> float | None:
@@ -224,10 +245,11 @@ def main() -> None:
             limit = [f"trainer.max_minutes={args.minutes if args.minutes is not None else 30.0}"]
         folder = ROOT / "runs" / "bench" / f"competence-{args.track}-{time.strftime('%Y%m%d-%H%M%S')}"
         summaries = {f"seed {seed}": run_seed(args.track, limit, seed, extra, folder) for seed in range(args.seeds)}
-    per_seed = {name: seed_figures(s) for name, s in summaries.items()}
+    teacher = teacher_ratio(args.track, extra)
+    per_seed = {name: seed_figures(s, teacher) for name, s in summaries.items()}
     keys = ("first_clean_lap_updates", "first_clean_lap_min", *(f"ratio_at_{m // 1000}k" for m in MARKS_UPDATES),
             *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "held", "worst_after_1k",
-            "updates_per_s")
+            "updates_per_s", "best_policy_ratio", *(f"margin_at_{m // 1000}k" for m in MARKS_UPDATES[1:]))
     med = {k: median([f[k] for f in per_seed.values()]) for k in keys}
     # the clean shares: higher is better, so their medians count a missing figure as 0
     for key in ("consistency", "held", "worst_after_1k"):
@@ -239,7 +261,7 @@ def main() -> None:
     print(json.dumps({
         "bench": "time_to_competence", "track": args.track, "minutes": args.minutes, "updates": args.updates,
         "seeds": len(summaries), "extra": extra, "reference_lap_s": reference_s,
-        "teacher_ratio": teacher_ratio(args.track, extra), "wall_s": round(time.time() - t0),
+        "teacher_ratio": teacher, "wall_s": round(time.time() - t0),
         "median": med, "per_seed": per_seed, "goals": GOALS, "goal_met": goal_met(med),
         "curves_png": str(folder / "curves.png"),
     }))

@@ -10,7 +10,7 @@ defaults:
 select:
   sources: null             # null: every run of the track's MLflow experiment; or run ids / checkpoint folders
   experiment: null          # null: the track's experiment
-  max_per_run: 4            # the newest epoch checkpoints of each run
+  max_per_run: 4            # the newest epoch checkpoints of each run (and its checkpoints/best/ beside them)
   filter:
     opponents: 3            # built-in AI cars in the common eval race
     laps: 1

@@ -179,3 +179,54 @@ def test_the_imitation_only_start_learns_the_labels_alone_then_hands_over_to_rl(
     third = learner.update(b)
     assert third["teacher_only"] == 0.0
     assert third["loss_policy"] != pytest.approx(2.0 * third["loss_teacher"], rel=1e-3)
+
+
+def test_the_handover_takes_the_weight_from_its_value_at_competence_to_its_floor():
+    cfg = tiny(teacher_weight=5.0, teacher_decay_updates=20000, teacher_floor=0.2, teacher_handover_evals=2,
+               teacher_handover_updates=1000, teacher_handover_floor=0.0)
+    # before the hand-over (or without one) the update-count schedule alone
+    assert cfg.teacher_weight_at(3000) == pytest.approx(4.25)
+    assert cfg.teacher_weight_at(3000, handover_at=5000) == pytest.approx(4.25)
+    # from 4.25 at its start (update 3000) to 0 over 1,000 updates, then 0 for good
+    at = [cfg.teacher_weight_at(u, handover_at=3000) for u in (3000, 3500, 4000, 10**6)]
+    assert at == pytest.approx([4.25, 2.125, 0.0, 0.0])
+    assert cfg.teacher_weight_at(4000, handover_at=3000) == 0.0  # exactly: the update is then pure RL
+    # a floor above 0 holds, and never above what the schedule says
+    kept = tiny(teacher_weight=5.0, teacher_decay_updates=20000, teacher_floor=0.2, teacher_handover_floor=0.3,
+                teacher_handover_updates=0)
+    assert kept.teacher_weight_at(100, handover_at=100) == pytest.approx(1.5)
+    assert kept.teacher_weight_at(19_000, handover_at=100) == pytest.approx(1.0)  # the schedule's floor
+
+
+def test_once_handed_over_to_weight_0_the_update_is_the_pure_rl_update():
+    a = QRSACLearner(5, 2, tiny(seed=3, teacher_weight=2.0, teacher_only_updates=10, teacher_handover_evals=1,
+                                teacher_handover_updates=0))
+    b = QRSACLearner(5, 2, tiny(seed=3))
+    assert a.start_handover() and not a.start_handover()  # the first start holds
+    labelled = batch()
+    for _ in range(3):
+        torch.manual_seed(0)
+        ma = a.update(labelled)
+        torch.manual_seed(0)
+        b.update(TransitionBatch(*labelled[:6]))
+    assert ma["teacher_weight"] == 0.0 and "loss_teacher" not in ma
+    for pa, pb in zip([*a.policy.parameters(), *a.critics.parameters()], [*b.policy.parameters(), *b.critics.parameters()]):
+        assert torch.equal(pa, pb)
+    # and the hand-over's start is part of the learner's state
+    c = QRSACLearner(5, 2, a.config)
+    c.load_state_dict(a.state_dict())
+    assert c.handover_at == 0
+
+
+def test_a_handover_with_the_filter_filters_and_one_mid_way_still_imitates():
+    learner = QRSACLearner(5, 2, tiny(seed=5, teacher_weight=2.0, teacher_q_filter=False, teacher_handover_evals=1,
+                                      teacher_handover_updates=100, teacher_handover_filter=True))
+    before = learner.update(batch())
+    assert before["teacher_kept"] == 1.0  # no filter before the hand-over
+    learner.start_handover()
+    critics, original = learner.critics, learner.critics.forward
+    learner.critics.forward = lambda obs, act: original(obs, act) - (1e3 if not act.requires_grad and len(obs) == 8 else 0)
+    learner.update(batch())
+    after = learner.update(batch())  # 1 of the 100 updates into the hand-over
+    critics.forward = original
+    assert after["teacher_weight"] == pytest.approx(2.0 * 0.99) and after["teacher_kept"] == 0.0

@@ -499,3 +499,51 @@ def test_an_eval_spanning_two_worlds_is_one_eval_of_both_worlds_cars(tmp_path, m
     assert all(e["cars"] == 16 for e in result.evals)
     assert all(0.0 <= e["clean_share"] <= 1.0 for e in result.evals)
     assert len({e["epoch"] for e in result.evals}) == len(result.evals)
+
+
+def test_the_best_clean_policy_is_kept_and_competence_hands_over_from_the_teacher(tmp_path, monkeypatch):
+    """Evals reported to a run: only one that drove every car clean with a faster lap replaces
+    ``checkpoints/best/`` (a copy of the checkpoint of the weights that drove it), and two fully
+    clean evals in a row start the hand-over, once."""
+    from sophy.orchestration.run_session import RunSession
+    from sophy.rollout.worker import TaskReport
+    from sophy.scenarios.tasks import EVAL
+    from sophy.selection.candidates import discover
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
+    cfg = composed([*SMOKE, "algo.teacher_weight=2.0", "algo.teacher_handover_evals=2"])
+    spec, _ = build_run_spec(cfg, tmp_path / "run")
+    session = RunSession(spec)
+    learner, per_epoch = session.trainer.learner, spec.trainer.epoch_updates
+    for epoch in range(1, 6):  # the checkpoints of epochs 1-5, each a different update count
+        session.trainer.epoch, learner.updates = epoch, epoch * per_epoch
+        session.write_checkpoint()
+    best = tmp_path / "run" / "checkpoints" / "best"
+
+    def report(epoch, clean_share, lap):
+        session.handle_reports([TaskReport(EVAL, "eval", epoch, epoch * per_epoch, 100,
+                                           {"clean_share": clean_share, "best_lap_s": lap, "cars": 8.0})])
+
+    def kept():
+        return json.loads((best / "eval.json").read_text())
+
+    report(1, 0.5, 50.0)  # a fast lap, but not every car clean
+    assert not best.exists() and learner.handover_at is None
+    report(2, 1.0, 60.0)
+    assert kept()["source"] == "epoch_0002" and kept()["best_lap_s"] == 60.0
+    assert learner.handover_at is None  # one clean eval is not yet competence
+    assert torch.load(best / "checkpoint.pt", weights_only=False)["counters"]["updates"] == 2 * per_epoch
+    report(3, 1.0, 61.0)  # clean but slower: the best stays; the second clean eval in a row hands over
+    assert kept()["source"] == "epoch_0002" and learner.handover_at == learner.updates
+    started = learner.handover_at
+    learner.updates += 7
+    report(4, 0.9, 40.0)
+    report(5, 1.0, 59.0)
+    assert kept()["source"] == "epoch_0005" and learner.handover_at == started
+    assert session.result("done").best_policy_lap_s == 59.0
+    # selection finds the best policy beside the run's last epochs, once
+    names = [name for name, _, _ in discover([str(tmp_path / "run")], "x", 2, None)]
+    assert names == ["run/epoch_0004", "run/epoch_0005"]
+    report(3, 1.0, 58.0)  # epoch 3's weights, older than the two listed
+    names = [name for name, _, _ in discover([str(tmp_path / "run")], "x", 2, None)]
+    assert names == ["run/best", "run/epoch_0004", "run/epoch_0005"]

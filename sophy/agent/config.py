@@ -71,6 +71,18 @@ class QRSACConfig:
     teacher_only_updates: int = 0
     teacher_decay_updates: int = 0
     teacher_floor: float = 0.0
+    #: The hand-over, keyed to competence rather than to an update count (0: off). Once this
+    #: many evals in a row drove every car clean, the run calls
+    #: :meth:`~sophy.agent.qr_sac.QRSACLearner.start_handover` at update ``h``; from there the
+    #: imitation weight falls linearly from its scheduled value at ``h`` to
+    #: ``teacher_handover_floor * teacher_weight`` over ``teacher_handover_updates`` updates
+    #: (0: at once), and with ``teacher_handover_filter`` the Q filter applies from ``h`` on,
+    #: judged by critics that have by then seen clean driving. At a weight of 0 the update is
+    #: the pure-RL one.
+    teacher_handover_evals: int = 0
+    teacher_handover_updates: int = 4000
+    teacher_handover_floor: float = 0.0
+    teacher_handover_filter: bool = False
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: The hidden layers' matmul dtype: ``auto`` (bf16 where the CPU has bf16 matrix units,
@@ -105,6 +117,9 @@ class QRSACConfig:
             (self.teacher_q_filter_from >= 0, "teacher_q_filter_from must be >= 0"),
             (self.teacher_only_updates >= 0, "teacher_only_updates must be >= 0"),
             (0.0 <= self.teacher_floor <= 1.0, "teacher_floor must be in [0, 1]"),
+            (self.teacher_handover_evals >= 0, "teacher_handover_evals must be >= 0"),
+            (self.teacher_handover_updates >= 0, "teacher_handover_updates must be >= 0"),
+            (0.0 <= self.teacher_handover_floor <= 1.0, "teacher_handover_floor must be in [0, 1]"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
@@ -132,8 +147,18 @@ class QRSACConfig:
             raise SophyInputError(f"algo: no preset {name!r} in {path.parent}")
         return cls.from_dict({**yaml.safe_load(path.read_text()), "seed": int(seed)})
 
-    def teacher_weight_at(self, updates: int) -> float:
-        """The imitation weight at update ``updates`` (see ``teacher_weight``)."""
+    def teacher_weight_at(self, updates: int, handover_at: int | None = None) -> float:
+        """The imitation weight at update ``updates`` (see ``teacher_weight``), after a hand-over
+        started at update ``handover_at`` when one did (see ``teacher_handover_evals``)."""
+        scheduled = self._scheduled_teacher_weight(updates)
+        if handover_at is None or updates < handover_at:
+            return scheduled
+        start = self._scheduled_teacher_weight(handover_at)
+        floor = self.teacher_weight * self.teacher_handover_floor
+        done = 1.0 if self.teacher_handover_updates == 0 else min(1.0, (updates - handover_at) / self.teacher_handover_updates)
+        return min(scheduled, start + (floor - start) * done)
+
+    def _scheduled_teacher_weight(self, updates: int) -> float:
         if self.teacher_weight == 0.0 or self.teacher_decay_updates == 0:
             return self.teacher_weight
         return self.teacher_weight * max(self.teacher_floor, 1.0 - updates / self.teacher_decay_updates)

@@ -97,6 +97,9 @@ class QRSACLearner:
         self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
         self.updates = 0
         self.samples_seen = 0
+        #: the update at which the hand-over from the teacher began (None: not yet; see
+        #: ``QRSACConfig.teacher_handover_evals``)
+        self.handover_at: int | None = None
 
     # ------------------------------------------------------------------ acting
     @property
@@ -114,6 +117,15 @@ class QRSACLearner:
     def policy_weights(self) -> dict[str, torch.Tensor]:
         """A detached copy of the acting policy's parameters, for the rollout workers."""
         return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
+
+    def start_handover(self) -> bool:
+        """Begin the hand-over from the teacher at this update (the run calls it once its evals
+        show competence; ``QRSACConfig.teacher_handover_evals``). Returns False if one began
+        already: the first start holds."""
+        if self.handover_at is not None:
+            return False
+        self.handover_at = self.updates
+        return True
 
     # ------------------------------------------------------------------ update
     # Over 60 lines on purpose: one gradient step in the paper's order (critics, then the actor
@@ -138,21 +150,26 @@ class QRSACLearner:
             rows = torch.as_tensor(np.asarray(demo_rows, bool))
             q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
             imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight))
-        weight = cfg.teacher_weight_at(self.updates)
+        weight = cfg.teacher_weight_at(self.updates, self.handover_at)
+        handed_over = self.handover_at is not None
         only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
-        if weight > 0 and batch.teacher_action is not None:
+        if cfg.teacher_weight > 0:
+            metrics["teacher_weight"] = weight
+        if weight > 0 and batch.teacher_action is not None:  # at 0 the update is the pure-RL one
             labelled = ~np.isnan(batch.teacher_action[:, 0])
             if labelled.any():
-                only = self.updates < cfg.teacher_only_updates
+                only = self.updates < cfg.teacher_only_updates and not handed_over
                 rows = torch.as_tensor(labelled)
                 a_teacher = torch.as_tensor(batch.teacher_action[labelled], dtype=torch.float32)
                 q_teacher = None
-                if cfg.teacher_q_filter and not only and self.updates >= cfg.teacher_q_filter_from:
+                filtered = (cfg.teacher_q_filter and self.updates >= cfg.teacher_q_filter_from) or (
+                    cfg.teacher_handover_filter and handed_over)
+                if filtered and not only:
                     with torch.no_grad():  # the critics just updated, as the policy pass sees them
                         q_teacher = critic_value(self.critics(obs[rows], a_teacher))
                 imitation = [] if only else imitation
                 imitation.append(("teacher", rows, a_teacher, q_teacher, weight))
-                metrics.update(teacher_weight=weight, teacher_rows=float(labelled.mean()), teacher_only=float(only))
+                metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
         loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only)
         if self.alpha_opt is not None:
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
@@ -280,7 +297,7 @@ class QRSACLearner:
             "critic_opt": self.critic_opt.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
             "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt is not None else None,
-            "counters": {"updates": self.updates, "samples_seen": self.samples_seen},
+            "counters": {"updates": self.updates, "samples_seen": self.samples_seen, "handover_at": self.handover_at},
             "rng": {"torch": torch.get_rng_state(), "numpy": self.np_rng.bit_generator.state},
         }
 
@@ -294,6 +311,8 @@ class QRSACLearner:
             self.alpha_opt.load_state_dict(state["alpha_opt"])
         self.updates = int(state["counters"]["updates"])
         self.samples_seen = int(state["counters"]["samples_seen"])
+        handover = state["counters"].get("handover_at")  # absent in checkpoints before the hand-over
+        self.handover_at = None if handover is None else int(handover)
         torch.set_rng_state(state["rng"]["torch"])
         self.np_rng.bit_generator.state = state["rng"]["numpy"]
 

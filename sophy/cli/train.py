@@ -295,11 +295,16 @@ def _artifacts(session, sink, result, run_dir: Path) -> None:
         "epochs": result.epochs, "updates": result.updates, "car_steps": result.car_steps,
         "minutes": result.wall_s / 60, "best_lap_s": result.best_lap_s, "reference_lap_s": result.reference_lap_s,
         "first_clean_lap_min": result.first_clean_lap_min, "stopped_by": result.stopped_by, "evals": result.evals,
+        "best_policy_lap_s": result.best_policy_lap_s,
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     sink.log_artifact(run_dir / "summary.json")
     if result.checkpoint is not None:
         sink.log_artifact(run_dir / "checkpoints" / "latest" / "checkpoint.pt", "checkpoints/latest")
+    best = run_dir / "checkpoints" / "best"
+    if (best / "checkpoint.pt").is_file():
+        sink.log_artifact(best / "checkpoint.pt", "checkpoints/best")
+        sink.log_artifact(best / "eval.json", "checkpoints/best")
 
 
 def _summary(spec, result, run_id: str, uri: str) -> None:
@@ -311,6 +316,10 @@ def _summary(spec, result, run_id: str, uri: str) -> None:
     print(f"  epochs {result.epochs}, updates {result.updates:,}, car-steps {result.car_steps:,}, {result.wall_s / 60:.1f} min")
     print(f"  best clean lap {lap} (reference {result.reference_lap_s:.2f} s, {ratio}); first clean lap at {first}")
     print(f"  checkpoint: {result.checkpoint}")
+    if result.best_policy_lap_s < float("inf"):
+        best = result.best_policy_lap_s
+        print(f"  best clean policy: {spec.run_dir / 'checkpoints' / 'best'} ({best:.2f} s, "
+              f"{best / result.reference_lap_s:.3f}x, every eval car clean)")
     print(f"  MLflow run: {run_id} ({uri})")
 
 

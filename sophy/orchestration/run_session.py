@@ -69,6 +69,7 @@ class RunResult:
     stopped_by: str
     evals: list[dict] = field(default_factory=list)
     failure: str | None = None  # the reason when the run stopped itself (divergence)
+    best_policy_lap_s: float = math.inf  # the best clean lap of a fully clean eval (checkpoints/best/)
 
 
 def build_worker(spec: RunSpec, population: Population, worker_id: int) -> RolloutWorker:
@@ -128,6 +129,10 @@ class RunSession:
         self.stop_requested: str | None = None
         self.failure: str | None = None  # why the run stopped itself (divergence), if it did
         self.last_checkpoint: Path | None = None
+        #: the best clean lap of an eval that drove every car clean, whose weights are kept in
+        #: ``checkpoints/best/`` (the run's best clean policy: a late wobble never costs it)
+        self.best_policy_lap_s = math.inf
+        self._clean_streak = 0  # evals in a row with every car clean (the hand-over's trigger)
         self._last_log_updates = 0
         self._last_log_time = time.perf_counter()
         self._last_log_car_steps = 0
@@ -140,6 +145,8 @@ class RunSession:
             for p in extra.get("mistakes", []):
                 self.factory.mistakes.add(p)
             self.best_lap_s = float(extra.get("best_lap_s", math.inf))
+            self.best_policy_lap_s = float(extra.get("best_policy_lap_s", math.inf))
+            self._clean_streak = int(extra.get("clean_streak", 0))
             self.factory.epoch = self.trainer.epoch
         elif spec.trainer.init_from and build_trainer:
             self.trainer.init_weights(spec.trainer.init_from)
@@ -219,10 +226,54 @@ class RunSession:
         out["eval/policy_version"] = float(r.policy_version)
         out["eval/minutes"] = self.wall_s / 60.0
         out["time/minutes"] = self.wall_s / 60.0
+        out.update(self._after_eval(m, int(r.policy_version), step))
         self.sink(out, step)
         # "updates" when the report came in; "policy_updates" those of the weights that drove it
         self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step,
-                           "policy_updates": int(r.policy_version), **m})
+                           "policy_updates": int(r.policy_version), **m,
+                           "handover_at": None if self.trainer is None else self.trainer.learner.handover_at})
+
+    def _after_eval(self, m: dict[str, float], policy_updates: int, step: int) -> dict[str, float]:
+        """What a finished eval decides: the best clean policy kept, and the teacher's hand-over
+        begun once ``algo.teacher_handover_evals`` evals in a row drove every car clean. Returns
+        metrics for the sink."""
+        out: dict[str, float] = {}
+        if self.trainer is None:
+            return out
+        clean = m.get("clean_share", 0.0) >= 1.0 and np.isfinite(m.get("best_lap_s", float("nan")))
+        self._clean_streak = self._clean_streak + 1 if clean else 0
+        if clean and m["best_lap_s"] < self.best_policy_lap_s and self._keep_best(m, policy_updates):
+            self.best_policy_lap_s = m["best_lap_s"]
+            out["eval/best_policy_updates"] = float(policy_updates)
+        if np.isfinite(self.best_policy_lap_s):
+            out["eval/best_policy_lap_s"] = self.best_policy_lap_s
+        learner, k = self.trainer.learner, self.spec.algo.teacher_handover_evals
+        if k > 0 and self.spec.algo.teacher_weight > 0 and self._clean_streak >= k and learner.start_handover():
+            out["train/handover_at"] = float(learner.handover_at)
+        return out
+
+    def _keep_best(self, m: dict[str, float], policy_updates: int) -> bool:
+        """Copy the checkpoint of the weights that drove this eval to ``checkpoints/best/``
+        (atomically), with the eval's figures beside it. False when that epoch has no checkpoint
+        (``trainer.checkpoint_every_epochs`` > 1, or the weights of update 0)."""
+        import json
+
+        from sophy.agent.qr_sac import write_atomic
+
+        epoch_updates = self.spec.trainer.epoch_updates
+        if policy_updates <= 0 or policy_updates % epoch_updates:
+            return False
+        ckpts = self.spec.run_dir / "checkpoints"
+        source = ckpts / f"epoch_{policy_updates // epoch_updates:04d}" / "checkpoint.pt"
+        if not source.is_file():
+            return False
+        best = ckpts / "best"
+        write_atomic(source.read_bytes(), best / "checkpoint.pt")
+        info = {"source": source.parent.name, "policy_updates": policy_updates,
+                "best_lap_s": m["best_lap_s"], "best_lap_ratio": m["best_lap_s"] / self.ref.lap_time_s,
+                "clean_share": m.get("clean_share"), "cars": m.get("cars")}
+        write_atomic(json.dumps(info, indent=1).encode(), best / "eval.json")
+        return True
 
     def add_timers(self, timers: dict[str, float]) -> None:
         for k, v in timers.items():
@@ -279,6 +330,7 @@ class RunSession:
         self.last_checkpoint = self.trainer.checkpoint({
             "wall_s": self.wall_s, "population": self.population.state(),
             "mistakes": list(self.factory.mistakes.points), "best_lap_s": self.best_lap_s,
+            "best_policy_lap_s": self.best_policy_lap_s, "clean_streak": self._clean_streak,
             "config": self.spec.config, "track": self.spec.track.name, "car": self.spec.car.name,
         })
         return self.last_checkpoint
@@ -297,7 +349,7 @@ class RunSession:
         t = self.trainer
         return RunResult(t.epoch, t.learner.updates, t.car_steps, self.wall_s, self.best_lap_s, self.ref.lap_time_s,
                          self.first_clean_lap_min, self.last_checkpoint or self._newest_checkpoint(), stopped_by,
-                         self.evals, self.failure)
+                         self.evals, self.failure, self.best_policy_lap_s)
 
     def _newest_checkpoint(self) -> Path | None:
         latest = self.spec.run_dir / "checkpoints" / "latest" / "checkpoint.pt"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from dataclasses import dataclass
@@ -21,8 +22,20 @@ class Candidate:
 
 
 def _epoch_checkpoints(run_dir: Path, max_per_run: int) -> list[Path]:
-    paths = sorted((run_dir / "checkpoints").glob("epoch_*/checkpoint.pt"))
-    return paths[-max_per_run:] if max_per_run > 0 else paths
+    """The run's last ``max_per_run`` epoch checkpoints (all with 0), and its best clean policy
+    (``checkpoints/best/``, kept by its evals) ahead of them unless it is one of them."""
+    ckpts = run_dir / "checkpoints"
+    paths = sorted(ckpts.glob("epoch_*/checkpoint.pt"))
+    paths = paths[-max_per_run:] if max_per_run > 0 else paths
+    best = ckpts / "best" / "checkpoint.pt"
+    if best.is_file():
+        try:
+            source = json.loads((best.parent / "eval.json").read_text())["source"]
+        except (OSError, ValueError, KeyError, TypeError):
+            source = None
+        if source not in {p.parent.name for p in paths}:
+            paths = [best, *paths]
+    return paths
 
 
 class RunQuery(Protocol):
