@@ -238,6 +238,20 @@ def test_bc_loss_matches_a_loop_with_and_without_the_q_filter():
     assert torch.all(torch.sign(m.grad) == torch.sign(torch.tanh(mean) - demo))
 
 
+def test_bc_loss_with_a_margin_counts_only_the_distance_past_it():
+    g = torch.Generator().manual_seed(4)
+    mean = torch.randn(6, 2, generator=g)
+    demo = torch.rand(6, 2, generator=g) * 2 - 1
+    expected = sum(max(abs(math.tanh(float(mean[i, j])) - float(demo[i, j])) - 0.3, 0.0) ** 2
+                   for i in range(6) for j in range(2)) / 6
+    assert float(bc_loss(mean, demo, margin=0.3)[0]) == pytest.approx(expected, rel=1e-5)
+    # inside the band: no loss and no pull
+    inside = torch.atanh(demo.clamp(-0.9, 0.9) + 0.05).requires_grad_(True)
+    loss, _ = bc_loss(inside, demo.clamp(-0.9, 0.9), margin=0.1)
+    loss.backward()
+    assert float(loss) == 0.0 and torch.all(inside.grad == 0)
+
+
 def test_critic_value_is_the_smallest_critic_mean():
     q = torch.tensor([[[1.0, 3.0], [0.0, 0.0]], [[2.0, 0.0], [5.0, 7.0]]])  # [K=2, B=2, M=2]
     assert critic_value(q).flatten().tolist() == [1.0, 0.0]

@@ -218,6 +218,19 @@ def test_once_handed_over_to_weight_0_the_update_is_the_pure_rl_update():
     assert c.handover_at == 0
 
 
+def test_the_handover_can_slow_the_policys_learning_and_a_resume_keeps_it():
+    cfg = tiny(seed=6, teacher_weight=2.0, teacher_handover_evals=1, teacher_handover_policy_lr=1e-5)
+    learner = QRSACLearner(5, 2, cfg)
+    learner.update(batch())
+    assert learner.policy_opt.param_groups[0]["lr"] == cfg.policy_lr
+    learner.start_handover()
+    assert learner.policy_opt.param_groups[0]["lr"] == 1e-5
+    assert learner.critic_opt.param_groups[0]["lr"] == cfg.critic_lr  # the critics learn as before
+    resumed = QRSACLearner(5, 2, cfg)
+    resumed.load_state_dict(learner.state_dict())
+    assert resumed.policy_opt.param_groups[0]["lr"] == 1e-5 and resumed.handover_at == 1
+
+
 def test_a_handover_with_the_filter_filters_and_one_mid_way_still_imitates():
     learner = QRSACLearner(5, 2, tiny(seed=5, teacher_weight=2.0, teacher_q_filter=False, teacher_handover_evals=1,
                                       teacher_handover_updates=100, teacher_handover_filter=True))
@@ -230,3 +243,17 @@ def test_a_handover_with_the_filter_filters_and_one_mid_way_still_imitates():
     after = learner.update(batch())  # 1 of the 100 updates into the hand-over
     critics.forward = original
     assert after["teacher_weight"] == pytest.approx(2.0 * 0.99) and after["teacher_kept"] == 0.0
+
+
+def test_after_the_handover_the_imitation_counts_only_the_distance_past_its_margin():
+    cfg = tiny(seed=7, teacher_weight=2.0, teacher_q_filter=False, teacher_handover_evals=1,
+               teacher_handover_floor=1.0, teacher_handover_margin=0.5)
+    learner = QRSACLearner(5, 2, cfg)
+    b = batch()
+    policy = copy.deepcopy(learner.policy)
+    learner.start_handover()
+    m = learner.update(b)
+    mean, _ = policy.distribution(torch.as_tensor(b.obs[:8]))
+    past = torch.relu((torch.tanh(mean) - torch.as_tensor(b.teacher_action[:8])).abs() - 0.5)
+    assert m["loss_teacher"] == pytest.approx(float(past.pow(2).sum(dim=1).mean()), rel=1e-5, abs=1e-7)
+    assert m["teacher_weight"] == 2.0  # a floor of 1.0 keeps the scheduled weight

@@ -32,6 +32,8 @@ teacher_handover_evals: 0  # the hand-over: after this many fully clean evals in
 teacher_handover_updates: 4000 # ... the imitation weight falls to teacher_handover_floor over this many updates ...
 teacher_handover_floor: 0.0 # ... (a share of teacher_weight) ...
 teacher_handover_filter: false # ... and the Q filter applies from then on
+teacher_handover_policy_lr: null # ... and the policy learns at this rate (null: policy_lr)
+teacher_handover_margin: 0.0 # ... and the imitation counts only each action's distance past this margin
 batch_size: 256
 precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
 threads: 2                # the learner's torch threads: it is the bottleneck on 2 cores (0: torch's default)

@@ -83,6 +83,13 @@ class QRSACConfig:
     teacher_handover_updates: int = 4000
     teacher_handover_floor: float = 0.0
     teacher_handover_filter: bool = False
+    #: The policy's learning rate from the hand-over on (None: ``policy_lr`` throughout). Adam
+    #: moves each weight by about the learning rate whatever the gradient's size, so once the
+    #: imitation's large gradient is gone the critics' small one moves the policy as fast.
+    teacher_handover_policy_lr: float | None = None
+    #: From the hand-over on, the imitation counts only each action's distance from the label
+    #: beyond this margin (``losses.bc_loss``): RL is free within the band, pulled back past it.
+    teacher_handover_margin: float = 0.0
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: The hidden layers' matmul dtype: ``auto`` (bf16 where the CPU has bf16 matrix units,
@@ -120,6 +127,9 @@ class QRSACConfig:
             (self.teacher_handover_evals >= 0, "teacher_handover_evals must be >= 0"),
             (self.teacher_handover_updates >= 0, "teacher_handover_updates must be >= 0"),
             (0.0 <= self.teacher_handover_floor <= 1.0, "teacher_handover_floor must be in [0, 1]"),
+            (0.0 <= self.teacher_handover_margin <= 2.0, "teacher_handover_margin must be in [0, 2]"),
+            (self.teacher_handover_policy_lr is None or 0 < self.teacher_handover_policy_lr <= 1,
+             "teacher_handover_policy_lr must be in (0, 1] or null"),
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),

@@ -135,7 +135,7 @@ def critic_value(quantiles: torch.Tensor) -> torch.Tensor:
 
 
 def bc_loss(mean: torch.Tensor, demo_action: torch.Tensor, q_demo: torch.Tensor | None = None,
-            q_policy: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+            q_policy: torch.Tensor | None = None, margin: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """The behaviour-cloning term on demonstration rows, and the share of rows it kept.
 
     ``mean_d ||tanh(mu(s_d)) - a_d||^2``, summed over action dims and averaged over the demo
@@ -143,8 +143,14 @@ def bc_loss(mean: torch.Tensor, demo_action: torch.Tensor, q_demo: torch.Tensor 
     the critics value the demonstrated action above the policy's, ``Q(s, a_d) > Q(s, a_pi)``, so
     the policy is pulled toward the demonstrator only where the demonstrator is still better.
     ``mean [D, A]`` (pre-tanh), ``demo_action [D, A]``, the values ``[D, 1]`` (detached).
+    With ``margin > 0`` only each action's distance beyond the margin counts,
+    ``sum_a max(|tanh(mu_a) - a_d,a| - margin, 0)^2``: a band around the target in which the
+    term does not pull at all.
     """
-    sq = (torch.tanh(mean) - demo_action).pow(2).sum(dim=-1, keepdim=True)  # [D, 1]
+    diff = torch.tanh(mean) - demo_action
+    if margin > 0:
+        diff = torch.relu(diff.abs() - margin)
+    sq = diff.pow(2).sum(dim=-1, keepdim=True)  # [D, 1]
     if q_demo is None or q_policy is None:
         keep = torch.ones_like(sq)
     else:

@@ -125,6 +125,9 @@ class QRSACLearner:
         if self.handover_at is not None:
             return False
         self.handover_at = self.updates
+        if self.config.teacher_handover_policy_lr is not None:  # kept in the optimiser's state
+            for group in self.policy_opt.param_groups:
+                group["lr"] = self.config.teacher_handover_policy_lr
         return True
 
     # ------------------------------------------------------------------ update
@@ -145,11 +148,11 @@ class QRSACLearner:
             obs, act, reward, next_obs, done, discount, alpha)
         t1 = time.perf_counter()
         metrics: dict[str, float] = {}
-        imitation = []  # (name, rows, target actions, their Q or None, weight)
+        imitation = []  # (name, rows, target actions, their Q or None, weight, margin)
         if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
             rows = torch.as_tensor(np.asarray(demo_rows, bool))
             q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
-            imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight))
+            imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight, 0.0))
         weight = cfg.teacher_weight_at(self.updates, self.handover_at)
         handed_over = self.handover_at is not None
         only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
@@ -168,7 +171,8 @@ class QRSACLearner:
                     with torch.no_grad():  # the critics just updated, as the policy pass sees them
                         q_teacher = critic_value(self.critics(obs[rows], a_teacher))
                 imitation = [] if only else imitation
-                imitation.append(("teacher", rows, a_teacher, q_teacher, weight))
+                margin = cfg.teacher_handover_margin if handed_over else 0.0
+                imitation.append(("teacher", rows, a_teacher, q_teacher, weight, margin))
                 metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
         loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only)
         if self.alpha_opt is not None:
@@ -242,7 +246,7 @@ class QRSACLearner:
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
         are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
 
-        ``imitation``: ``(name, rows, target actions, Q(s, a_target) or None, weight)`` terms,
+        ``imitation``: ``(name, rows, target actions, Q(s, a_target) or None, weight, margin)`` terms,
         each adding ``weight * max(mean|Q(s, a_pi)|, 1) * bc_loss`` on its rows from the same
         forward pass (its mean), Q-filtered where a Q is given (:func:`losses.bc_loss`). ``bc``
         clones the demo rows' actions; ``teacher`` the teacher's labels. With ``imitation_only``
@@ -260,9 +264,9 @@ class QRSACLearner:
                 value = critic_value(q_pi.detach())
                 # at least 1: with fresh critics (Q near 0) the terms still act from the first update
                 scale = value.abs().mean().clamp_min(1.0)
-        for name, rows, target, q_target, weight in imitation:  # no Q target in the imitation-only start
+        for name, rows, target, q_target, weight, margin in imitation:  # no Q target in the imitation-only start
             filtered = (q_target, value[rows]) if q_target is not None else (None, None)
-            loss, kept = bc_loss(mean[rows], target, *filtered)
+            loss, kept = bc_loss(mean[rows], target, *filtered, margin=margin)
             loss_policy = loss_policy + weight * scale * loss
             metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
         self.policy_opt.zero_grad(set_to_none=True)
