@@ -115,7 +115,7 @@ def seed_figures(summary: dict, teacher: float | None = None) -> dict:
     first = first_clean(evals)
     share, cars = consistency(evals)
     kept, worst = held(evals)
-    return {
+    figures = {
         # the updates of the weights that drove it (the eval reports once its lap is done), and
         # the updates when the report came in
         "first_clean_lap_updates": None if first is None else int(first.get("policy_updates", first["updates"])),
@@ -136,18 +136,13 @@ def seed_figures(summary: dict, teacher: float | None = None) -> dict:
         "updates": summary["updates"],
         "minutes": round(summary["minutes"], 1),
         "evals": len(evals),
-        **margins(evals, ref, summary["updates"], teacher),
         "handover_at": next((e.get("handover_at") for e in evals if e.get("handover_at") is not None), None),
     }
-
-
-def margins(evals: list[dict], reference_s: float, updates: int, teacher: float | None) -> dict:
-    """``margin_at_<k>k``: the best clean lap by each update mark over the teacher's lap."""
-    out = {}
+    # the margin over the teacher at each update mark, from the best clean lap by then
     for m in MARKS_UPDATES[1:]:
-        r = ratio_at(evals, reference_s, m, "updates") if updates >= m * 0.99 else None
-        out[f"margin_at_{m // 1000}k"] = round(r / teacher, 4) if r is not None and teacher else None
-    return out
+        r = figures[f"ratio_at_{m // 1000}k"]
+        figures[f"margin_at_{m // 1000}k"] = round(r / teacher, 4) if r is not None and teacher else None
+    return figures
 
 
 def median(values: list) -> float | None:

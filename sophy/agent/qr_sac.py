@@ -25,7 +25,7 @@ import tempfile
 import time
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -63,6 +63,19 @@ def _keep_kernel_flags(opt: torch.optim.Optimizer, flags: dict[str, Any]) -> Non
     checkpoint's None would bring back the slow per-tensor loop): keep this optimiser's."""
     for group in opt.param_groups:
         group.update(flags)
+
+
+class Imitation(NamedTuple):
+    """One imitation term of the policy loss (:meth:`QRSACLearner._policy_step`): the rows of the
+    batch it covers, their target actions, ``Q(s, a_target)`` for the Q filter (None: unfiltered),
+    its weight and its margin (:func:`losses.bc_loss`)."""
+
+    name: str  # "bc" (the demo rows' actions) or "teacher" (the teacher's labels)
+    rows: torch.Tensor
+    target: torch.Tensor
+    q_target: torch.Tensor | None
+    weight: float
+    margin: float = 0.0
 
 
 class QRSACLearner:
@@ -148,11 +161,11 @@ class QRSACLearner:
             obs, act, reward, next_obs, done, discount, alpha)
         t1 = time.perf_counter()
         metrics: dict[str, float] = {}
-        imitation = []  # (name, rows, target actions, their Q or None, weight, margin)
+        imitation: list[Imitation] = []
         if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
             rows = torch.as_tensor(np.asarray(demo_rows, bool))
             q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
-            imitation.append(("bc", rows, act[rows], q_demo, cfg.bc_weight, 0.0))
+            imitation.append(Imitation("bc", rows, act[rows], q_demo, cfg.bc_weight))
         weight = cfg.teacher_weight_at(self.updates, self.handover_at)
         handed_over = self.handover_at is not None
         only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
@@ -172,7 +185,7 @@ class QRSACLearner:
                         q_teacher = critic_value(self.critics(obs[rows], a_teacher))
                 imitation = [] if only else imitation
                 margin = cfg.teacher_handover_margin if handed_over else 0.0
-                imitation.append(("teacher", rows, a_teacher, q_teacher, weight, margin))
+                imitation.append(Imitation("teacher", rows, a_teacher, q_teacher, weight, margin))
                 metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
         loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only)
         if self.alpha_opt is not None:
@@ -246,7 +259,7 @@ class QRSACLearner:
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
         are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
 
-        ``imitation``: ``(name, rows, target actions, Q(s, a_target) or None, weight, margin)`` terms,
+        ``imitation``: :class:`Imitation` terms,
         each adding ``weight * max(mean|Q(s, a_pi)|, 1) * bc_loss`` on its rows from the same
         forward pass (its mean), Q-filtered where a Q is given (:func:`losses.bc_loss`). ``bc``
         clones the demo rows' actions; ``teacher`` the teacher's labels. With ``imitation_only``
@@ -264,11 +277,11 @@ class QRSACLearner:
                 value = critic_value(q_pi.detach())
                 # at least 1: with fresh critics (Q near 0) the terms still act from the first update
                 scale = value.abs().mean().clamp_min(1.0)
-        for name, rows, target, q_target, weight, margin in imitation:  # no Q target in the imitation-only start
-            filtered = (q_target, value[rows]) if q_target is not None else (None, None)
-            loss, kept = bc_loss(mean[rows], target, *filtered, margin=margin)
-            loss_policy = loss_policy + weight * scale * loss
-            metrics.update({f"loss_{name}": float(loss.detach()), f"{name}_kept": float(kept)})
+        for term in imitation:  # no Q target in the imitation-only start
+            filtered = (term.q_target, value[term.rows]) if term.q_target is not None else (None, None)
+            loss, kept = bc_loss(mean[term.rows], term.target, *filtered, margin=term.margin)
+            loss_policy = loss_policy + term.weight * scale * loss
+            metrics.update({f"loss_{term.name}": float(loss.detach()), f"{term.name}_kept": float(kept)})
         self.policy_opt.zero_grad(set_to_none=True)
         loss_policy.backward()
         self.critics.requires_grad_(True)

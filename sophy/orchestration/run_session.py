@@ -10,6 +10,7 @@ Metrics leave through ``sink(metrics, step)``; the CLI wires it to MLflow.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from collections.abc import Callable
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from sophy.agent.config import QRSACConfig
+from sophy.agent.qr_sac import write_atomic
 from sophy.core.errors import DivergenceError
 from sophy.env.config import EnvConfig
 from sophy.env.features import FeatureSpec
@@ -256,10 +258,6 @@ class RunSession:
         """Copy the checkpoint of the weights that drove this eval to ``checkpoints/best/``
         (atomically), with the eval's figures beside it. False when that epoch has no checkpoint
         (``trainer.checkpoint_every_epochs`` > 1, or the weights of update 0)."""
-        import json
-
-        from sophy.agent.qr_sac import write_atomic
-
         epoch_updates = self.spec.trainer.epoch_updates
         if policy_updates <= 0 or policy_updates % epoch_updates:
             return False
