@@ -55,7 +55,7 @@ def test_two_races_of_the_bench_on_one_grid_differ(tracks):
     policy = Policy(FeatureComputer(world, features).size, 2, QRSACConfig(hidden=[16, 16]), seed=0)
     cfg = StewardsConfig()
     race = lambda seed: bench.team_race(track, car, policy, features, 1, seed, None, swap=False, double=False,  # noqa: E731
-                                        stewards=cfg)
+                                        stewards=cfg, alone_mps=30.0)
     first, again, other = race(0), race(0), race(2)  # races 1 and 3 of a bench: the same grid
     assert first == again
     assert first != other

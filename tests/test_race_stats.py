@@ -182,3 +182,56 @@ def test_the_unsporting_rule_against_its_slow_reference():
     want = reference(contact, kind, ahead, straight, swiping(li, lj, vi, vj))
     np.testing.assert_array_equal(got, want)
     assert 0 < got.sum() < contact.sum()
+
+
+def test_the_car_ahead_within_a_second_is_the_nearest_in_front_at_the_follower_s_speed(tracks):
+    from sophy.selection.race import NONE_AHEAD, car_ahead_within
+
+    oval = tracks["oval"]
+    L = oval.length_m
+    # car 0 at 100 m, car 1 14.6 m on (10 m bumper to bumper), car 2 19.6 m on, car 3 behind the
+    # line (wrapping: 30 m behind car 0), car 4 parked 5 m ahead of car 3
+    s = np.array([100.0, 114.6, 119.6, 0.0, 0.0])
+    s[3] = np.mod(70.0, L)
+    s[4] = np.mod(79.6, L)
+    speed = np.array([20.0, 9.0, 30.0, 40.0, 0.0])
+    racing = np.array([True, True, True, True, False])
+    got = car_ahead_within(oval, s, speed, racing, 4.6, 1.0)
+    # car 0 (20 m/s: a reach of 20 m) sees car 1, 10 m on; car 1 (9 m/s) car 2, 0.4 m on
+    assert got[0] == 1
+    assert got[1] == 2  # 0.4 m bumper to bumper
+    assert got[2] == NONE_AHEAD  # nobody within 30 m in front
+    assert got[3] == 0  # the parked car 4 does not count; car 0 is 25.4 m away, within 40 m
+    assert car_ahead_within(oval, s, np.array([20.0, 9.0, 30.0, 20.0, 0.0]), racing, 4.6, 1.0)[3] == NONE_AHEAD
+
+
+def test_a_race_logs_each_change_of_order_and_how_long_a_faster_car_followed(tracks):
+    from sophy.selection.race import follow_share
+
+    oval = tracks["oval"]
+    car = get_car("gt3")
+    # the slow car starts 20 m ahead, on the left; the fast one behind it, on the right, passes it
+    from sophy.selection.race import Launch
+
+    entries = [Entry("slow", pid_offset_m=2.5, pid_speed_mps=20.0), Entry("fast", pid_offset_m=-2.5, pid_speed_mps=32.0)]
+    launch = Launch(s=np.array([30.0, 10.0]), lateral=np.array([2.5, -2.5]), speed=np.array([20.0, 32.0]))
+    res = run_race(oval, car, entries, laps=2, launch=launch)
+    cars = res.cars
+    assert cars["place"].tolist() == [2, 1] and cars["collisions"].sum() == 0
+    changes = res.place_changes
+    first = changes.iloc[:2]
+    assert sorted(zip(first["entry"], first["from_place"], first["to_place"])) == [("fast", 2, 1), ("slow", 1, 2)]
+    assert (first["lap"] == 1).all() and first["section"].iloc[0] in {s.name for s in oval.sections}
+    # every car's last change leaves it at its place on the road
+    for k, row in cars.iterrows():
+        mine = changes[changes["car"] == k]
+        assert mine["to_place"].iloc[-1] == row["road_place"]
+    assert cars["mean_speed_mps"].iloc[1] > cars["mean_speed_mps"].iloc[0]
+    # the fast car ran within 1 s behind the slow one until it was by; the slow one never
+    # ran behind a car slower than itself (once lapped it follows the faster car, which is not slower)
+    fast_mps, slow_mps = cars["mean_speed_mps"].iloc[1], cars["mean_speed_mps"].iloc[0]
+    share = follow_share(res, 1, fast_mps)
+    behind = (res.ahead[:, 1] == 0).mean()
+    assert 0.0 < share < 0.5 and share == pytest.approx(behind, abs=0.02)
+    assert follow_share(res, 0, slow_mps) == 0.0
+    assert follow_share(res, 1, slow_mps) == 0.0  # nobody ahead of it was slower than the slow car

@@ -63,9 +63,18 @@ class RaceResult:
     passes_by_section: dict[str, int]
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # x, y, yaw per step for replays
     incidents: pd.DataFrame = field(default_factory=pd.DataFrame)  # the stewards' decisions, in order
+    #: Every change of order on the road: step, car, entry, the car's race lap, the section, and
+    #: its place before and after (1 = first on the road).
+    place_changes: pd.DataFrame = field(default_factory=pd.DataFrame)
+    #: [steps, cars]: the car each car ran within FOLLOW_S behind (its index; NONE_AHEAD if none,
+    #: NOT_RACING once it has finished or retired). :func:`follow_share` reads it.
+    ahead: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int16))
 
 
 RETIRE_M = 10.0
+#: A car this close behind another (its bumper gap over its own speed, s) is following it.
+FOLLOW_S = 1.0
+NONE_AHEAD, NOT_RACING = -1, -2
 #: Grid-start jitter (m): uniform along the track, and across it, per car and race.
 LAUNCH_JITTER_M = (0.5, 0.2)
 
@@ -127,6 +136,8 @@ def run_race(
     section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
     passes_before = np.zeros(n, np.int64)
     holders = {"state": world.state, "world": world, "stewards": judges}
+    order = _Order(track, world.distance_m, laps)
+    ahead = []
     for t in range(int(limit / STEP_DT)):
         obs = race.step(drive.actions(obs)).obs
         judges.update()
@@ -134,8 +145,13 @@ def run_race(
             section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
         passes_before = stats.passes.copy()
         dist = world.distance_m.copy()
+        racing = flag.racing()
+        speed = race.speed()
+        ahead.append(np.where(racing, car_ahead_within(track, world.state.s, speed, racing, car.length_m, FOLLOW_S),
+                              NOT_RACING).astype(np.int16))
         flag.update(t, dist)
-        gaps.append(gaps_s(dist, np.where(world.active, race.speed(), 0.0)))
+        order.update(t, dist, flag.finished_at, world.section)
+        gaps.append(gaps_s(dist, np.where(world.active, speed, 0.0)))
         if record:
             for key, (holder, attr) in TRACE_KEYS.items():
                 trace[key].append(getattr(holders[holder], attr).copy())
@@ -144,7 +160,56 @@ def run_race(
     judges.finish()
     table = _result_table(entries, world, stats, judges, flag.finished_at, flag.retired, start_dist, stats.t * STEP_DT)
     return RaceResult(table, np.array(gaps), section_of_pass, {k: np.array(v) for k, v in trace.items()} if record else {},
-                      judges.log())
+                      judges.log(), order.table([e.name for e in entries]), np.array(ahead, np.int16).reshape(-1, n))
+
+
+def car_ahead_within(track: Track, s: np.ndarray, speed_mps: np.ndarray, racing: np.ndarray, car_length_m: float,
+                     window_s: float) -> np.ndarray:
+    """For each car, the nearest racing car in front of it on the track (a bumper gap over 0) no
+    more than ``window_s`` of its own speed away, lapped cars included: its index, or NONE_AHEAD."""
+    gap = track.along_gap(s[None, :], s[:, None]) - car_length_m  # [i, j]: j's bumper gap ahead of i
+    reach = np.maximum(speed_mps, 1.0)[:, None] * window_s
+    near = racing[None, :] & (gap > 0.0) & (gap <= reach)
+    np.fill_diagonal(near, False)
+    gap = np.where(near, gap, np.inf)
+    return np.where(near.any(axis=1), np.argmin(gap, axis=1), NONE_AHEAD)
+
+
+def follow_share(result: RaceResult, car: int, faster_mps: float) -> float:
+    """The share of car ``car``'s race (its steps until it finished or retired) that it spent
+    within FOLLOW_S behind a car whose mean speed over the race was under ``faster_mps`` (the
+    speed it drives alone, say): how long a faster car stayed behind a slower one."""
+    mine = result.ahead[:, car]
+    racing = mine != NOT_RACING
+    if not racing.any():
+        return 0.0
+    slower = result.cars["mean_speed_mps"].to_numpy() < faster_mps
+    behind_slower = (mine >= 0) & slower[np.maximum(mine, 0)]
+    return float(behind_slower[racing].mean())
+
+
+class _Order:
+    """The order on the road, step by step, and each change of it: who gained or lost a place,
+    on which race lap (the first line crossing after the start begins lap 1; the run to it counts
+    as lap 1) and in which section."""
+
+    def __init__(self, track: Track, start_dist: np.ndarray, laps: int):
+        self.track, self.laps = track, laps
+        self.first_line = np.floor(start_dist.max() / track.length_m)
+        self.place = standings(start_dist, np.full(start_dist.size, np.nan))
+        self.rows: list[tuple] = []
+
+    def update(self, t: int, dist: np.ndarray, finished_at: np.ndarray, section: np.ndarray) -> None:
+        place = standings(dist, finished_at)
+        for k in np.flatnonzero(place != self.place):
+            lap = int(np.clip(np.floor(dist[k] / self.track.length_m) - self.first_line, 1, self.laps))
+            self.rows.append((t + 1, int(k), lap, self.track.sections[section[k]].name, int(self.place[k]), int(place[k])))
+        self.place = place
+
+    def table(self, names: list[str]) -> pd.DataFrame:
+        df = pd.DataFrame(self.rows, columns=["step", "car", "lap", "section", "from_place", "to_place"])
+        df.insert(2, "entry", [names[k] for k in df["car"]])
+        return df
 
 
 class _Flag:
@@ -255,6 +320,9 @@ def _result_table(entries: list[Entry], world, stats: RaceStats, judges: Steward
             "at_fault_collisions": int(counts["at_fault_collisions"][k]), "passes": int(counts["passes"][k]),
             "clean_passes": int(counts["clean_passes"][k]),
             "distance_driven_m": float(final_dist[k] - start_dist[k]),  # what the car drove, retired or not
+            # its mean speed over its race (to its flag, or to the end for a car that did not finish)
+            "mean_speed_mps": float((final_dist[k] - start_dist[k]) / max(finished_at[k] if np.isfinite(finished_at[k])
+                                                                          else elapsed_s, STEP_DT)),
             "gap_to_leader_m": float(final_dist.max() - final_dist[k]),  # where it ended, behind the car furthest on
         })
     return pd.DataFrame(rows)
