@@ -39,12 +39,12 @@ bench: install
 	$(BIN)/python -m pip install -q -e '.[test,bench]'
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-# The main job on the embedded defaults: a short training (local Ray cluster, SQLite MLflow
-# under runs/), selection with a round robin (the champion alias), a race of the champion
+# The main job on the embedded defaults: a short training of the racecraft recipe (local Ray
+# cluster, SQLite MLflow under runs/), selection with a round robin (the champion alias), a race of the champion
 # from the back of a grid of three built-in AI cars, 2 laps (a GIF under runs/race/; it ends
 # with where the video, the champion and the MLflow UI are).
 demo: install
-	$(BIN)/sophy train trainer.max_minutes=8
+	$(BIN)/sophy train experiment=racecraft trainer.max_minutes=8
 	$(BIN)/sophy select --round-robin
 	$(BIN)/sophy tracks show maggiore
 	$(BIN)/sophy race --track maggiore --laps 2 ai ai ai champion

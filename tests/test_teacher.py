@@ -23,13 +23,14 @@ from sophy.sim.drivers import BuiltinAI
 from sophy.sim.track_io import get_track
 
 
-def teaching_worker(n_worlds=1, n_step=1, pace=0.9):
-    mix = ScenarioMix.from_dict({"name": "tt", "scenarios": [{"name": "time_trial", "share": 1.0}]})
+def teaching_worker(n_worlds=1, n_step=1, pace=0.9, scenario=None, n_cars=1, clear_m=0.0):
+    mix = ScenarioMix.from_dict({"name": "tt", "scenarios": [scenario or {"name": "time_trial", "share": 1.0}]})
     env = EnvConfig()
     env.features.n_course_points, env.features.max_nearby = 10, 2
     algo = QRSACConfig(hidden=[16, 16], n_step=n_step, teacher_weight=1.0)
     return RolloutWorker(0, get_track("oval"), get_car("gt3"), RewardConfig(), env, mix, None, algo,
-                         n_worlds=n_worlds, n_cars=1, stuck_reset_s=0.0, teacher_pace=pace, seed=5)
+                         n_worlds=n_worlds, n_cars=n_cars, stuck_reset_s=0.0, teacher_pace=pace,
+                         teacher_clear_m=clear_m, seed=5)
 
 
 def test_the_label_is_the_ais_action_in_the_cars_own_state():
@@ -257,3 +258,31 @@ def test_after_the_handover_the_imitation_counts_only_the_distance_past_its_marg
     past = torch.relu((torch.tanh(mean) - torch.as_tensor(b.teacher_action[:8])).abs() - 0.5)
     assert m["loss_teacher"] == pytest.approx(float(past.pow(2).sum(dim=1).mean()), rel=1e-5, abs=1e-7)
     assert m["teacher_weight"] == 2.0  # a floor of 1.0 keeps the scheduled weight
+
+
+def test_a_car_is_clear_of_traffic_only_with_no_active_car_that_close_either_way():
+    from sophy.rollout.worker import clear_of_traffic
+    from sophy.sim.world import World
+
+    oval = get_track("oval")
+    world = World(oval, get_car("gt3"), 2, 3)
+    active = np.array([[True, True, True], [True, False, True]])
+    # world 0: cars 20 m apart and one alone; world 1: a parked car beside car 0, and car 2
+    # 15 m behind car 0 across the line
+    s = np.array([[10.0, 30.0, 200.0], [10.0, 15.0, oval.length_m - 5.0]])
+    world.reset(active, s, np.zeros((2, 3)), np.full((2, 3), 20.0))
+    assert clear_of_traffic(world, 25.0)[[0, 1, 2, 3, 5]].tolist() == [False, False, True, False, False]
+    assert clear_of_traffic(world, 12.0)[[0, 1, 2, 3, 5]].tolist() == [True, True, True, True, True]
+
+
+def test_with_teacher_clear_m_a_car_in_traffic_carries_no_label():
+    behind = {"name": "behind", "share": 1.0, "opponents": 1, "opponent_kind": "ai", "formation": "behind",
+              "spacing_m": [8.0, 12.0], "time_limit_s": 100.0}
+    task = lambda wid: Task(TRAIN, "behind", 3, 1e3)  # noqa: E731
+    for clear_m, labelled in ((0.0, True), (50.0, False)):
+        worker = teaching_worker(scenario=behind, n_cars=2, clear_m=clear_m)
+        chunk = worker.collect(3, task)
+        (batch,) = chunk.transitions.values()
+        assert len(batch) == 3  # the agent car's windows
+        assert np.isfinite(batch.teacher_action).all() == labelled
+        assert np.isnan(batch.teacher_action).all() == (not labelled)

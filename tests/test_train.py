@@ -106,6 +106,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["algo.teacher_weight=-1"], "teacher_weight must be >= 0"),
     (["algo.teacher_floor=2"], "teacher_floor must be in [0, 1]"),
     (["trainer.teacher_pace=2"], "trainer.teacher_pace must be within [0.1, 1.05]"),
+    (["trainer.teacher_clear_m=-5"], "trainer.teacher_clear_m must be >= 0"),
     (["track=sepang"], "sophy tracks fetch sepang"),  # a circuit of the TUM database not fetched yet
 ])
 def test_bad_overrides_exit_2_with_one_line_and_no_run(tmp_path, monkeypatch, capfd, args, message):

@@ -1,19 +1,17 @@
 # @package _global_
-# Racecraft on Maggiore (issue 33): the passing mix from a time-trial warm start (give it:
-# trainer.init_from=<time-trial checkpoint>). A foul costs what the stewards charge for it
-# (reward.weights.foul, metres of progress per penalty second, about the race speed), once, not
-# a flag on every step of contact; the teacher labels every state, traffic included (the
-# built-in AI's manners), through the Q filter of the warm critics, so RL may pass where the
-# AI would not. docs/learning.md, "Racecraft that passes".
+# Racecraft on Maggiore (issue 43), from scratch, what `make demo` trains: the maggiore_racecraft
+# mix (a quarter time trial; behind slower AI and PID cars, side by side, from the back of a
+# standing grid, team races), the teacher labelling every state, traffic included, at its held
+# weight, a foul priced at half what the stewards charge for it. The teacher drives at 0.97,
+# 3 % under the AI's fastest clean pace at Maggiore (1.00): at 1.00 the students lapped at the
+# teacher's own lap and lost it again (1 v 0 evals clean 0.17 of the time over a 12-minute run),
+# at 0.97 they held it (0.68). docs/learning.md, "Racecraft from scratch".
 defaults:
-  - override /scenarios: maggiore_passing
+  - override /scenarios: maggiore_racecraft
 reward:
-  weights: {collision: 4.0, unsporting: 0.0, foul: 40.0}
+  weights: {collision: 4.0, unsporting: 0.0, foul: 20.0}
 algo:
-  teacher_weight: 2.0
-  teacher_q_filter: true
-  teacher_only_updates: 0
   teacher_decay_updates: 0
 trainer:
   max_minutes: 30.0
-  demo_share: 0.0
+  teacher_pace: 0.97

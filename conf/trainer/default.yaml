@@ -24,3 +24,4 @@ demo_task_share: 0.34       # share of tasks driven by the built-in AI while it 
 demo_pace: [0.9, 1.0]       # their pace, as fractions of the reference speed profile
 init_from: null            # warm start: a checkpoint's networks (file, folder or models:/ URI); fresh counters
 teacher_pace: null          # the teacher's pace when algo.teacher_weight > 0 (null: the AI's fastest clean pace, found and cached)
+teacher_clear_m: 0.0         # > 0: the teacher labels only cars with no other car this close along the track (m); RL alone races in traffic

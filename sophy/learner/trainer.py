@@ -67,6 +67,10 @@ class TrainerConfig:
     #: The teacher's pace (algo.teacher_weight > 0), a fraction of the reference speed profile;
     #: None finds the AI's fastest clean pace for the track and car (sophy/scenarios/teacher.py).
     teacher_pace: float | None = None
+    #: The teacher labels only the states of a car with no other car within this many metres
+    #: along the track, ahead or behind (0: every state, traffic included): the built-in AI
+    #: teaches the lap, and RL alone decides how to race a car nearby.
+    teacher_clear_m: float = 0.0
     #: A warm start: a checkpoint (file or folder) whose networks and entropy temperature the
     #: learner starts from; optimisers, counters, replay and population start fresh.
     init_from: str | None = None
@@ -87,6 +91,8 @@ class TrainerConfig:
             raise SophyInputError(f"trainer.demo_floor must be in [0, 1), got {self.demo_floor:g}")
         if len(self.demo_pace) != 2 or not 0.1 <= min(self.demo_pace) <= max(self.demo_pace) <= 1.05:
             raise SophyInputError("trainer.demo_pace must be [lo, hi] within [0.1, 1.05]")
+        if self.teacher_clear_m < 0:
+            raise SophyInputError(f"trainer.teacher_clear_m must be >= 0, got {self.teacher_clear_m:g}")
         if self.teacher_pace is not None and not 0.1 <= self.teacher_pace <= 1.05:
             raise SophyInputError(f"trainer.teacher_pace must be within [0.1, 1.05] or null, got {self.teacher_pace:g}")
 

@@ -81,6 +81,7 @@ def build_worker(spec: RunSpec, population: Population, worker_id: int) -> Rollo
         c.worlds_per_worker, c.cars_per_world, ai_pace=tuple(spec.opponents.builtin_ai.pace),
         mistake_lookback_s=spec.trainer.mistake_lookback_s, warmup_speed_mph=tuple(spec.trainer.warmup_speed_mph),
         demo_pace=tuple(spec.trainer.demo_pace), teacher_pace=resolve_teacher(spec),
+        teacher_clear_m=spec.trainer.teacher_clear_m,
         stuck_reset_s=spec.trainer.stuck_reset_s, eval_laps=spec.trainer.eval_laps,
         seed=spec.seed * 1000 + worker_id * 97,
     )

@@ -146,6 +146,7 @@ class RolloutWorker:
         eval_laps: int = 1,
         demo_pace: tuple[float, float] = (0.9, 1.0),
         teacher_pace: float | None = None,
+        teacher_clear_m: float = 0.0,
         seed: int = 0,
     ):
         self.worker_id = worker_id
@@ -163,6 +164,7 @@ class RolloutWorker:
         # The teacher (algo.teacher_weight > 0): a noiseless AI that labels every learning car's
         # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
         self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.teacher_weight > 0 else None
+        self.teacher_clear_m = teacher_clear_m  # > 0: no label for a car with another this close
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
@@ -290,6 +292,8 @@ class RolloutWorker:
                 # the teacher's action in each car's present state: the label of this step's obs
                 labels = self.teacher.actions(cars).reshape(-1, 2)[cars].astype(np.float32)
                 labels[exploit] = np.nan  # eval cars are never labelled (nor recorded)
+                if self.teacher_clear_m > 0:
+                    labels[~clear_of_traffic(self.world, self.teacher_clear_m)[cars]] = np.nan
             t1 = time.perf_counter()
             timers["rollout_teacher"] += t1 - t_teacher
             step = self.race.step(actions)
@@ -469,3 +473,14 @@ def _scatter_rows(n: int, cars: np.ndarray, rows: np.ndarray) -> np.ndarray:
     out = np.zeros((n, rows.shape[1]), np.float32)
     out[cars] = rows
     return out
+
+
+def clear_of_traffic(world, clear_m: float) -> np.ndarray:
+    """Per car of ``world``: whether no other active car of its world is within ``clear_m``
+    metres of it along the track, ahead or behind."""
+    s = world.state.s.reshape(world.n_worlds, world.n_cars)
+    active = world.active.reshape(world.n_worlds, world.n_cars)
+    gap = np.abs(world.track.along_gap(s[:, None, :], s[:, :, None]))  # [w, i, j]
+    near = (gap < clear_m) & active[:, None, :]
+    near[:, np.arange(world.n_cars), np.arange(world.n_cars)] = False
+    return ~near.any(axis=2).reshape(-1)
