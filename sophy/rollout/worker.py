@@ -287,13 +287,7 @@ class RolloutWorker:
             if demo.any():
                 actions[demo] = self.demo_ai.actions(cars[demo]).reshape(-1, 2)[cars[demo]]
             t_teacher = time.perf_counter()
-            labels = None
-            if self.teacher is not None and not (exploit.all()):
-                # the teacher's action in each car's present state: the label of this step's obs
-                labels = self.teacher.actions(cars).reshape(-1, 2)[cars].astype(np.float32)
-                labels[exploit] = np.nan  # eval cars are never labelled (nor recorded)
-                if self.teacher_clear_m > 0:
-                    labels[~clear_of_traffic(self.world, self.teacher_clear_m)[cars]] = np.nan
+            labels = self._labels(cars, exploit)
             t1 = time.perf_counter()
             timers["rollout_teacher"] += t1 - t_teacher
             step = self.race.step(actions)
@@ -319,6 +313,18 @@ class RolloutWorker:
                 self._launch(int(w), next_task(self.worker_id))
         self.car_steps_total += car_steps
         return Chunk({k: TransitionBatch.concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
+
+    def _labels(self, cars: np.ndarray, exploit: np.ndarray) -> np.ndarray | None:
+        """The teacher's action in each car's present state (the label of this step's obs), NaN
+        for eval cars (never labelled nor recorded) and, with ``teacher_clear_m``, for cars in
+        traffic; None without a teacher or when every car is an eval car."""
+        if self.teacher is None or exploit.all():
+            return None
+        labels = self.teacher.actions(cars).reshape(-1, 2)[cars].astype(np.float32)
+        labels[exploit] = np.nan
+        if self.teacher_clear_m > 0:
+            labels[~clear_of_traffic(self.world, self.teacher_clear_m)[cars]] = np.nan
+        return labels
 
     def _update_stuck(self, cars: np.ndarray) -> None:
         world = self.world

@@ -133,24 +133,17 @@ def run_race(
     drive = _Drivers(race, entries, switch)
     obs = race.observe()
     gaps, trace = [], {key: [] for key in TRACE_KEYS}
-    section_of_pass: dict[str, int] = {sec.name: 0 for sec in track.sections}
-    passes_before = np.zeros(n, np.int64)
     holders = {"state": world.state, "world": world, "stewards": judges}
-    order = _Order(track, world.distance_m, laps)
-    ahead = []
+    road = _RoadLog(track, world.distance_m, laps, car.length_m)
     for t in range(int(limit / STEP_DT)):
         obs = race.step(drive.actions(obs)).obs
         judges.update()
-        for k in np.flatnonzero(stats.passes > passes_before):
-            section_of_pass[track.sections[world.section[k]].name] += int(stats.passes[k] - passes_before[k])
-        passes_before = stats.passes.copy()
+        road.count_passes(stats.passes, world.section)
         dist = world.distance_m.copy()
-        racing = flag.racing()
         speed = race.speed()
-        ahead.append(np.where(racing, car_ahead_within(track, world.state.s, speed, racing, car.length_m, FOLLOW_S),
-                              NOT_RACING).astype(np.int16))
+        road.follow(world.state.s, speed, flag.racing())
         flag.update(t, dist)
-        order.update(t, dist, flag.finished_at, world.section)
+        road.update(t, dist, flag.finished_at, world.section)
         gaps.append(gaps_s(dist, np.where(world.active, speed, 0.0)))
         if record:
             for key, (holder, attr) in TRACE_KEYS.items():
@@ -159,8 +152,8 @@ def run_race(
             break
     judges.finish()
     table = _result_table(entries, world, stats, judges, flag.finished_at, flag.retired, start_dist, stats.t * STEP_DT)
-    return RaceResult(table, np.array(gaps), section_of_pass, {k: np.array(v) for k, v in trace.items()} if record else {},
-                      judges.log(), order.table([e.name for e in entries]), np.array(ahead, np.int16).reshape(-1, n))
+    return RaceResult(table, np.array(gaps), road.passes_by_section, {k: np.array(v) for k, v in trace.items()} if record else {},
+                      judges.log(), road.table([e.name for e in entries]), road.ahead_array(n))
 
 
 def car_ahead_within(track: Track, s: np.ndarray, speed_mps: np.ndarray, racing: np.ndarray, car_length_m: float,
@@ -188,16 +181,34 @@ def follow_share(result: RaceResult, car: int, faster_mps: float) -> float:
     return float(behind_slower[racing].mean())
 
 
-class _Order:
+class _RoadLog:
     """The order on the road, step by step, and each change of it: who gained or lost a place,
     on which race lap (the first line crossing after the start begins lap 1; the run to it counts
-    as lap 1) and in which section."""
+    as lap 1) and in which section; which car each car ran within FOLLOW_S behind; and the passes
+    made in each section."""
 
-    def __init__(self, track: Track, start_dist: np.ndarray, laps: int):
-        self.track, self.laps = track, laps
+    def __init__(self, track: Track, start_dist: np.ndarray, laps: int, car_length_m: float):
+        self.track, self.laps, self.car_length_m = track, laps, car_length_m
         self.first_line = np.floor(start_dist.max() / track.length_m)
         self.place = standings(start_dist, np.full(start_dist.size, np.nan))
         self.rows: list[tuple] = []
+        self.ahead: list[np.ndarray] = []
+        self.passes_by_section: dict[str, int] = {sec.name: 0 for sec in track.sections}
+        self.passes_before = np.zeros(start_dist.size, np.int64)
+
+    def count_passes(self, passes: np.ndarray, section: np.ndarray) -> None:
+        """This step's new passes (the race statistics' counts), by the section of the passer."""
+        for k in np.flatnonzero(passes > self.passes_before):
+            self.passes_by_section[self.track.sections[section[k]].name] += int(passes[k] - self.passes_before[k])
+        self.passes_before = passes.copy()
+
+    def follow(self, s: np.ndarray, speed: np.ndarray, racing: np.ndarray) -> None:
+        """This step's car ahead of each car (NOT_RACING for a car that has finished or retired)."""
+        near = car_ahead_within(self.track, s, speed, racing, self.car_length_m, FOLLOW_S)
+        self.ahead.append(np.where(racing, near, NOT_RACING).astype(np.int16))
+
+    def ahead_array(self, n: int) -> np.ndarray:
+        return np.array(self.ahead, np.int16).reshape(-1, n)
 
     def update(self, t: int, dist: np.ndarray, finished_at: np.ndarray, section: np.ndarray) -> None:
         place = standings(dist, finished_at)
