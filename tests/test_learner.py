@@ -49,8 +49,8 @@ def test_critic_gradients_clipped_to_global_norm_and_pre_clip_norm_logged():
     m = learner.update(batch(reward_scale=1e3))  # huge targets: gradients far above the clip
     assert m["critic_grad_norm"] > 0.5
     # Adam normalises step sizes, so check the clip on the gradients Adam saw instead.
-    grads = [learner.critic_opt.state[p]["exp_avg"] / (1 - 0.9) for p in learner.critics.parameters()]
-    norm = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
+    # (the critics' parameters are views of one buffer, which Adam steps as one tensor)
+    norm = torch.linalg.vector_norm(learner.critic_opt.state[learner.critic_flat.flat]["exp_avg"] / (1 - 0.9))
     assert norm == pytest.approx(0.5, rel=1e-4)
     assert any(not torch.equal(a, b) for a, b in zip(critic0, learner.critics.parameters()))
 

@@ -340,7 +340,8 @@ def test_a_rollout_actor_killed_mid_run_is_restarted_and_the_run_goes_on(tmp_pat
     from sophy.orchestration.run_session import RunSession
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path))
-    cfg = composed(["experiment=smoke", "trainer.max_epochs=5", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5"])
+    cfg = composed(["experiment=smoke", "trainer.max_epochs=5", "cluster.rollout_workers=2", "cluster.cpus_per_worker=0.5",
+                    "cluster.colocate=false"])  # rollout actors beside the learner
     spec, _ = build_run_spec(cfg, tmp_path / "run")
     start_ray(spec.cluster)
     try:
@@ -416,13 +417,16 @@ def test_ray_smoke_ignores_a_stale_cluster_file_and_a_named_dead_cluster_exits_2
         env.pop("RAY_ADDRESS", None)
         run = lambda *args: subprocess.run([sys.executable, "-m", "sophy.cli.main", "train", *args],  # noqa: E731
                                            capture_output=True, text=True, env=env, timeout=300)
-        # the Ray smoke run: a local cluster with one rollout worker, despite the stale file
+        # the Ray smoke run: a local cluster, despite the stale file, on the defaults: the
+        # learner actor runs its rollout worker in turns with its updates (cluster.colocate)
         proc = run("experiment=smoke", "trainer.max_epochs=2")
         assert proc.returncode == 0, proc.stderr[-2000:]
         run_dir = only_run_dir(tmp_path)
         assert torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)["extra"]["epoch"] == 2
         _, runs = mlflow_runs(tmp_path)
         assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
+        assert runs[0].data.metrics["timers.rollout_policy_s"] > 0  # the actor's own worker drove
+        assert runs[0].data.params["cluster.colocate"] == "True"
         dead = run("experiment=smoke", "cluster.address=127.0.0.1:6999")
         lines = dead.stderr.strip().splitlines()
         assert dead.returncode == 2 and len(lines) == 1 and "no live Ray cluster" in lines[0], dead.stderr[-2000:]

@@ -36,5 +36,5 @@ teacher_handover_policy_lr: null # ... and the policy learns at this rate (null:
 teacher_handover_margin: 0.0 # ... and the imitation counts only each action's distance past this margin
 batch_size: 256
 precision: auto           # bf16 matmuls where the CPU has AMX, else fp32 (fp32 | bf16 force one)
-threads: 2                # the learner's torch threads: it is the bottleneck on 2 cores (0: torch's default)
+threads: null             # the learner's torch threads; null: its CPUs in the cluster (cluster.cpus_learner on Ray), 0: torch's default
 seed: ${seed}             # follows the run seed (sophy train seed=K)

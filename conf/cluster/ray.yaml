@@ -3,6 +3,7 @@ runner: ray
 address: auto
 num_cpus: null
 rollout_workers: 4
+colocate: false             # rollout actors beside the learner
 worlds_per_worker: 4
 cars_per_world: 20
 cpus_per_worker: 1.0

@@ -96,8 +96,10 @@ class QRSACConfig:
     #: AMX; else fp32), ``fp32`` or ``bf16`` (sophy/agent/precision.py). Weights, optimiser
     #: state, output layers, losses and checkpoints stay float32 in every case.
     precision: str = "auto"
-    #: Torch intra-op threads for the learner; 0 keeps torch's default.
-    threads: int = 0
+    #: Torch intra-op threads for the learner; 0 keeps torch's default. None: the learner's own
+    #: CPUs, which ``sophy train`` resolves from the cluster (``cli/schema.py:learner_threads``),
+    #: and torch's default elsewhere (a bench, the gym loop).
+    threads: int | None = None
     seed: int = 0
     #: The divergence guard: an update whose losses, gradient norms, Q or targets are
     #: non-finite or larger than this in magnitude stops the run (the last good checkpoint stays).

@@ -160,5 +160,12 @@ def bc_loss(mean: torch.Tensor, demo_action: torch.Tensor, q_demo: torch.Tensor 
 
 @torch.no_grad()
 def polyak_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
-    """``target <- (1 - tau) target + tau online``, in place (one multi-tensor lerp)."""
+    """``target <- (1 - tau) target + tau online``, in place: one lerp over the whole buffer
+    where both networks keep their parameters flat (``sophy.agent.flat``), whose shadow it then
+    refreshes; else one multi-tensor lerp."""
+    t, o = getattr(target, "flat_params", None), getattr(online, "flat_params", None)
+    if t is not None and o is not None:
+        t.flat.lerp_(o.flat, tau)
+        t.refresh()
+        return
     torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)

@@ -17,19 +17,22 @@ Speed on a CPU (measured with ``bench/learner_throughput.py``; docs/learning.md)
   never the large ``[K, B, obs_dim]`` one of the observations;
 - :class:`MaskDropout` draws its masks from a numpy bit generator when one is attached (the
   learner attaches its own), 4-6x cheaper than torch's CPU ``bernoulli_``;
-- ``compute_dtype = torch.bfloat16`` runs the hidden layers' matmuls in bf16 (autocast) for a
-  CPU with bf16 matrix units (``sophy.agent.precision``); the output layers, and so Q and the
-  action distribution, stay float32: bf16 resolves steps of 0.25 at Q = 40.
+- ``compute_dtype = torch.bfloat16`` runs the hidden layers in bf16 for a CPU with bf16 matrix
+  units (``sophy.agent.precision``): the matmuls, LayerNorms and ReLUs, with the weights read
+  from the learner's bf16 shadow of them (``sophy.agent.flat``) or cast once a pass, not around
+  every op as autocast does. The output layers, and so Q and the action distribution, stay
+  float32: bf16 resolves steps of 0.25 at Q = 40.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 
 import numpy as np
 import torch
 from torch import nn
+
+from sophy.agent.flat import low_view
 
 LOG_STD_MIN = -40.0
 LOG_STD_MAX = 4.0
@@ -72,13 +75,6 @@ def mlp(sizes: list[int], dropout: float = 0.0) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def matmul_precision(dtype: torch.dtype | None):
-    """The context of a network's hidden layers: bf16 autocast on the CPU, or nothing."""
-    if dtype is None or dtype == torch.float32:
-        return contextlib.nullcontext()
-    return torch.autocast("cpu", dtype=dtype)
-
-
 def squashed_log_prob(u: torch.Tensor, eps: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
     """log pi(tanh(u)) summed over action dims, shape ``[B, 1]``.
 
@@ -104,6 +100,10 @@ class SquashedGaussianPolicy(nn.Module):
         #: the hidden layers' matmul dtype (None: float32); the head is always float32
         self.compute_dtype: torch.dtype | None = None
 
+    @property
+    def body_has_dropout(self) -> bool:
+        return any(isinstance(m, MaskDropout) for m in self.body)
+
     def attach_mask_rng(self, rng: np.random.Generator | None) -> None:
         """Draw this network's dropout masks from ``rng`` (see :class:`MaskDropout`)."""
         for m in self.modules():
@@ -111,8 +111,7 @@ class SquashedGaussianPolicy(nn.Module):
                 m.rng = rng
 
     def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        with matmul_precision(self.compute_dtype):
-            h = self.body(obs)
+        h = self.body(obs) if self.compute_dtype is None else self._body_low(obs, self.compute_dtype)
         mean, raw = self.head(h.float()).chunk(2, dim=-1)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1.0)
         return mean, log_std
@@ -129,6 +128,17 @@ class SquashedGaussianPolicy(nn.Module):
         eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
         u = mean + log_std.exp() * eps
         return torch.tanh(u), squashed_log_prob(u, eps, log_std)
+
+    def _body_low(self, obs: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+        """The hidden layers with their matmuls, ReLUs and dropout in ``dtype``: each weight cast
+        once a pass (autocast would cast around every op, and back to float32 for some)."""
+        x = obs.to(dtype)
+        for layer in self.body:
+            if isinstance(layer, nn.Linear):
+                x = nn.functional.linear(x, low_view(self, layer.weight, dtype), low_view(self, layer.bias, dtype))
+            else:
+                x = layer(x)
+        return x
 
     @torch.no_grad()
     def exploit(self, obs: torch.Tensor) -> torch.Tensor:
@@ -169,19 +179,23 @@ class QuantileCritics(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         k, d = self.n_critics, self.obs_dim
         last = len(self.weights) - 1
-        with matmul_precision(self.compute_dtype):
-            w0, b0 = self.weights[0], self.biases[0]
-            if act.requires_grad and not obs.requires_grad:
-                # the policy's pass: obs @ W_obs + act @ W_act (row blocks of one weight), so the
-                # backward computes the action's input gradient only, not the observations'
-                x = torch.baddbmm(b0, obs.unsqueeze(0).expand(k, -1, -1), w0[:, :d])
-                x = torch.baddbmm(x, act.unsqueeze(0).expand(k, -1, -1), w0[:, d:])
-            else:  # one matmul; the weight's gradient in one piece
-                x = torch.baddbmm(b0, torch.cat([obs, act], dim=-1).unsqueeze(0).expand(k, -1, -1), w0)
-            for i in range(last):
-                if i > 0:
-                    x = torch.baddbmm(self.biases[i], x, self.weights[i])
-                if self.layer_norm:
-                    x = nn.functional.layer_norm(x, x.shape[-1:]) * self.norm_gains[i] + self.norm_biases[i]
-                x = torch.relu(x)
+        dtype = self.compute_dtype or torch.float32
+        low = (lambda t: t.to(dtype))  # noqa: E731
+        par = (lambda p: low_view(self, p, dtype))  # noqa: E731  (a FlatParams shadow: no cast)
+        # the hidden layers run in ``dtype`` throughout
+        w0, b0 = par(self.weights[0]), par(self.biases[0])
+        if act.requires_grad and not obs.requires_grad:
+            # the policy's pass: obs @ W_obs + act @ W_act (row blocks of one weight), so the
+            # backward computes the action's input gradient only, not the observations'
+            x = torch.baddbmm(b0, low(obs).unsqueeze(0).expand(k, -1, -1), w0[:, :d])
+            x = torch.baddbmm(x, low(act).unsqueeze(0).expand(k, -1, -1), w0[:, d:])
+        else:  # one matmul; the weight's gradient in one piece
+            x = torch.baddbmm(b0, torch.cat([low(obs), low(act)], dim=-1).unsqueeze(0).expand(k, -1, -1), w0)
+        for i in range(last):
+            if i > 0:
+                x = torch.baddbmm(par(self.biases[i]), x, par(self.weights[i]))
+            if self.layer_norm:
+                x = torch.addcmul(par(self.norm_biases[i]), nn.functional.layer_norm(x, x.shape[-1:]),
+                                  par(self.norm_gains[i]))
+            x = torch.relu(x)
         return torch.baddbmm(self.biases[last], x.float(), self.weights[last])

@@ -15,7 +15,6 @@ import torch
 from sophy.agent.config import QRSACConfig
 from sophy.agent.qr_sac import load_checkpoint
 from sophy.agent.networks import SquashedGaussianPolicy
-from sophy.agent.precision import compute_dtype, resolve_precision
 
 
 class Policy:
@@ -23,10 +22,11 @@ class Policy:
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.config = config
         self.net = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
-        # the forward's matmuls in bf16 only where the CPU has bf16 matrix units: a checkpoint
-        # trained with a forced bf16 still drives at full speed (fp32) on a machine without them
-        requested = "auto" if config.precision == "bf16" else config.precision
-        self.net.compute_dtype = compute_dtype(resolve_precision(requested))
+        # Acting runs in float32 whatever the learner's precision: for the tens of cars of a
+        # step, bf16's casts cost more than its matmuls save (60 cars on an AMX Xeon, 2 threads:
+        # 0.55 ms a step in fp32 against 0.73 in bf16; docs/speed.md), and a checkpoint drives
+        # the same on every CPU.
+        self.net.compute_dtype = None
         self.generator = torch.Generator().manual_seed(seed)
         self.version = 0
 
@@ -42,6 +42,27 @@ class Policy:
         self.net.load_state_dict(weights)
         if version is not None:
             self.version = version
+
+    def act_mixed(self, obs: np.ndarray, explore: np.ndarray) -> np.ndarray:
+        """``[B, act_dim]`` actions: sampled in the rows where ``explore`` is set, the squashed
+        mean in the others. Without dropout both come from one forward pass of all the rows
+        (the rollout's step: training and eval cars together); with it, one pass each."""
+        explore = np.asarray(explore, bool)
+        if self.net.body_has_dropout:
+            out = np.empty((len(obs), self.act_dim), np.float32)
+            for rows, sampled in ((explore, True), (~explore, False)):
+                if rows.any():
+                    out[rows] = self.act(obs[rows], explore=sampled)
+            return out
+        with torch.no_grad():
+            mean, log_std = self.net.distribution(torch.as_tensor(np.asarray(obs, dtype=np.float32)))
+            action = torch.tanh(mean)
+            if explore.any():
+                rows = torch.as_tensor(explore)
+                m, log_s = mean[rows], log_std[rows]  # the action only: acting needs no log-prob
+                eps = torch.randn(m.shape, generator=self.generator, dtype=m.dtype)
+                action[rows] = torch.tanh(m + log_s.exp() * eps)
+        return action.numpy()
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """``[B, act_dim]`` actions in [-1, 1]: sampled (dropout on, as in training) or exploit."""

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from sophy.agent.config import QRSACConfig
+from sophy.agent.flat import FlatParams, flatten_adam_state
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
 from sophy.agent.precision import compute_dtype, precision_label, resolve_precision
 from sophy.agent.losses import bc_loss, bootstrap_target, critic_loss, critic_value, policy_loss, polyak_update
@@ -85,7 +86,7 @@ class QRSACLearner:
         self.config = config = config or QRSACConfig()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         keep_freed_memory()  # an update reuses the same tensors' memory (sophy/core/allocator.py)
-        if config.threads > 0:
+        if config.threads:
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
         #: "bf16" or "fp32": the hidden layers' matmuls (config.precision, resolved on this CPU)
@@ -101,10 +102,18 @@ class QRSACLearner:
         self.acting_policy = copy.deepcopy(self.policy).requires_grad_(False) if config.policy_ema_tau > 0 else self.policy
         if self.acting_policy is not self.policy:
             self.acting_policy.attach_mask_rng(None)
+        low = compute_dtype(self.precision)
         for net in (self.policy, self.critics, self.target_critics, self.acting_policy):
-            net.compute_dtype = compute_dtype(self.precision)
-        self.policy_opt = adam(self.policy.parameters(), config.policy_lr)
-        self.critic_opt = adam(self.critics.parameters(), config.critic_lr)
+            net.compute_dtype = low
+        # each network's parameters as one buffer (sophy/agent/flat.py): one optimiser kernel,
+        # norm, clip and Polyak average, and in bf16 a shadow the forward reads without casting
+        self.policy_flat = FlatParams(self.policy, low)
+        self.critic_flat = FlatParams(self.critics, low)
+        self.target_flat = FlatParams(self.target_critics, low)
+        if self.acting_policy is not self.policy:
+            FlatParams(self.acting_policy)
+        self.policy_opt = adam([self.policy_flat.flat], config.policy_lr)
+        self.critic_opt = adam([self.critic_flat.flat], config.critic_lr)
         self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr) if config.auto_alpha else None
         self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
@@ -120,12 +129,16 @@ class QRSACLearner:
         return float(self.log_alpha.detach().exp()) if self.config.auto_alpha else self.config.alpha
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Actions in [-1, 1] for a batch of observations: sampled, or the squashed mean."""
-        with torch.no_grad():
-            o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-            if explore:
-                return self.acting_policy.sample(o)[0].numpy()
-            return self.acting_policy.exploit(o).numpy()
+        """Actions in [-1, 1] for a batch of observations: sampled, or the squashed mean. In
+        float32 whatever the update's precision, as a :class:`~sophy.agent.policy.Policy` acts."""
+        net = self.acting_policy
+        dtype, net.compute_dtype = net.compute_dtype, None
+        try:
+            with torch.no_grad():
+                o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+                return (net.sample(o)[0] if explore else net.exploit(o)).numpy()
+        finally:
+            net.compute_dtype = dtype
 
     def policy_weights(self) -> dict[str, torch.Tensor]:
         """A detached copy of the acting policy's parameters, for the rollout workers."""
@@ -220,13 +233,16 @@ class QRSACLearner:
         return metrics
 
     def _tensors(self, batch: TransitionBatch) -> tuple[torch.Tensor, ...]:
-        """obs, action, scaled reward, next obs, done, discount ([B, 1] for the scalars)."""
+        """obs, action, scaled reward, next obs, done, discount ([B, 1] for the scalars). The
+        observations come in the networks' compute dtype, cast once for the update's five passes
+        (the networks' first matmuls would each cast them again)."""
         f32 = torch.float32
+        low = compute_dtype(self.precision) or f32
         return (
-            torch.as_tensor(batch.obs, dtype=f32),
+            torch.as_tensor(batch.obs, dtype=f32).to(low),
             torch.as_tensor(batch.action, dtype=f32),
             torch.as_tensor(batch.reward, dtype=f32).reshape(-1, 1) * self.config.reward_scale,
-            torch.as_tensor(batch.next_obs, dtype=f32),
+            torch.as_tensor(batch.next_obs, dtype=f32).to(low),
             torch.as_tensor(batch.done, dtype=f32).reshape(-1, 1),
             torch.as_tensor(batch.discount, dtype=f32).reshape(-1, 1),
         )
@@ -242,9 +258,10 @@ class QRSACLearner:
             )
         quantiles = self.critics(obs, act)
         loss_critic = critic_loss(quantiles, target, cfg.huber_kappa)
-        self.critic_opt.zero_grad(set_to_none=True)
+        self.critic_flat.zero_grad()
         loss_critic.backward()
-        critic_params = list(self.critics.parameters())
+        self.critic_flat.collect_grads()
+        critic_params = [self.critic_flat.flat]
         if cfg.critic_clip_norm:
             critic_grad_norm = torch.nn.utils.clip_grad_norm_(critic_params, cfg.critic_clip_norm)
         else:
@@ -252,6 +269,7 @@ class QRSACLearner:
         self._guard(critic_loss=loss_critic, critic_grad_norm=critic_grad_norm,
                     q_abs_max=quantiles.detach().abs().max(), target_abs_max=target.abs().max())
         self.critic_opt.step()
+        self.critic_flat.refresh()
         return loss_critic, critic_grad_norm, quantiles, target
 
     def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None,
@@ -282,12 +300,14 @@ class QRSACLearner:
             loss, kept = bc_loss(mean[term.rows], term.target, *filtered, margin=term.margin)
             loss_policy = loss_policy + term.weight * scale * loss
             metrics.update({f"loss_{term.name}": float(loss.detach()), f"{term.name}_kept": float(kept)})
-        self.policy_opt.zero_grad(set_to_none=True)
+        self.policy_flat.zero_grad()
         loss_policy.backward()
+        self.policy_flat.collect_grads()
         self.critics.requires_grad_(True)
-        policy_grad_norm = _grad_norm(list(self.policy.parameters()))
+        policy_grad_norm = _grad_norm([self.policy_flat.flat])
         self._guard(policy_loss=loss_policy, policy_grad_norm=policy_grad_norm)
         self.policy_opt.step()
+        self.policy_flat.refresh()
         return loss_policy, policy_grad_norm, log_prob
 
     def _guard(self, **values: torch.Tensor) -> None:
@@ -322,7 +342,7 @@ class QRSACLearner:
         self.load_weights(state)
         for opt, key in ((self.policy_opt, "policy_opt"), (self.critic_opt, "critic_opt")):
             flags = {k: opt.param_groups[0][k] for k in ("fused", "foreach")}
-            opt.load_state_dict(state[key])
+            opt.load_state_dict(flatten_adam_state(state[key]))  # a checkpoint of one state per tensor too
             _keep_kernel_flags(opt, flags)
         if self.alpha_opt is not None and state.get("alpha_opt") is not None:
             self.alpha_opt.load_state_dict(state["alpha_opt"])
@@ -342,6 +362,8 @@ class QRSACLearner:
             self.acting_policy.load_state_dict(state.get("acting_policy") or state["policy"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
+        for flat in (self.policy_flat, self.critic_flat, self.target_flat):
+            flat.refresh()  # the loads copied into the float32 buffers
 
     def save(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
         """Write the whole learner state (plus ``extra``, e.g. the run config) atomically."""

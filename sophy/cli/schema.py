@@ -7,6 +7,7 @@ reason on a typo (``algo.gama``), a bad value (``algo.gamma=2``) or an unknown n
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,8 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
         env=from_mapping(EnvConfig, cfg["env"], "env"),
         run_dir=run_dir, seed=int(cfg.get("seed", 0)), resume=resume, config=cfg,
     )
+    if spec.algo.threads is None:
+        spec.algo.threads = learner_threads(spec.cluster)
     if spec.trainer.demo and DEMO_TABLE in mix.shares:
         raise SophyInputError(f"scenarios: a scenario may not be named {DEMO_TABLE!r} while trainer.demo_share > 0")
     if spec.trainer.eval_worlds > spec.cluster.worlds_per_worker:
@@ -77,6 +80,19 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     if not isinstance(cfg.get("seed", 0), int):
         raise SophyInputError("seed must be an integer")
     return spec, from_mapping(MlflowConfig, cfg["mlflow"], "mlflow")
+
+
+def learner_threads(cluster: ClusterConfig) -> int:
+    """The learner's torch threads when ``algo.threads`` is null: its own CPUs. On Ray with
+    rollout actors, ``cluster.cpus_learner`` (at least 1): a second thread on a core a rollout
+    actor holds stalls every op of the update (on 2 cores, in training, 44 updates/s with 2
+    threads against 53 with 1; docs/speed.md). Where the rollout takes turns with the learner
+    (``cluster.colocate``, or in-process), all the CPUs."""
+    if cluster.runner == "ray" and cluster.colocate:  # the workers take turns in the learner actor
+        return max(1, int(cluster.cpus_learner + cluster.rollout_workers * cluster.cpus_per_worker))
+    if cluster.runner == "ray":
+        return max(1, int(cluster.cpus_learner))
+    return max(1, int(cluster.num_cpus or os.cpu_count() or 1))
 
 
 def _check_init_from(spec: RunSpec) -> None:

@@ -159,6 +159,16 @@ def _sweep_parent(cl, experiment_id: str, hc) -> str | None:
     return _PARENT_RUNS[experiment_id]
 
 
+def _learner_threads(container: dict) -> int:
+    """The learner's torch threads as the run resolves them (``algo.threads``, null: its CPUs)."""
+    from sophy.cli.schema import learner_threads
+    from sophy.core.config import from_mapping
+    from sophy.orchestration.config import ClusterConfig
+
+    threads = container.get("algo", {}).get("threads")
+    return int(threads) if threads is not None else learner_threads(from_mapping(ClusterConfig, container["cluster"], "cluster"))
+
+
 def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, experiment_id: str, uri: str, ckpt,
                 resume_dir: Path | None, status_before: str | None) -> None:
     """The run folder's records: ``run.json`` and ``config.yaml`` (and the params) once, a line of
@@ -174,7 +184,8 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
         from sophy.agent.precision import precision_label, resolve_precision
 
         precision = resolve_precision(str(container.get("algo", {}).get("precision", "auto")), warn=lambda m: None)
-        sink.log_params({**flat_params(container), "learner.precision": precision_label(precision)})
+        sink.log_params({**flat_params(container), "learner.precision": precision_label(precision),
+                         "learner.threads": str(_learner_threads(container))})
     else:
         with open(run_dir / "resumes.jsonl", "a") as f:
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),

@@ -39,6 +39,9 @@ class TransitionBatch(NamedTuple):
     def concat(batches: "list[TransitionBatch]", table: np.ndarray | None = None) -> "TransitionBatch":
         """One batch of ``batches``' rows in order. A part without teacher labels adds NaN rows
         where another part has them; ``table`` replaces the parts' table tags."""
+        if len(batches) == 1:  # one part: its arrays as they are (a sampled part is already a copy)
+            one = batches[0]
+            return one if table is None else TransitionBatch(*one[:6], table=table, teacher_action=one.teacher_action)
         core = [np.concatenate([getattr(b, f) for b in batches]) for f in TransitionBatch._fields[:6]]
         labelled = [b.teacher_action for b in batches if b.teacher_action is not None]
         teacher = None

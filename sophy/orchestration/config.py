@@ -24,6 +24,11 @@ class ClusterConfig:
     #: every op, so a rollout that takes one of their cores stalls both; a nicer rollout runs in
     #: what the learner leaves, and the replay ratio (car-steps per update) keeps the two in step.
     rollout_niceness: int = 0
+    #: Ray only: the learner actor runs the rollout workers itself, in turns with its updates,
+    #: on all their CPUs together (no rollout actors). On 1-2 cores this beats actors side by
+    #: side, whose rollout stalls the update's threads (docs/speed.md); on a larger cluster,
+    #: actors.
+    colocate: bool = False
     #: CPUs of one sweep job under ``hydra/launcher=sophy_ray`` (the job runs in-process in them).
     job_cpus: float = 1.0
 

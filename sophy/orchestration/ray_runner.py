@@ -6,6 +6,9 @@
   logs to MLflow itself. Workers push their chunks of N-step transitions straight to it.
 - ``RolloutActor`` wraps a :class:`RolloutWorker`; with two or more workers, worker 0 takes the
   evals. Workers restart up to ``cluster.max_restarts`` times; the driver then resends weights.
+- With ``cluster.colocate`` (the 2-core default) there are no rollout actors: the learner actor
+  holds the workers and runs them in turn with its updates (``inprocess.Turns``), on every CPU
+  the cluster gives it. The driver only asks it for a second of rounds at a time.
 
 Parameters go through the object store: after each epoch the driver puts one reference to the
 new weights and hands it to every worker. Every actor declares its CPUs.
@@ -23,6 +26,7 @@ import ray
 from ray.exceptions import RayActorError
 
 from sophy.core.errors import SophyInputError
+from sophy.orchestration.inprocess import Turns
 from sophy.orchestration.run_session import RunResult, RunSession, RunSpec, build_task_factory, build_worker
 
 TRAIN_BATCH = 25  # updates per learner call, so pushed data interleaves with training
@@ -71,6 +75,7 @@ class LearnerActor:
         self.sink = sink
         self.session = RunSession(spec, sink)
         self.task_server = task_server
+        self._turns: Turns | None = None  # cluster.colocate: the workers live here
 
     def eval_time_limit_s(self) -> float:
         return self.session.factory.eval_time_limit_s
@@ -93,6 +98,14 @@ class LearnerActor:
         else:
             self.session.log_training()
         return {**out, "snapshot": snapshot, "state": self.session.state(), "stop": self.session.should_stop()}
+
+    def take_turns(self, seconds: float) -> dict:
+        """``cluster.colocate``: rounds of collect-then-train with this actor's own workers for
+        about ``seconds``; the state for the driver's progress line and the stop reason."""
+        if self._turns is None:
+            self._turns = Turns(self.session)
+        stop = self._turns.run_for(seconds)
+        return {"state": self.session.state(), "stop": stop}
 
     def weights(self) -> dict:
         return self.session.trainer.learner.policy_weights()
@@ -172,9 +185,10 @@ class RayRun:
         names = {"tasks": f"sophy-{run_token}-tasks", "learner": f"sophy-{run_token}-learner"}
         self.task_server = TaskServerActor.options(num_cpus=0, name=names["tasks"]).remote(
             spec, session.factory.eval_time_limit_s)
-        self.learner = LearnerActor.options(num_cpus=c.cpus_learner, name=names["learner"]).remote(
+        cpus = c.cpus_learner + (c.rollout_workers * c.cpus_per_worker if c.colocate else 0.0)
+        self.learner = LearnerActor.options(num_cpus=cpus, name=names["learner"]).remote(
             spec, sink_factory, self.task_server)
-        self.workers = [
+        self.workers = [] if c.colocate else [
             RolloutActor.options(num_cpus=c.cpus_per_worker, max_restarts=c.max_restarts, max_task_retries=0).remote(
                 i, names)
             for i in range(c.rollout_workers)
@@ -188,6 +202,8 @@ class RayRun:
         return w.run_chunk.remote(self.session.spec.trainer.chunk_steps)
 
     def run(self) -> RunResult:
+        if self.session.spec.cluster.colocate:
+            return self._finish(self._run_colocated(), {})
         pending = {self._start(w): w for w in self.workers}
         held: list = []  # workers paused so the data stays at car_steps_per_update per update
         train_ref = self.learner.train.remote(TRAIN_BATCH)
@@ -230,6 +246,20 @@ class RayRun:
                             pending[w.run_chunk.remote(self.session.spec.trainer.chunk_steps)] = w
         except KeyboardInterrupt:
             stopped_by = "interrupted"
+        return self._finish(stopped_by, pending)
+
+    def _run_colocated(self) -> str:
+        stopped_by = None
+        try:
+            while stopped_by is None:
+                out = ray.get(self.learner.take_turns.remote(1.0))
+                self.session.progress(out["state"])
+                stopped_by = out["stop"]
+        except KeyboardInterrupt:
+            stopped_by = "interrupted"
+        return stopped_by
+
+    def _finish(self, stopped_by: str, pending: dict) -> RunResult:
         ray.wait(list(pending), num_returns=len(pending), timeout=30.0)
         result = ray.get(self.learner.finish.remote(stopped_by))
         self.replay_hist = ray.get(self.learner.replay_positions.remote())

@@ -65,10 +65,10 @@ class ReplayTable:
 
     def gather(self, idx: np.ndarray) -> TransitionBatch:
         return TransitionBatch(
-            obs=self.obs[idx].astype(np.float32),
+            obs=self.obs[idx].astype(np.float32, copy=False),  # a float32 table: no second copy
             action=self.action[idx],
             reward=self.reward[idx],
-            next_obs=self.next_obs[idx].astype(np.float32),
+            next_obs=self.next_obs[idx].astype(np.float32, copy=False),
             done=self.done[idx],
             discount=self.discount[idx],
             teacher_action=None if self.teacher_action is None else self.teacher_action[idx],

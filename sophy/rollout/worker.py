@@ -278,10 +278,9 @@ class RolloutWorker:
             exploit = car_kind == EVAL
             warm = car_kind == WARMUP
             demo = car_kind == DEMO
-            if explore.any():
-                actions[explore] = self.policy.act(self.obs[cars[explore]], explore=True)
-            if exploit.any():
-                actions[exploit] = self.policy.act(self.obs[cars[exploit]], explore=False)
+            driven = explore | exploit  # the policy's cars: sampled in training, the mean in evals
+            if driven.any():
+                actions[driven] = self.policy.act_mixed(self.obs[cars[driven]], explore[driven])
             if warm.any():
                 actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
             if demo.any():
@@ -396,17 +395,22 @@ class RolloutWorker:
                                 full(step.obs), np.zeros(n, bool), trunc, active, teacher_action=teacher)
         if len(batch) == 0:
             return
-        streams = self.writer.last_streams
-        tables = np.array([self.tasks[w].scenario for w in range(world.n_worlds)])[streams // world.n_cars]
-        for name in np.unique(tables):
-            rows = tables == name
-            out_batches.setdefault(str(name), []).append(batch.rows(rows))
+        stream_world = self.writer.last_streams // world.n_cars
+        worlds = np.unique(stream_world)
+        names = [self.tasks[w].scenario for w in worlds]
+        if len(set(names)) == 1:  # every row to one table (a time trial's step): no split
+            out_batches.setdefault(names[0], []).append(batch)
+        else:
+            for name in sorted(set(names)):
+                rows = np.isin(stream_world, worlds[[n == name for n in names]])
+                out_batches.setdefault(name, []).append(batch.rows(rows))
         # reward components of training worlds, for the logs
-        for w in np.unique(cars[training] // world.n_cars):
-            sel = (cars // world.n_cars) == w
+        car_world = cars // world.n_cars
+        parts = np.stack([step.components[k] for k in COMPONENTS] + [step.reward])  # [components + total, cars]
+        for w in np.unique(car_world[training]):
+            sel = car_world == w
             st = self._stats[w]
-            st.reward[:-1] += [float(step.components[k][sel].sum()) for k in COMPONENTS]
-            st.reward[-1] += float(step.reward[sel].sum())
+            st.reward += parts[:, sel].sum(axis=1)
             st.steps += int(sel.sum())
 
     def _observe_eval(self, cars, car_kind, step) -> None:
