@@ -163,7 +163,7 @@ def training_figures(runs: Path) -> dict:
         if a[1] in by_step and b[1] in by_step:
             ms[key.removeprefix("timers.").removesuffix("_s")] = round(1000 * (by_step[b[1]] - by_step[a[1]]) / max(b[1] - a[1], 1), 3)
     out["ms_per_update"] = ms
-    out["params"] = {k: run.data.params.get(k) for k in ("cluster.colocate", "learner.threads", "learner.precision")}
+    out["params"] = {k: run.data.params.get(k) for k in ("cluster.colocated", "learner.threads", "learner.precision")}
     return out
 
 

@@ -35,6 +35,21 @@ def ring_csv(path):
     return path
 
 
+def test_the_learner_takes_turns_with_the_rollout_where_its_matmuls_are_fp32_and_its_threads_follow():
+    def spec_of(*overrides):
+        spec, _ = build_run_spec(composed(list(overrides)), Path("/dev/null"))
+        return spec.cluster.colocate, spec.algo.threads
+
+    # auto, on the local 2-CPU cluster: turns (both CPUs for the update) in fp32, actors in bf16
+    assert spec_of("algo.precision=fp32") == (True, 2)
+    assert spec_of("algo.precision=bf16") == (False, 1)  # the learner on its own CPU
+    assert spec_of("algo.precision=fp32", "cluster.colocate=false") == (False, 1)
+    assert spec_of("algo.precision=bf16", "cluster.colocate=true") == (True, 2)
+    assert spec_of("algo.precision=fp32", "cluster.num_cpus=4", "cluster.rollout_workers=3")[0] is False
+    assert spec_of("cluster.runner=inprocess", "algo.precision=bf16") == (False, 2)  # in turns, every CPU
+    assert spec_of("algo.threads=3")[1] == 3  # set by hand: kept
+
+
 @pytest.mark.parametrize("group", GROUPS)
 def test_every_config_group_option_composes_and_builds(group, tmp_path):
     assert options(group), group
@@ -95,6 +110,7 @@ def mlflow_runs(runs, experiment="oval"):
     (["algo.critic_lr=1e6"], "learning rates must be in (0, 1]"),
     (["cluster.num_cpus=0"], "cluster.num_cpus must be > 0"),
     (["cluster.rollout_niceness=25"], "cluster.rollout_niceness must be in 0..19"),
+    (["cluster.colocate=maybe"], "cluster.colocate must be true, false or auto"),
     (["-m", "hydra/launcher=sophy_ray", "cluster.job_cpus=0,1"], "cluster.job_cpus must be > 0"),
     (["-m", "hydra/launcher=sophy_rayy", "seed=0,1"], "sophy_rayy"),
     (["cluster.rollout_workers=3"], "need 4 CPUs"),
@@ -417,16 +433,16 @@ def test_ray_smoke_ignores_a_stale_cluster_file_and_a_named_dead_cluster_exits_2
         env.pop("RAY_ADDRESS", None)
         run = lambda *args: subprocess.run([sys.executable, "-m", "sophy.cli.main", "train", *args],  # noqa: E731
                                            capture_output=True, text=True, env=env, timeout=300)
-        # the Ray smoke run: a local cluster, despite the stale file, on the defaults: the
-        # learner actor runs its rollout worker in turns with its updates (cluster.colocate)
-        proc = run("experiment=smoke", "trainer.max_epochs=2")
+        # the Ray smoke run: a local cluster, despite the stale file; the learner actor runs its
+        # rollout worker in turns with its updates (cluster.colocate)
+        proc = run("experiment=smoke", "trainer.max_epochs=2", "cluster.colocate=true")
         assert proc.returncode == 0, proc.stderr[-2000:]
         run_dir = only_run_dir(tmp_path)
         assert torch.load(run_dir / "checkpoints" / "latest" / "checkpoint.pt", weights_only=False)["extra"]["epoch"] == 2
         _, runs = mlflow_runs(tmp_path)
         assert runs[0].info.status == "FINISHED" and "train.loss_critic" in runs[0].data.metrics
         assert runs[0].data.metrics["timers.rollout_policy_s"] > 0  # the actor's own worker drove
-        assert runs[0].data.params["cluster.colocate"] == "True"
+        assert runs[0].data.params["cluster.colocated"] == "True"
         dead = run("experiment=smoke", "cluster.address=127.0.0.1:6999")
         lines = dead.stderr.strip().splitlines()
         assert dead.returncode == 2 and len(lines) == 1 and "no live Ray cluster" in lines[0], dead.stderr[-2000:]

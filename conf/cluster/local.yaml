@@ -3,7 +3,7 @@ runner: ray                 # ray | inprocess (same loop, no Ray; used by the te
 address: null               # null: start a local cluster; auto: join `ray start --head`
 num_cpus: 2
 rollout_workers: 1          # with 2+, worker 0 mostly evaluates
-colocate: true              # the learner actor runs the workers in turns with its updates, on both CPUs (docs/speed.md)
+colocate: auto              # the learner actor runs the workers in turns with its updates where its matmuls are fp32 (auto; docs/speed.md)
 worlds_per_worker: 3
 cars_per_world: 20
 cpus_per_worker: 1.0

@@ -68,6 +68,7 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
         env=from_mapping(EnvConfig, cfg["env"], "env"),
         run_dir=run_dir, seed=int(cfg.get("seed", 0)), resume=resume, config=cfg,
     )
+    spec.cluster.colocate = resolve_colocate(spec.cluster, spec.algo)
     if spec.algo.threads is None:
         spec.algo.threads = learner_threads(spec.cluster)
     if spec.trainer.demo and DEMO_TABLE in mix.shares:
@@ -80,6 +81,20 @@ def build_run_spec(cfg: dict[str, Any], run_dir: Path, resume: Path | None = Non
     if not isinstance(cfg.get("seed", 0), int):
         raise SophyInputError("seed must be an integer")
     return spec, from_mapping(MlflowConfig, cfg["mlflow"], "mlflow")
+
+
+def resolve_colocate(cluster: ClusterConfig, algo: QRSACConfig) -> bool:
+    """``cluster.colocate`` as a bool. ``auto``: the learner takes turns with the rollout on a
+    local Ray cluster of at most 2 CPUs where its matmuls run in fp32, and sits beside rollout
+    actors everywhere else (measured on 2 cores in docs/speed.md: in fp32 the update's second
+    thread is worth more than the rollout's core; in bf16 on AMX it is not)."""
+    if isinstance(cluster.colocate, bool):
+        return cluster.colocate
+    from sophy.agent.precision import resolve_precision
+
+    local = cluster.runner == "ray" and not (cluster.address or os.environ.get("RAY_ADDRESS"))
+    small = cluster.num_cpus is not None and cluster.num_cpus <= 2
+    return local and small and resolve_precision(algo.precision, warn=lambda m: None) == "fp32"
 
 
 def learner_threads(cluster: ClusterConfig) -> int:

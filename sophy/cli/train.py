@@ -126,7 +126,8 @@ def run_job(cfg) -> float:
     with run_store.tracked_run(cl, experiment_id, name, tags, parent,
                                reopen=resume_run) as tracked:
         run_id, sink = tracked.run_id, tracked.sink
-        _record_run(run_dir, hc, cfg, container, sink, run_id, experiment_id, uri, ckpt, resume_dir, tracked.status_before)
+        _record_run(run_dir, hc, cfg, container, sink, run_id, experiment_id, uri, ckpt, resume_dir, tracked.status_before,
+                    resolved={"learner.threads": str(spec.algo.threads), "cluster.colocated": str(spec.cluster.colocate)})
         _teacher(spec, sink)
         _interrupt_on_signals()
         result, session = _train(spec, sink, uri)
@@ -159,20 +160,10 @@ def _sweep_parent(cl, experiment_id: str, hc) -> str | None:
     return _PARENT_RUNS[experiment_id]
 
 
-def _learner_threads(container: dict) -> int:
-    """The learner's torch threads as the run resolves them (``algo.threads``, null: its CPUs)."""
-    from sophy.cli.schema import learner_threads
-    from sophy.core.config import from_mapping
-    from sophy.orchestration.config import ClusterConfig
-
-    threads = container.get("algo", {}).get("threads")
-    return int(threads) if threads is not None else learner_threads(from_mapping(ClusterConfig, container["cluster"], "cluster"))
-
-
 def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, experiment_id: str, uri: str, ckpt,
-                resume_dir: Path | None, status_before: str | None) -> None:
-    """The run folder's records: ``run.json`` and ``config.yaml`` (and the params) once, a line of
-    ``resumes.jsonl`` per resume."""
+                resume_dir: Path | None, status_before: str | None, resolved: dict[str, str]) -> None:
+    """The run folder's records: ``run.json`` and ``config.yaml`` (and the params, with the
+    values the spec resolved: ``resolved``) once, a line of ``resumes.jsonl`` per resume."""
     from omegaconf import OmegaConf
 
     from sophy.cli.schema import flat_params
@@ -185,7 +176,7 @@ def _record_run(run_dir: Path, hc, cfg, container: dict, sink, run_id: str, expe
 
         precision = resolve_precision(str(container.get("algo", {}).get("precision", "auto")), warn=lambda m: None)
         sink.log_params({**flat_params(container), "learner.precision": precision_label(precision),
-                         "learner.threads": str(_learner_threads(container))})
+                         **resolved})
     else:
         with open(run_dir / "resumes.jsonl", "a") as f:
             f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "checkpoint": str(ckpt),

@@ -25,10 +25,12 @@ class ClusterConfig:
     #: what the learner leaves, and the replay ratio (car-steps per update) keeps the two in step.
     rollout_niceness: int = 0
     #: Ray only: the learner actor runs the rollout workers itself, in turns with its updates,
-    #: on all their CPUs together (no rollout actors). On 1-2 cores this beats actors side by
-    #: side, whose rollout stalls the update's threads (docs/speed.md); on a larger cluster,
-    #: actors.
-    colocate: bool = False
+    #: on all their CPUs together (no rollout actors); false: rollout actors beside the learner.
+    #: ``auto`` (``cli/schema.py:resolve_colocate``): turns on a local cluster of at most 2 CPUs
+    #: where the learner's matmuls are fp32 (its second thread pays there: 50.1 against 41.8
+    #: updates/s in training), actors where they are bf16 on AMX (57.1 against 50.6, the
+    #: learner on one thread; docs/speed.md).
+    colocate: bool | str = False
     #: CPUs of one sweep job under ``hydra/launcher=sophy_ray`` (the job runs in-process in them).
     job_cpus: float = 1.0
 
@@ -43,6 +45,8 @@ class ClusterConfig:
             raise SophyInputError("cluster CPUs must be >= 0")
         if not 0 <= self.rollout_niceness <= 19:
             raise SophyInputError(f"cluster.rollout_niceness must be in 0..19, got {self.rollout_niceness}")
+        if isinstance(self.colocate, str) and self.colocate != "auto":
+            raise SophyInputError(f"cluster.colocate must be true, false or auto, got {self.colocate!r}")
         if self.job_cpus <= 0:
             raise SophyInputError(f"cluster.job_cpus must be > 0, got {self.job_cpus:g}")
         if self.num_cpus is not None and self.num_cpus <= 0:
