@@ -15,7 +15,7 @@ from sophy.core.errors import CheckpointError, SophyInputError
 RESUME_SAFE = (
     "trainer.max_minutes", "trainer.max_epochs", "cluster.runner", "cluster.address", "cluster.num_cpus",
     "cluster.rollout_workers", "cluster.cpus_per_worker", "cluster.cpus_learner", "algo.threads",
-    "cluster.rollout_niceness",
+    "cluster.rollout_niceness", "cluster.colocate",
     "cluster.max_restarts",
 )
 
