@@ -6,9 +6,10 @@
   logs to MLflow itself. Workers push their chunks of N-step transitions straight to it.
 - ``RolloutActor`` wraps a :class:`RolloutWorker`; with two or more workers, worker 0 takes the
   evals. Workers restart up to ``cluster.max_restarts`` times; the driver then resends weights.
-- With ``cluster.colocate`` (the 2-core default) there are no rollout actors: the learner actor
-  holds the workers and runs them in turn with its updates (``inprocess.Turns``), on every CPU
-  the cluster gives it. The driver only asks it for a second of rounds at a time.
+- With ``cluster.colocate`` (on 2 cores where the learner runs in fp32) there are no rollout
+  actors nor task server: the learner actor holds the workers and runs them in turn with its
+  updates (``inprocess.Turns``), on every CPU the cluster gives it. The driver only asks it for
+  a second of rounds at a time.
 
 Parameters go through the object store: after each epoch the driver puts one reference to the
 new weights and hands it to every worker. Every actor declares its CPUs.
@@ -183,7 +184,9 @@ class RayRun:
         c = spec.cluster
         run_token = uuid.uuid4().hex[:12]  # names unique to this run, in a cluster shared by others
         names = {"tasks": f"sophy-{run_token}-tasks", "learner": f"sophy-{run_token}-learner"}
-        self.task_server = TaskServerActor.options(num_cpus=0, name=names["tasks"]).remote(
+        # colocated, the learner's session hands out the tasks itself: no task server (an idle
+        # actor still costs a few % of a core on 2)
+        self.task_server = None if c.colocate else TaskServerActor.options(num_cpus=0, name=names["tasks"]).remote(
             spec, session.factory.eval_time_limit_s)
         cpus = c.cpus_learner + (c.rollout_workers * c.cpus_per_worker if c.colocate else 0.0)
         self.learner = LearnerActor.options(num_cpus=cpus, name=names["learner"]).remote(
@@ -265,7 +268,8 @@ class RayRun:
         self.replay_hist = ray.get(self.learner.replay_positions.remote())
         for w in self.workers:
             ray.kill(w)
-        ray.kill(self.task_server)
+        if self.task_server is not None:
+            ray.kill(self.task_server)
         ray.kill(self.learner)
         return result
 
