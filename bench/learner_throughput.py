@@ -16,8 +16,8 @@ the bench takes the updates per second over the last two thirds of the run (past
 warm-up), the share of that wall time the learner spent in its update and in sampling, every
 named timer over the same window in ms an update (``ms_per_update``: the update, sampling and
 insertion, and the rollout's ``rollout_policy``, ``rollout_teacher``, ``rollout_env`` and
-``rollout_write``), and the ratio to the standalone ``qr_sac`` figure, which it measures before and after the trainings
-(their mean), so both sides see the same hour of the host.
+``rollout_write``), and the ratio to the standalone ``qr_sac`` figure, which it measures before
+and after the trainings (their mean), so both sides see the same hour of the host.
 
 Usage: ``python bench/learner_throughput.py [threads] [--in-training MINUTES (3; 0 skips)]
 [overrides for both trainings...]``. Prints one JSON line last.

@@ -4,11 +4,11 @@ The CPU preset's update is bound by its many small operations, not by its matmul
 (docs/speed.md): every optimiser step, gradient norm, clip, zeroing and Polyak average ran once
 per parameter tensor, and in bf16 every forward cast each weight, bias and LayerNorm gain on its
 own, and the backward cast each gradient back. :class:`FlatParams` lays a module's parameters out
-as views of one float32 buffer (the master weights), their gradients as views of one gradient
-buffer, and for a low-precision forward a *shadow*: views of one bf16 copy of the buffer, which
-the forward reads instead of casting. Then:
+as views of one float32 buffer (the master weights) with one gradient buffer beside it, and for
+a low-precision forward a *shadow*: views of one bf16 copy of the buffer, which the forward
+reads instead of casting. Then:
 
-- the optimiser, the norm, the clip, the zeroing and the Polyak average are one call each, on
+- the optimiser, the norm, the clip and the Polyak average are one call each, on
   :attr:`FlatParams.flat` (an ``nn.Parameter`` over the whole buffer);
 - :meth:`FlatParams.refresh` casts the whole buffer to the shadow in one pass, after each change of
   the weights (an optimiser step, a Polyak average, a load);
@@ -51,6 +51,7 @@ class FlatParams:
         #: the leaves the backward may leave gradients on: the parameters (a float32 layer reads
         #: them, such as an output layer) and their shadow views (the low-precision layers)
         self._sources = self.params + list(self.shadow.values())
+        self._pairs = [(p, self.shadow.get(id(p))) for p in self.params]  # each parameter, its shadow
         #: one parameter over the whole buffer, for the optimiser; its grad is the whole gradient
         self.flat = nn.Parameter(data, requires_grad=any(p.requires_grad for p in self.params))
         self.flat.grad = self.grad
@@ -74,8 +75,7 @@ class FlatParams:
         multi-tensor copy, which also casts a shadow's bf16 gradients); a leaf the loss did not
         reach gets 0."""
         grads = []
-        for p in self.params:
-            view = self.shadow.get(id(p))
+        for p, view in self._pairs:
             g, g_low = p.grad, None if view is None else view.grad
             if g is None:  # the usual case: one of the two carries it, and copy_ casts a bf16 one
                 g = g_low if g_low is not None else torch.zeros_like(p)

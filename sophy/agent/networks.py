@@ -100,10 +100,6 @@ class SquashedGaussianPolicy(nn.Module):
         #: the hidden layers' matmul dtype (None: float32); the head is always float32
         self.compute_dtype: torch.dtype | None = None
 
-    @property
-    def body_has_dropout(self) -> bool:
-        return any(isinstance(m, MaskDropout) for m in self.body)
-
     def attach_mask_rng(self, rng: np.random.Generator | None) -> None:
         """Draw this network's dropout masks from ``rng`` (see :class:`MaskDropout`)."""
         for m in self.modules():
@@ -125,9 +121,16 @@ class SquashedGaussianPolicy(nn.Module):
              generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """``tanh(mean + std * eps)`` and its log-prob, from :meth:`distribution`'s outputs (a
         caller that also needs the mean, such as the behaviour-cloning term, runs the net once)."""
-        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
-        u = mean + log_std.exp() * eps
+        u, eps = SquashedGaussianPolicy.perturb(mean, log_std, generator)
         return torch.tanh(u), squashed_log_prob(u, eps, log_std)
+
+    @staticmethod
+    def perturb(mean: torch.Tensor, log_std: torch.Tensor,
+                generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The pre-tanh sample ``u = mean + std * eps`` and its noise ``eps`` (acting needs only
+        ``tanh(u)``; :meth:`draw` adds the log-prob)."""
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+        return mean + log_std.exp() * eps, eps
 
     def _body_low(self, obs: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
         """The hidden layers with their matmuls, ReLUs and dropout in ``dtype``: each weight cast

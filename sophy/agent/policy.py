@@ -48,7 +48,7 @@ class Policy:
         mean in the others. Without dropout both come from one forward pass of all the rows
         (the rollout's step: training and eval cars together); with it, one pass each."""
         explore = np.asarray(explore, bool)
-        if self.net.body_has_dropout:
+        if self.config.policy_dropout > 0:
             out = np.empty((len(obs), self.act_dim), np.float32)
             for rows, sampled in ((explore, True), (~explore, False)):
                 if rows.any():
@@ -59,9 +59,8 @@ class Policy:
             action = torch.tanh(mean)
             if explore.any():
                 rows = torch.as_tensor(explore)
-                m, log_s = mean[rows], log_std[rows]  # the action only: acting needs no log-prob
-                eps = torch.randn(m.shape, generator=self.generator, dtype=m.dtype)
-                action[rows] = torch.tanh(m + log_s.exp() * eps)
+                u, _ = self.net.perturb(mean[rows], log_std[rows], self.generator)  # no log-prob to act
+                action[rows] = torch.tanh(u)
         return action.numpy()
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:

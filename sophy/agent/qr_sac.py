@@ -110,8 +110,8 @@ class QRSACLearner:
         self.policy_flat = FlatParams(self.policy, low)
         self.critic_flat = FlatParams(self.critics, low)
         self.target_flat = FlatParams(self.target_critics, low)
-        if self.acting_policy is not self.policy:
-            FlatParams(self.acting_policy)
+        # the acting policy's own buffer, for its one-lerp Polyak average (None: it is the policy)
+        self.acting_flat = FlatParams(self.acting_policy) if self.acting_policy is not self.policy else None
         self.policy_opt = adam([self.policy_flat.flat], config.policy_lr)
         self.critic_opt = adam([self.critic_flat.flat], config.critic_lr)
         self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)

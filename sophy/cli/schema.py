@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from sophy.agent.config import QRSACConfig
+from sophy.agent.precision import resolve_precision
 from sophy.core.config import from_mapping
 from sophy.core.errors import SophyInputError
 from sophy.env.config import EnvConfig
@@ -90,8 +91,6 @@ def resolve_colocate(cluster: ClusterConfig, algo: QRSACConfig) -> bool:
     thread is worth more than the rollout's core; in bf16 on AMX it is not)."""
     if isinstance(cluster.colocate, bool):
         return cluster.colocate
-    from sophy.agent.precision import resolve_precision
-
     local = cluster.runner == "ray" and not (cluster.address or os.environ.get("RAY_ADDRESS"))
     small = cluster.num_cpus is not None and cluster.num_cpus <= 2
     return local and small and resolve_precision(algo.precision, warn=lambda m: None) == "fp32"
