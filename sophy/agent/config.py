@@ -90,6 +90,39 @@ class QRSACConfig:
     #: From the hand-over on, the imitation counts only each action's distance from the label
     #: beyond this margin (``losses.bc_loss``): RL is free within the band, pulled back past it.
     teacher_handover_margin: float = 0.0
+    #: The teacher's role: ``loss`` (the imitation terms above, the policy loss's) or
+    #: ``proposal`` (docs/learning.md, issue 50; IBRL, Hu et al. 2024): the teacher proposes an
+    #: action and the critics choose. Acting, each learning car executes the better of its
+    #: policy's sampled action and the teacher's by a pessimistic value (``proposal_quantiles``);
+    #: the critics' target bootstraps from the better of the target policy's action and the
+    #: teacher's at the next state, by the same rule; the actor's loss is the RL loss alone
+    #: (``proposal_imitation`` keeps the imitation terms too). A proposal run always has a
+    #: teacher, whatever ``teacher_weight``; the driver that evals, races and is selected is the
+    #: choice (:class:`sophy.scenarios.hybrid.HybridDriver`).
+    teacher_role: str = "loss"
+    #: The pessimistic value of a candidate: per critic, the mean of its lowest
+    #: ``proposal_quantiles`` share of quantiles, then the least over the critics (1.0: the
+    #: critics' means, the least of them, as the policy loss takes).
+    proposal_quantiles: float = 1.0
+    #: 0: the hard choice (the candidate of the highest value). > 0: a soft one, candidates
+    #: drawn by ``softmax(value / T)`` with ``T = proposal_temperature x`` the batch's mean
+    #: absolute gap between the policy's and the teacher's values (Q here is tens, not IBRL's
+    #: [0, 1]). Evals and races always take the hard choice.
+    proposal_temperature: float = 0.0
+    #: The teacher's candidates, as factors of its pace (1.0: the teacher itself): ``[1.0,
+    #: 1.03]`` adds the AI 3 % faster, which the critics may take where it is safe.
+    proposal_paces: list[float] = field(default_factory=lambda: [1.0])
+    #: A teacher candidate wins ties by this much (scaled reward units): the policy's action is
+    #: taken only where its value beats every teacher candidate's by more than the margin.
+    proposal_margin: float = 0.0
+    #: The teacher's candidate in the critics' target (False: acting only, the plain SAC target).
+    proposal_target: bool = True
+    #: The entropy bonus ``- alpha log pi`` in the backup where the policy's action is the one
+    #: bootstrapped from (False: none anywhere, a critic of the driver, not of its noise).
+    backup_entropy: bool = True
+    #: With ``teacher_role: proposal``, keep the imitation terms (``teacher_weight``, its
+    #: schedule and start) in the actor's loss too.
+    proposal_imitation: bool = False
     #: Mini-batch size (paper: 1024).
     batch_size: int = 256
     #: The hidden layers' matmul dtype: ``auto`` (bf16 where the CPU has bf16 matrix units,
@@ -107,6 +140,7 @@ class QRSACConfig:
 
     def __post_init__(self) -> None:
         self.hidden = [int(h) for h in self.hidden]
+        self.proposal_paces = [float(p) for p in self.proposal_paces]
         checks = [
             (len(self.hidden) > 0 and all(h > 0 for h in self.hidden), "hidden must be a non-empty list of positive widths"),
             (self.n_quantiles >= 1, "n_quantiles must be >= 1"),
@@ -135,6 +169,12 @@ class QRSACConfig:
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
+            (self.teacher_role in ("loss", "proposal"), f"teacher_role must be loss or proposal, got {self.teacher_role!r}"),
+            (0.0 < self.proposal_quantiles <= 1.0, "proposal_quantiles must be in (0, 1]"),
+            (self.proposal_temperature >= 0.0, "proposal_temperature must be >= 0"),
+            (len(self.proposal_paces) >= 1 and all(0.5 <= p <= 1.2 for p in self.proposal_paces),
+             "proposal_paces must be a non-empty list of factors in [0.5, 1.2]"),
+            (self.proposal_margin >= 0.0, "proposal_margin must be >= 0"),
             (self.precision in ("auto", "fp32", "bf16"), f"precision must be auto, fp32 or bf16, got {self.precision!r}"),
         ]
         for ok, message in checks:
@@ -158,6 +198,21 @@ class QRSACConfig:
         if not path.is_file():
             raise SophyInputError(f"algo: no preset {name!r} in {path.parent}")
         return cls.from_dict({**yaml.safe_load(path.read_text()), "seed": int(seed)})
+
+    @property
+    def proposes(self) -> bool:
+        """Whether the teacher proposes actions that the critics choose among (``teacher_role``)."""
+        return self.teacher_role == "proposal"
+
+    @property
+    def has_teacher(self) -> bool:
+        """Whether the run has a teacher: a proposer, or an imitation weight above 0."""
+        return self.proposes or self.teacher_weight > 0
+
+    @property
+    def imitates(self) -> bool:
+        """Whether the actor's loss has the teacher's imitation terms (rollouts then label states)."""
+        return self.teacher_weight > 0 and (not self.proposes or self.proposal_imitation)
 
     def teacher_weight_at(self, updates: int, handover_at: int | None = None) -> float:
         """The imitation weight at update ``updates`` (see ``teacher_weight``), after a hand-over

@@ -1,7 +1,11 @@
 """The acting side of a trained agent: a policy network loaded from weights or a checkpoint.
 
 Rollout workers and selection races hold one :class:`Policy` per agent kind and drive all of its
-cars with one batched forward pass per step.
+cars with one batched forward pass per step. With the teacher as a proposal
+(``QRSACConfig.teacher_role``) it also holds the critics, and :meth:`Policy.choose` picks, per
+car, among the policy's action and the teacher's candidates by their pessimistic value
+(:mod:`sophy.agent.proposal`); the teacher itself lives above this layer
+(:class:`sophy.scenarios.hybrid.HybridDriver`).
 """
 
 from __future__ import annotations
@@ -12,9 +16,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from sophy.agent import proposal
 from sophy.agent.config import QRSACConfig
-from sophy.agent.qr_sac import load_checkpoint
-from sophy.agent.networks import SquashedGaussianPolicy
+from sophy.agent.qr_sac import CRITIC_PREFIX, load_checkpoint
+from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
 
 
 class Policy:
@@ -29,19 +34,56 @@ class Policy:
         self.net.compute_dtype = None
         self.generator = torch.Generator().manual_seed(seed)
         self.version = 0
+        #: the critics that choose among candidates (a proposal run's), float32 like the net
+        self.critics: QuantileCritics | None = None
+        if config.proposes:
+            self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics,
+                                           config.critic_layer_norm).requires_grad_(False)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, seed: int = 0) -> "Policy":
         state = load_checkpoint(path)
         policy = cls(state["obs_dim"], state["act_dim"], QRSACConfig.from_dict(state["config"]), seed)
         # the acting policy (an EMA of the trained one, algo.policy_ema_tau) when the run kept one
-        policy.load_weights(state.get("acting_policy") or state["policy"], version=int(state["counters"]["updates"]))
+        weights = dict(state.get("acting_policy") or state["policy"])
+        if policy.critics is not None:
+            weights.update({f"{CRITIC_PREFIX}{k}": v for k, v in state["critics"].items()})
+        policy.load_weights(weights, version=int(state["counters"]["updates"]))
         return policy
 
     def load_weights(self, weights: dict[str, Any], version: int | None = None) -> None:
-        self.net.load_state_dict(weights)
+        """The policy's weights, and the critics' (keys ``critics.*``) where it holds critics;
+        a policy without critics ignores theirs (an opponent snapshot drives as its actor)."""
+        net = {k: v for k, v in weights.items() if not k.startswith(CRITIC_PREFIX)}
+        self.net.load_state_dict(net)
+        if self.critics is not None:
+            n = len(CRITIC_PREFIX)
+            critics = {k[n:]: v for k, v in weights.items() if k.startswith(CRITIC_PREFIX)}
+            if critics:
+                self.critics.load_state_dict(critics)
         if version is not None:
             self.version = version
+
+    def choose(self, obs: np.ndarray, action: np.ndarray, proposals: np.ndarray | None,
+               soft: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The executed actions ``[B, A]`` and the chosen candidate per row ``[B]`` (0: the
+        policy's ``action``; k: the k-th of ``proposals [B, P, A]``, NaN rows: none), by the
+        critics' pessimistic value (``QRSACConfig.proposal_*``). ``soft`` draws with the
+        configured temperature (training); else the hard choice (evals and races). Without
+        critics or proposals, the policy's action everywhere."""
+        action = np.asarray(action, np.float32)
+        if self.critics is None or proposals is None or len(action) == 0:
+            return action, np.zeros(len(action), np.int64)
+        cfg = self.config
+        with torch.no_grad():
+            o = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+            cands, valid = proposal.fill_candidates(torch.as_tensor(action), torch.as_tensor(proposals))
+            if not bool(valid[1:].any()):
+                return action, np.zeros(len(action), np.int64)
+            values = proposal.pessimistic_value(self.critics.candidates(o, cands), cfg.proposal_quantiles)
+            index = proposal.choose(values, valid, cfg.proposal_margin, cfg.proposal_temperature if soft else 0.0,
+                                    self.generator)
+            return proposal.take(cands, index).numpy(), index.numpy()
 
     def act_mixed(self, obs: np.ndarray, explore: np.ndarray) -> np.ndarray:
         """``[B, act_dim]`` actions: sampled in the rows where ``explore`` is set, the squashed

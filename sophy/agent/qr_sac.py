@@ -34,12 +34,16 @@ from sophy.agent.config import QRSACConfig
 from sophy.agent.flat import FlatParams, flatten_adam_state
 from sophy.agent.networks import QuantileCritics, SquashedGaussianPolicy
 from sophy.agent.precision import compute_dtype, precision_label, resolve_precision
-from sophy.agent.losses import bc_loss, bootstrap_target, critic_loss, critic_value, policy_loss, polyak_update
+from sophy.agent.losses import (bc_loss, bootstrap_target, critic_loss, critic_value, minimum_quantile, policy_loss,
+                                polyak_update)
+from sophy.agent import proposal
 from sophy.core.allocator import keep_freed_memory
 from sophy.core.batch import TransitionBatch
 from sophy.core.errors import CheckpointError, DivergenceError
 
 CHECKPOINT_FORMAT = "sophy.qr_sac/1"
+#: The prefix of the critics' entries in :meth:`QRSACLearner.policy_weights` (a proposal run).
+CRITIC_PREFIX = "critics."
 
 
 def _grad_norm(params: list[torch.nn.Parameter]) -> torch.Tensor:
@@ -141,8 +145,12 @@ class QRSACLearner:
             net.compute_dtype = dtype
 
     def policy_weights(self) -> dict[str, torch.Tensor]:
-        """A detached copy of the acting policy's parameters, for the rollout workers."""
-        return {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
+        """A detached copy of the acting policy's parameters, for the rollout workers; with the
+        teacher as a proposal also the critics' (keys ``critics.*``), which choose when acting."""
+        weights = {k: v.detach().clone() for k, v in self.acting_policy.state_dict().items()}
+        if self.config.proposes:
+            weights.update({f"{CRITIC_PREFIX}{k}": v.detach().clone() for k, v in self.critics.state_dict().items()})
+        return weights
 
     def start_handover(self) -> bool:
         """Begin the hand-over from the teacher at this update (the run calls it once its evals
@@ -170,19 +178,19 @@ class QRSACLearner:
         t0 = time.perf_counter()
         obs, act, reward, next_obs, done, discount = self._tensors(batch)
         alpha = self.alpha
-        loss_critic, critic_grad_norm, quantiles, target = self._critic_step(
-            obs, act, reward, next_obs, done, discount, alpha)
-        t1 = time.perf_counter()
         metrics: dict[str, float] = {}
+        loss_critic, critic_grad_norm, quantiles, target = self._critic_step(
+            obs, act, reward, next_obs, done, discount, alpha, batch.next_proposals, metrics)
+        t1 = time.perf_counter()
         imitation: list[Imitation] = []
         if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
             rows = torch.as_tensor(np.asarray(demo_rows, bool))
             q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
             imitation.append(Imitation("bc", rows, act[rows], q_demo, cfg.bc_weight))
-        weight = cfg.teacher_weight_at(self.updates, self.handover_at)
+        weight = cfg.teacher_weight_at(self.updates, self.handover_at) if cfg.imitates else 0.0
         handed_over = self.handover_at is not None
         only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
-        if cfg.teacher_weight > 0:
+        if cfg.imitates:
             metrics["teacher_weight"] = weight
         if weight > 0 and batch.teacher_action is not None:  # at 0 the update is the pure-RL one
             labelled = ~np.isnan(batch.teacher_action[:, 0])
@@ -247,15 +255,25 @@ class QRSACLearner:
             torch.as_tensor(batch.discount, dtype=f32).reshape(-1, 1),
         )
 
-    def _critic_step(self, obs, act, reward, next_obs, done, discount, alpha: float):
+    def _critic_step(self, obs, act, reward, next_obs, done, discount, alpha: float, next_proposals=None,
+                     metrics: dict[str, float] | None = None):
         """Critics: y = R + gamma^k (1 - done) (Z_argmin(s', a') - alpha log pi(a'|s')); the
-        guard checks the loss, gradient and values before the optimiser steps."""
+        guard checks the loss, gradient and values before the optimiser steps. With the teacher
+        as a proposal, ``a'`` is the better of the target policy's sample and the teacher's
+        candidates at ``s'`` by the acting rule (:mod:`sophy.agent.proposal`), and the entropy
+        term counts only where the policy's action is the one taken (none without
+        ``backup_entropy``)."""
         cfg = self.config
         with torch.no_grad():
             next_action, next_log_prob = self.policy.sample(next_obs)
-            target = bootstrap_target(
-                self.target_critics(next_obs, next_action), next_log_prob, reward, done, discount, alpha
-            )
+            if cfg.proposes and cfg.proposal_target and next_proposals is not None:
+                target = self._proposal_target(next_obs, next_action, next_log_prob, next_proposals, reward, done,
+                                               discount, alpha, metrics)
+            else:
+                entropy_alpha = alpha if cfg.backup_entropy else 0.0
+                target = bootstrap_target(
+                    self.target_critics(next_obs, next_action), next_log_prob, reward, done, discount, entropy_alpha
+                )
         quantiles = self.critics(obs, act)
         loss_critic = critic_loss(quantiles, target, cfg.huber_kappa)
         self.critic_flat.zero_grad()
@@ -271,6 +289,24 @@ class QRSACLearner:
         self.critic_opt.step()
         self.critic_flat.refresh()
         return loss_critic, critic_grad_norm, quantiles, target
+
+    def _proposal_target(self, next_obs, next_action, next_log_prob, next_proposals, reward, done, discount,
+                         alpha: float, metrics: dict[str, float] | None):
+        """``R + gamma^k (1 - done) (Z_argmin(s', a*) - alpha log pi(a*|s') [a* is pi's])``, ``a*``
+        the candidate of the highest pessimistic value by the target critics."""
+        cfg = self.config
+        cands, valid = proposal.fill_candidates(next_action, torch.as_tensor(next_proposals))
+        quantiles = self.target_critics.candidates(next_obs, cands)  # [K, C, B, M]
+        values = proposal.pessimistic_value(quantiles, cfg.proposal_quantiles)
+        index = proposal.choose(values, valid, cfg.proposal_margin, cfg.proposal_temperature)
+        z = minimum_quantile(proposal.chosen_quantiles(quantiles, index))
+        rl = (index == 0).unsqueeze(1).to(z.dtype)
+        entropy = alpha * next_log_prob * rl if cfg.backup_entropy else 0.0
+        if metrics is not None:
+            has = valid[1:].any(dim=0)
+            metrics["target_rl_share"] = float((index[has] == 0).float().mean()) if bool(has.any()) else 1.0
+            metrics["target_proposed_rows"] = float(has.float().mean())
+        return reward + discount * (1.0 - done) * (z - entropy)
 
     def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None,
                      imitation_only: bool = False):

@@ -48,6 +48,8 @@ def run(argv: list[str]) -> int:
     p.add_argument("--still", type=float, action="append", default=[], metavar="SECONDS",
                    help="also save the frame this far into the race as a PNG (repeatable)")
     p.add_argument("--no-stewards", action="store_true", help="race without penalties or warnings")
+    p.add_argument("--actor-only", action="store_true",
+                   help="a proposal run's checkpoints race as their actor alone, not the hybrid with the teacher")
     args = p.parse_args(argv)
     if not 1 <= len(args.entries) <= 20:
         raise SophyInputError("a race takes 1 to 20 entries")
@@ -61,7 +63,7 @@ def run(argv: list[str]) -> int:
         raise SophyInputError(str(exc)) from None
     track = get_track(args.track)
     car = get_car(args.car or track.default_car)
-    entries, features = _entries(args.entries, track)
+    entries, features = _entries(args.entries, track, args.actor_only)
     res = run_race(track, car, entries, laps=args.laps, reward=load_reward(track.default_reward),
                    features=features, seed=args.seed, record=True, rolling_start=args.rolling_start,
                    stewards=StewardsConfig(enabled=not args.no_stewards))
@@ -134,7 +136,7 @@ def _print_results(res, entries: list, labels: list[str], ref_s: float) -> None:
               f"{'finished' if row.finished else 'retired' if row.retired else 'did not finish'}")
 
 
-def _entries(names: list[str], track) -> tuple[list, object]:
+def _entries(names: list[str], track, actor_only: bool = False) -> tuple[list, object]:
     """One race entry per name ('ai', 'champion', a checkpoint path or MLflow URI; a checkpoint
     named twice is loaded once), and the features the policies were trained with."""
     from sophy.reports.run_store import local_path
@@ -150,7 +152,7 @@ def _entries(names: list[str], track) -> tuple[list, object]:
         if e == "champion":
             e = f"models:/sophy-{track.name}@champion"
         if e not in cache:
-            cache[e], fc = load_racer(local_path(e))
+            cache[e], fc = load_racer(local_path(e), actor_only=actor_only)
             if features is not None and fc != features:
                 raise SophyInputError(f"{e}: trained with other features than the other checkpoints")
             features = fc

@@ -17,6 +17,8 @@ class TransitionBatch(NamedTuple):
     termination, never for a time-out. ``table`` holds each row's replay table index.
     ``teacher_action`` ``[B, act_dim]`` is the built-in AI's action in each row's state ``obs``
     (a DAgger label, Ross et al. 2011), NaN in rows without one; ``None`` when no row has one.
+    ``next_proposals`` ``[B, P, act_dim]`` are the teacher's candidate actions at each row's
+    next state ``next_obs`` (the proposal's target, ``sophy.agent.proposal``), NaN where none.
     """
 
     obs: np.ndarray
@@ -27,9 +29,15 @@ class TransitionBatch(NamedTuple):
     discount: np.ndarray
     table: np.ndarray | None = None
     teacher_action: np.ndarray | None = None
+    next_proposals: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
+
+    def with_fields(self, **fields) -> "TransitionBatch":
+        """A copy with ``fields`` replaced (``_replace`` would check the tuple's length with
+        :meth:`__len__`, the rows)."""
+        return TransitionBatch(**{**{f: getattr(self, f) for f in TransitionBatch._fields}, **fields})
 
     def rows(self, index) -> "TransitionBatch":
         """The rows ``index`` (a mask or indices) of every field present."""
@@ -37,16 +45,21 @@ class TransitionBatch(NamedTuple):
 
     @staticmethod
     def concat(batches: "list[TransitionBatch]", table: np.ndarray | None = None) -> "TransitionBatch":
-        """One batch of ``batches``' rows in order. A part without teacher labels adds NaN rows
-        where another part has them; ``table`` replaces the parts' table tags."""
+        """One batch of ``batches``' rows in order. A part without teacher labels or proposals
+        adds NaN rows where another part has them; ``table`` replaces the parts' table tags."""
         if len(batches) == 1:  # one part: its arrays as they are (a sampled part is already a copy)
             one = batches[0]
-            return one if table is None else TransitionBatch(*one[:6], table=table, teacher_action=one.teacher_action)
+            return one if table is None else one.with_fields(table=table)
         core = [np.concatenate([getattr(b, f) for b in batches]) for f in TransitionBatch._fields[:6]]
-        labelled = [b.teacher_action for b in batches if b.teacher_action is not None]
-        teacher = None
-        if labelled:
-            width = labelled[0].shape[1]
-            teacher = np.concatenate([b.teacher_action if b.teacher_action is not None
-                                      else np.full((len(b), width), np.nan, np.float32) for b in batches])
-        return TransitionBatch(*core, table=table, teacher_action=teacher)
+        return TransitionBatch(*core, table=table, teacher_action=_concat_optional(batches, "teacher_action"),
+                               next_proposals=_concat_optional(batches, "next_proposals"))
+
+
+def _concat_optional(batches: "list[TransitionBatch]", name: str) -> np.ndarray | None:
+    """An optional field of ``batches`` in one array, NaN rows for the parts without it."""
+    present = [getattr(b, name) for b in batches if getattr(b, name) is not None]
+    if not present:
+        return None
+    shape = present[0].shape[1:]
+    return np.concatenate([getattr(b, name) if getattr(b, name) is not None
+                           else np.full((len(b), *shape), np.nan, np.float32) for b in batches])

@@ -89,8 +89,8 @@ def build_worker(spec: RunSpec, population: Population, worker_id: int) -> Rollo
 
 def resolve_teacher(spec: RunSpec) -> float | None:
     """The teacher's pace (``trainer.teacher_pace``, found once and written into the spec when
-    null), or None without a teacher (``algo.teacher_weight == 0``)."""
-    if spec.algo.teacher_weight <= 0:
+    null), or None without a teacher (``algo.teacher_weight == 0`` and no proposal)."""
+    if not spec.algo.has_teacher:
         return None
     if spec.trainer.teacher_pace is None:
         from sophy.scenarios.teacher import fastest_clean_pace
@@ -199,7 +199,7 @@ class RunSession:
                     self.factory.mistakes.add(p)
             elif r.kind == DEMO:
                 continue  # the built-in AI's rewards are not the agent's
-            elif r.metrics:
+            elif r.metrics:  # reward_* components, and acting_* shares of a proposal run
                 for k, v in r.metrics.items():
                     self._reward_sums[k] = self._reward_sums.get(k, 0.0) + v
                 self._reward_n += 1
@@ -251,7 +251,7 @@ class RunSession:
         if np.isfinite(self.best_policy_lap_s):
             out["eval/best_policy_lap_s"] = self.best_policy_lap_s
         learner, k = self.trainer.learner, self.spec.algo.teacher_handover_evals
-        if k > 0 and self.spec.algo.teacher_weight > 0 and self._clean_streak >= k and learner.start_handover():
+        if k > 0 and self.spec.algo.imitates and self._clean_streak >= k and learner.start_handover():
             out["train/handover_at"] = float(learner.handover_at)
         return out
 
@@ -293,7 +293,8 @@ class RunSession:
         out["train/epoch"] = float(t.epoch)
         out["time/minutes"] = self.wall_s / 60.0
         if self._reward_n:
-            out.update({f"reward/{k.removeprefix('reward_')}": v / self._reward_n for k, v in self._reward_sums.items()})
+            out.update({(f"reward/{k.removeprefix('reward_')}" if k.startswith("reward") else f"rollout/{k}"): v / self._reward_n
+                        for k, v in self._reward_sums.items()})
             self._reward_sums, self._reward_n = {}, 0
         for k, v in {**t.timers, **self.rollout_timers}.items():
             out[f"timers/{k}_s"] = v
@@ -331,6 +332,8 @@ class RunSession:
             "mistakes": list(self.factory.mistakes.points), "best_lap_s": self.best_lap_s,
             "best_policy_lap_s": self.best_policy_lap_s, "clean_streak": self._clean_streak,
             "config": self.spec.config, "track": self.spec.track.name, "car": self.spec.car.name,
+            # the teacher's resolved pace: a proposal run's driver is rebuilt with it (scenarios/hybrid.py)
+            "teacher_pace": self.spec.trainer.teacher_pace,
         })
         return self.last_checkpoint
 

@@ -56,11 +56,14 @@ class NStepWriter:
         truncated: np.ndarray,
         active: np.ndarray | None = None,
         teacher_action: np.ndarray | None = None,
+        next_proposals: np.ndarray | None = None,
     ) -> TransitionBatch:
         """Write one step for every active stream; return the transitions completed by it.
 
         Arrays are ``[n_streams, ...]``; rows of inactive streams are ignored. ``teacher_action``
         (NaN rows: no label) is the label of ``obs``; a window carries its first step's.
+        ``next_proposals`` ``[n_streams, P, act_dim]`` are the teacher's candidates at
+        ``next_obs``; a window carries those of the state it bootstraps from, its last step's.
         """
         s, n = self.n_streams, self.n_step
         active = np.ones(s, bool) if active is None else np.asarray(active, bool)
@@ -89,6 +92,8 @@ class NStepWriter:
         stream = np.concatenate(out_stream)
         length = np.concatenate(out_len)
         batch = self._windows(stream, length, next_obs, terminated)
+        if next_proposals is not None:
+            batch = batch.with_fields(next_proposals=np.asarray(next_proposals[stream], np.float32).copy())
         self.last_streams = stream  # the stream of each emitted row
         self._count[full] = n - 1  # the oldest step has left the window
         self._count[ended] = 0

@@ -31,6 +31,8 @@ class ReplayTable:
         self.discount = np.full((capacity, 1), UNWRITTEN, np.float32)
         # the teacher's action in each row's state (NaN: no label), allocated at the first label
         self.teacher_action: np.ndarray | None = None
+        # the teacher's candidates at each row's next state ([P, A] a row), at the first given
+        self.next_proposals: np.ndarray | None = None
         self.inserted = 0  # transitions ever written
         self.sampled = 0  # transitions ever drawn
 
@@ -39,7 +41,8 @@ class ReplayTable:
 
     @property
     def nbytes(self) -> int:
-        arrays = (self.obs, self.next_obs, self.action, self.reward, self.done, self.discount, self.teacher_action)
+        arrays = (self.obs, self.next_obs, self.action, self.reward, self.done, self.discount, self.teacher_action,
+                  self.next_proposals)
         return sum(a.nbytes for a in arrays if a is not None)
 
     def add(self, batch: TransitionBatch) -> None:
@@ -61,6 +64,10 @@ class ReplayTable:
             self.teacher_action = np.full(self.action.shape, np.nan, np.float32)
         if self.teacher_action is not None:
             self.teacher_action[idx] = np.nan if batch.teacher_action is None else batch.teacher_action
+        if batch.next_proposals is not None and self.next_proposals is None:
+            self.next_proposals = np.full((self.capacity, *batch.next_proposals.shape[1:]), np.nan, np.float32)
+        if self.next_proposals is not None:
+            self.next_proposals[idx] = np.nan if batch.next_proposals is None else batch.next_proposals
         self.inserted += n
 
     def gather(self, idx: np.ndarray) -> TransitionBatch:
@@ -72,6 +79,7 @@ class ReplayTable:
             done=self.done[idx],
             discount=self.discount[idx],
             teacher_action=None if self.teacher_action is None else self.teacher_action[idx],
+            next_proposals=None if self.next_proposals is None else self.next_proposals[idx],
         )
 
     def sample(self, count: int, rng: np.random.Generator) -> TransitionBatch:

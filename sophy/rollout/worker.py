@@ -32,7 +32,8 @@ from sophy.scenarios.opponents import Population
 from sophy.scenarios.race import Lineup, Race
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
-from sophy.scenarios.teacher import make_teacher
+from sophy.scenarios.hybrid import Proposer
+from sophy.scenarios.teacher import fastest_clean_pace, make_teacher
 from sophy.sim.car import CarParams
 from sophy.sim.drivers import BuiltinAI
 from sophy.sim.reference import reference_lap
@@ -61,8 +62,8 @@ class TaskReport:
 
 #: How the metrics of an eval's parts combine (:func:`merge_eval_metrics`): summed, the least,
 #: the first part's; any other metric is a per-car mean, weighted by the parts' cars.
-EVAL_SUMS = ("laps", "cars", "invalid_laps", "lost_control")
-EVAL_MIN = ("best_lap_s",)
+EVAL_SUMS = ("laps", "cars", "invalid_laps", "lost_control", "actor_laps", "actor_cars")
+EVAL_MIN = ("best_lap_s", "actor_best_lap_s")
 EVAL_SAME = ("opponents",)
 
 
@@ -85,6 +86,10 @@ def merge_eval_metrics(parts: list[dict[str, float]]) -> dict[str, float]:
             out[key] = float(values[0])
         elif key == "mean_lap_s":
             out[key] = float((values[laps > 0] * laps[laps > 0]).sum() / laps.sum()) if laps.sum() else float("nan")
+        elif key.startswith("actor_") and "actor_cars" in parts[0]:  # the actor-only cars' own figures
+            weight = np.array([p["actor_cars"] for p in parts], float)
+            finite = np.isfinite(values) & (weight > 0)
+            out[key] = float((values[finite] * weight[finite]).sum() / weight[finite].sum()) if finite.any() else float("nan")
         else:
             out[key] = float((values * cars).sum() / max(cars.sum(), 1.0))
     return out
@@ -115,6 +120,9 @@ class TaskStats:
     wall_s: float = 0.0
     flagged: set[int] = field(default_factory=set)  # cars whose loss of control is recorded
     mistakes: list[MistakePoint] = field(default_factory=list)
+    # a proposal run: steps with a teacher candidate, and those of them that took the policy's
+    proposed: int = 0
+    chosen_rl: int = 0
 
 
 @dataclass
@@ -161,10 +169,22 @@ class RolloutWorker:
         # recorded like the policy's); a separate instance, so opponents keep their own paces.
         self.demo_ai = BuiltinAI(self.world, ref=self.ref, seed=seed + 19)
         self.demo_pace = demo_pace
-        # The teacher (algo.teacher_weight > 0): a noiseless AI that labels every learning car's
+        # The teacher's labels (algo.imitates): a noiseless AI that labels every learning car's
         # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
-        self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.teacher_weight > 0 else None
-        self.teacher_clear_m = teacher_clear_m  # > 0: no label for a car with another this close
+        self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.imitates else None
+        # The teacher as a proposal (algo.teacher_role: proposal; sophy/scenarios/hybrid.py): its
+        # candidates in each driven car's state, chosen among by the critics; kept per car from
+        # the end of a step, where they are also the candidates at the transitions' next state.
+        self.proposer = None
+        if algo.proposes:
+            pace = fastest_clean_pace(track, car).pace if teacher_pace is None else teacher_pace
+            self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces)
+            self.proposals = np.full((self.world.n, self.proposer.count, 2), np.nan, np.float32)
+        self.fresh = np.zeros(self.world.n, bool)  # proposals of the car's present state
+        #: eval cars driven by the actor alone (a proposal run's evals: every other car)
+        self.actor_only = np.zeros(self.world.n, bool)
+        self.soft_choice = algo.proposal_temperature > 0
+        self.teacher_clear_m = teacher_clear_m  # > 0: no label or proposal for a car with another this close
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
@@ -181,6 +201,7 @@ class RolloutWorker:
         self.lookback = max(1, int(round(mistake_lookback_s / STEP_DT)))
         self.history = np.zeros((self.lookback, n, 4))  # s, lateral, speed, heading_rel
         self._stats: list[TaskStats] = [TaskStats(0) for _ in range(w)]
+        self._actor_stats: list[TaskStats] = [TaskStats(0) for _ in range(w)]  # the actor-only eval cars
         self.car_steps_total = 0
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
@@ -221,6 +242,10 @@ class RolloutWorker:
         self.task_steps[w] = 0
         self.start_distance[cars] = self.world.distance_m[cars]
         self._stats[w] = TaskStats(self.version)
+        self._actor_stats[w] = TaskStats(self.version)
+        self.fresh[cars] = False
+        # a proposal run's evals drive every other car by the actor alone: each eval reports both
+        self.actor_only[cars] = (task.kind == EVAL and self.proposer is not None) & (np.arange(c) % 2 == 1)
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task, ghost: bool) -> None:
         world = self.world
@@ -281,23 +306,30 @@ class RolloutWorker:
             driven = explore | exploit  # the policy's cars: sampled in training, the mean in evals
             if driven.any():
                 actions[driven] = self.policy.act_mixed(self.obs[cars[driven]], explore[driven])
+            t_teacher = time.perf_counter()
+            if self.proposer is not None:
+                self._choose(cars, actions, explore, exploit & ~self.actor_only[cars])
+            t_choice = time.perf_counter()
             if warm.any():
                 actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
             if demo.any():
                 actions[demo] = self.demo_ai.actions(cars[demo]).reshape(-1, 2)[cars[demo]]
-            t_teacher = time.perf_counter()
+            t_label = time.perf_counter()
             labels = self._labels(cars, exploit)
             t1 = time.perf_counter()
-            timers["rollout_teacher"] += t1 - t_teacher
+            timers["rollout_teacher"] += t1 - t_label + t_choice - t_teacher
             step = self.race.step(actions)
             self.task_time += STEP_DT
             self.task_steps += 1
             t2 = time.perf_counter()
+            next_proposals = self._propose_after_step(cars, car_kind) if self.proposer is not None else None
+            t_proposed = time.perf_counter()
+            timers["rollout_teacher"] += t_proposed - t2
             self._update_stuck(cars)
             done_world = self._task_done()
             truncated = done_world[cars // c]
             relaunch = self._relaunch_mask(cars, car_kind) & ~truncated
-            self._record(cars, car_kind, actions, step, truncated | relaunch, out_batches, labels)
+            self._record(cars, car_kind, actions, step, truncated | relaunch, out_batches, labels, next_proposals)
             self._observe_eval(cars, car_kind, step)
             self.obs[cars] = step.obs
             if relaunch.any():
@@ -306,12 +338,60 @@ class RolloutWorker:
             t3 = time.perf_counter()
             timers["rollout_policy"] += t_teacher - t0
             timers["rollout_env"] += t2 - t1
-            timers["rollout_write"] += t3 - t2
+            timers["rollout_write"] += t3 - t_proposed
             for w in np.flatnonzero(done_world):
                 reports.append(self._report(int(w)))
                 self._launch(int(w), next_task(self.worker_id))
         self.car_steps_total += car_steps
         return Chunk({k: TransitionBatch.concat(v) for k, v in out_batches.items()}, car_steps, reports, timers)
+
+    def _choose(self, cars: np.ndarray, actions: np.ndarray, explore: np.ndarray, hybrid_eval: np.ndarray) -> None:
+        """The hybrid's choice, in place in ``actions``: for each training car (``explore``) and
+        each eval car it drives (``hybrid_eval``), the better of the policy's action and the
+        teacher's candidates by the critics (soft in training with a temperature, hard in evals);
+        the counts of each world's choices go to its stats."""
+        chooses = explore | hybrid_eval
+        if not chooses.any():
+            return
+        rows = cars[chooses]
+        stale = rows[~self.fresh[rows]]
+        if stale.size:
+            self.proposals[stale] = self._proposals_of(stale)
+            self.fresh[stale] = True
+        groups = [(explore, True), (hybrid_eval, False)] if self.soft_choice else [(chooses, False)]
+        for mask, soft in groups:
+            if not mask.any():
+                continue
+            picked, index = self.policy.choose(self.obs[cars[mask]], actions[mask], self.proposals[cars[mask]], soft)
+            actions[mask] = picked
+            has = ~np.isnan(self.proposals[cars[mask], :, 0]).all(axis=1)
+            world_of = cars[mask] // self.world.n_cars
+            for w in np.unique(world_of[has]):
+                sel = has & (world_of == w)
+                st = self._stats[w]
+                st.proposed += int(sel.sum())
+                st.chosen_rl += int((index[sel] == 0).sum())
+
+    def _proposals_of(self, cars: np.ndarray) -> np.ndarray:
+        """The teacher's candidates ``[len(cars), P, 2]`` in the cars' present states; NaN for a
+        car in traffic when ``teacher_clear_m`` is set."""
+        out = self.proposer.actions(cars)
+        if self.teacher_clear_m > 0:
+            out[~clear_of_traffic(self.world, self.teacher_clear_m)[cars]] = np.nan
+        return out
+
+    def _propose_after_step(self, cars: np.ndarray, car_kind: np.ndarray) -> np.ndarray:
+        """The teacher's candidates in the state each car reached: the learning cars' (the
+        candidates at their transitions' next state, ``[world.n, P, 2]``, NaN elsewhere) and the
+        hybrid eval cars' (kept for the next step's choice with the learning cars')."""
+        learning = np.isin(car_kind, LEARNING_KINDS)
+        wanted = cars[learning | ((car_kind == EVAL) & ~self.actor_only[cars])]
+        if wanted.size:
+            self.proposals[wanted] = self._proposals_of(wanted)
+            self.fresh[wanted] = True
+        out = np.full(self.proposals.shape, np.nan, np.float32)
+        out[cars[learning]] = self.proposals[cars[learning]]
+        return out
 
     def _labels(self, cars: np.ndarray, exploit: np.ndarray) -> np.ndarray | None:
         """The teacher's action in each car's present state (the label of this step's obs), NaN
@@ -348,6 +428,7 @@ class RolloutWorker:
         speed = self.rng.uniform(0.3, 0.9, k) * self.ref.speed[idx]
         self.obs[cars] = self.race.launch(cars, s, lateral, speed, self.rng.normal(0, 0.02, k))
         self.writer.clear(mask)
+        self.fresh[cars] = False
         self.stuck_s[cars] = 0.0
         self.start_distance[cars] = world.distance_m[cars]
 
@@ -371,7 +452,7 @@ class RolloutWorker:
                 done[w] = bool(np.all(driven >= task.distance_limit_m))
         return done
 
-    def _record(self, cars, car_kind, actions, step, truncated, out_batches, labels=None) -> None:
+    def _record(self, cars, car_kind, actions, step, truncated, out_batches, labels=None, next_proposals=None) -> None:
         world = self.world
         n = world.n
         training = np.isin(car_kind, LEARNING_KINDS)
@@ -392,7 +473,8 @@ class RolloutWorker:
             teacher = np.full((n, 2), np.nan, np.float32)
             teacher[cars] = labels
         batch = self.writer.add(full(self.obs[cars]), full(actions), _scatter(n, cars, step.reward),
-                                full(step.obs), np.zeros(n, bool), trunc, active, teacher_action=teacher)
+                                full(step.obs), np.zeros(n, bool), trunc, active, teacher_action=teacher,
+                                next_proposals=next_proposals)
         if len(batch) == 0:
             return
         stream_world = self.writer.last_streams // world.n_cars
@@ -426,27 +508,33 @@ class RolloutWorker:
         self.history[slot] = state
         self._t += 1
         for w in np.unique(cars[ev] // c):
-            sel = (cars // c) == w
-            agents = cars[sel]
-            st = self._stats[w]
-            info = step.info
-            laps = info["lap_completed"][sel] & info["lap_valid"][sel]
-            st.laps.extend(info["last_lap_time"][sel][laps].tolist())
-            st.clean_cars.update(agents[laps].tolist())
-            st.invalid_laps += int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
-            st.off_course_s = float(info["off_course_time"][sel].sum())
-            st.wall_s = float(info["wall_time"][sel].sum())
-            lost = info["off_course"][sel] | info["wall_contact"][sel] | (np.abs(state[agents, 3]) > LOSS_OF_CONTROL_RAD)
-            for k in np.flatnonzero(lost):
-                car = int(agents[k])
-                if car not in st.flagged and self.task_steps[w] > self.lookback:
-                    st.flagged.add(car)
-                    s, lat, v, hdg = oldest[car]
-                    st.mistakes.append(MistakePoint(float(s), float(lat), float(v), float(hdg)))
+            in_world = (cars // c) == w
+            for stats, group in ((self._stats, ~self.actor_only[cars]), (self._actor_stats, self.actor_only[cars])):
+                if (in_world & group).any():
+                    self._observe_group(stats[w], cars, in_world & group, step, state, oldest, w)
+
+    def _observe_group(self, st: TaskStats, cars, sel, step, state, oldest, w: int) -> None:
+        """One eval world's laps, time off and losses of control of the cars ``cars[sel]``."""
+        agents = cars[sel]
+        info = step.info
+        laps = info["lap_completed"][sel] & info["lap_valid"][sel]
+        st.laps.extend(info["last_lap_time"][sel][laps].tolist())
+        st.clean_cars.update(agents[laps].tolist())
+        st.invalid_laps += int((info["lap_completed"][sel] & ~info["lap_valid"][sel]).sum())
+        st.off_course_s = float(info["off_course_time"][sel].sum())
+        st.wall_s = float(info["wall_time"][sel].sum())
+        lost = info["off_course"][sel] | info["wall_contact"][sel] | (np.abs(state[agents, 3]) > LOSS_OF_CONTROL_RAD)
+        for k in np.flatnonzero(lost):
+            car = int(agents[k])
+            if car not in st.flagged and self.task_steps[w] > self.lookback:
+                st.flagged.add(car)
+                s, lat, v, hdg = oldest[car]
+                st.mistakes.append(MistakePoint(float(s), float(lat), float(v), float(hdg)))
 
     def _report(self, w: int) -> TaskReport:
         task, st = self.tasks[w], self._stats[w]
-        agents = self.race.agent_cars[self.race.agent_world == w]
+        in_world = self.race.agent_cars[self.race.agent_world == w]
+        agents = in_world[~self.actor_only[in_world]]  # the driver evals report: the hybrid where one drives
         cars = max(len(agents), 1)
         metrics: dict[str, float] = {}
         if task.kind == EVAL:
@@ -465,12 +553,27 @@ class RolloutWorker:
                 "opponents": float(task.eval_opponents),
                 "lost_control": float(len(st.mistakes)),
             })
+            actor = in_world[self.actor_only[in_world]]
+            if self.proposer is not None:
+                metrics["rl_share"] = st.chosen_rl / st.proposed if st.proposed else float("nan")
+            if actor.size:  # a proposal run's eval: the actor alone on every other car
+                ast = self._actor_stats[w]
+                metrics.update({
+                    "actor_laps": float(len(ast.laps)), "actor_cars": float(actor.size),
+                    "actor_clean_share": len(ast.clean_cars) / actor.size,
+                    "actor_best_lap_s": float(min(ast.laps)) if ast.laps else float("nan"),
+                    "actor_mean_lap_s": float(np.mean(ast.laps)) if ast.laps else float("nan"),
+                    "actor_off_course_s": ast.off_course_s / actor.size,
+                })
         elif st.steps:
             for i, k in enumerate(COMPONENTS):
                 metrics[f"reward_{k}"] = float(st.reward[i] / st.steps)
             metrics["reward"] = float(st.reward[-1] / st.steps)
-        return TaskReport(task.kind, task.scenario, task.epoch, st.version, int(self.task_steps[w] * cars),
-                          metrics, [dataclasses.asdict(m) for m in st.mistakes], task.eval_group, task.eval_parts)
+            if st.proposed:
+                metrics["acting_rl_share"] = st.chosen_rl / st.proposed
+        mistakes = st.mistakes + self._actor_stats[w].mistakes
+        return TaskReport(task.kind, task.scenario, task.epoch, st.version, int(self.task_steps[w] * max(len(in_world), 1)),
+                          metrics, [dataclasses.asdict(m) for m in mistakes], task.eval_group, task.eval_parts)
 
 def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
     out = np.zeros(n)

@@ -17,6 +17,7 @@ from sophy.agent.config import QRSACConfig
 from sophy.agent.policy import Policy
 from sophy.core.errors import SophyInputError
 from sophy.env.features import FeatureComputer
+from sophy.scenarios.hybrid import load_driver
 from sophy.sim.drivers import BuiltinAI, PIDDriver
 from sophy.sim.reference import ReferenceLap
 from sophy.sim.world import World
@@ -63,7 +64,7 @@ class Population:
         self.named: list[Policy] = []
         for i, entry in enumerate(config.policies):
             # MLflow URIs were resolved to local paths by the caller (reports.run_store.local_path)
-            policy = Policy.from_checkpoint(str(entry.get("path") or entry["uri"]))
+            policy = load_driver(str(entry.get("path") or entry["uri"]))  # a proposal run races as its hybrid
             if policy.obs_dim != obs_dim:
                 raise SophyInputError(
                     f"opponents.policies[{i}]: {entry['uri']} sees {policy.obs_dim} features, this run has {obs_dim}")
@@ -113,6 +114,7 @@ class MixedDriver:
         self.policy_slot = np.full(world.n, -1)
         self.policies: dict[int, Policy] = {}
         self.ai = BuiltinAI(world, ref=ref, seed=seed)
+        self.ref = ref
         self.pid = PIDDriver(world)
         self._pid_offset = np.zeros(world.n)
         self._pid_speed = np.full(world.n, 30.0)
@@ -130,7 +132,11 @@ class MixedDriver:
         self._pid_speed[cars] = speed_mps
         self.pid.set_targets(self._pid_offset.reshape(self.world.n_worlds, -1), self._pid_speed.reshape(self.world.n_worlds, -1))
 
-    def assign_policy(self, cars: np.ndarray, policy: Policy) -> None:
+    def assign_policy(self, cars: np.ndarray, policy) -> None:
+        """Seat a :class:`Policy` or a hybrid driver (``sophy.scenarios.hybrid``, bound here to
+        this world's cars) on ``cars``."""
+        if hasattr(policy, "bind"):
+            policy.bind(self.world, self.ref)
         slot = max(self.policies, default=-1) + 1
         self.policies[slot] = policy
         self.kind[cars] = KIND_POLICY
@@ -152,5 +158,6 @@ class MixedDriver:
         for slot, policy in self.policies.items():
             cars = np.flatnonzero((self.kind == KIND_POLICY) & (self.policy_slot == slot))
             if cars.size:
-                out[cars] = policy.act(self.features(cars), explore=False)
+                obs = self.features(cars)
+                out[cars] = policy.act(obs, explore=False, cars=cars) if hasattr(policy, "bind") else policy.act(obs, explore=False)
         return out.reshape(w.n_worlds, w.n_cars, 2)

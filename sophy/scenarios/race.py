@@ -61,6 +61,7 @@ class Race(BatchedRace):
                  seed: int = 0, driver_seed: int | None = None):
         super().__init__(track, car, n_worlds, n_cars, np.zeros((n_worlds, n_cars), bool), reward, features=features,
                          delay=delay, opponents=IdleDriver(n_worlds, n_cars), time_limit_s=None, seed=seed)
+        self.ref = ref
         self.drivers = MixedDriver(self.world, ref, self.features, seed=seed if driver_seed is None else driver_seed)
         self.opponents = self.drivers
 

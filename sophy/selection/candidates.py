@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Protocol
 
 from sophy.agent.policy import Policy
+from sophy.scenarios.hybrid import HybridDriver, load_driver
 from sophy.core.errors import CheckpointError, SophyInputError
 
 
@@ -17,7 +18,7 @@ from sophy.core.errors import CheckpointError, SophyInputError
 class Candidate:
     name: str  # short and unique: <run name or folder>/epoch_NNNN
     path: Path
-    policy: Policy
+    policy: Policy | HybridDriver
     run_id: str | None = None
 
 
@@ -89,7 +90,7 @@ def load_candidates(found: list[tuple[str, Path, str | None]], warn=None) -> lis
     out, names = [], set()
     for name, path, run_id in found:
         try:
-            policy = Policy.from_checkpoint(path)
+            policy = load_driver(path)  # the hybrid of a proposal run, as it races
         except CheckpointError as exc:
             warn(f"skipped: {exc}")
             continue

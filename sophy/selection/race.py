@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from sophy.agent.policy import Policy
+from sophy.scenarios.hybrid import HybridDriver, bind, drive, load_driver
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
@@ -79,12 +80,13 @@ NONE_AHEAD, NOT_RACING = -1, -2
 LAUNCH_JITTER_M = (0.5, 0.2)
 
 
-def load_racer(path: str) -> tuple[Policy, FeatureConfig]:
-    """The acting policy of a checkpoint file or folder, and the features it was trained with."""
+def load_racer(path: str, actor_only: bool = False) -> tuple[Policy | HybridDriver, FeatureConfig]:
+    """The deployed driver of a checkpoint file or folder (the hybrid of a proposal run, its actor
+    alone with ``actor_only``; else the policy), and the features it was trained with."""
     from sophy.agent.qr_sac import load_checkpoint
     from sophy.core.config import from_mapping
 
-    policy = Policy.from_checkpoint(path)
+    policy = load_driver(path, actor_only=actor_only)
     feats = ((load_checkpoint(path).get("extra", {}).get("config") or {}).get("env") or {}).get("features")
     return policy, from_mapping(FeatureConfig, feats, "features") if feats else FeatureConfig()
 
@@ -295,6 +297,8 @@ class _Drivers:
                 pol, cars = self.by_policy.get(id(e.policy), (e.policy, np.zeros(0, int)))
                 self.by_policy[id(e.policy)] = (pol, np.append(cars, k))
         self.agent_index = {int(c): i for i, c in enumerate(race.agent_cars)}
+        for pol in [p for p, _ in self.by_policy.values()] + ([switch[0]] if switch else []):
+            bind(pol, race.world, race.ref)  # a hybrid's teacher over this race's cars
         self.start_dist = race.world.distance_m.copy()
         self.starter_cars = next(iter(self.by_policy.values()))[1] if (switch and self.by_policy) else np.zeros(0, int)
 
@@ -302,13 +306,13 @@ class _Drivers:
         actions = np.zeros((self.race.n_agents, 2))
         for pol, cars in self.by_policy.values():
             rows = [self.agent_index[int(c)] for c in cars]
-            actions[rows] = pol.act(obs[rows], explore=False)
+            actions[rows] = drive(pol, obs[rows], np.asarray(cars, np.int64))
         if self.switch is not None and self.starter_cars.size:
             dist = self.race.world.distance_m
             late = self.starter_cars[dist[self.starter_cars] - self.start_dist[self.starter_cars] >= self.switch[1]]
             if late.size:
                 rows = [self.agent_index[int(c)] for c in late]
-                actions[rows] = self.switch[0].act(obs[rows], explore=False)
+                actions[rows] = drive(self.switch[0], obs[rows], late)
         return actions
 
 
