@@ -137,12 +137,49 @@ def seed_figures(summary: dict, teacher: float | None = None) -> dict:
         "minutes": round(summary["minutes"], 1),
         "evals": len(evals),
         "handover_at": next((e.get("handover_at") for e in evals if e.get("handover_at") is not None), None),
+        **proposal_figures(evals, ref, teacher),
     }
     # the margin over the teacher at each update mark, from the best clean lap by then
     for m in MARKS_UPDATES[1:]:
         r = figures[f"ratio_at_{m // 1000}k"]
         figures[f"margin_at_{m // 1000}k"] = round(r / teacher, 4) if r is not None and teacher else None
     return figures
+
+
+def proposal_figures(evals: list[dict], reference_s: float, teacher: float | None) -> dict:
+    """A proposal run's figures (``algo.teacher_role=proposal``; {} for another run): the share
+    of the policy's actions among the hybrid's choices in evals, when acting in training and in
+    the critics' target (the mean over the evals from 1,000 updates on, and the last), and the
+    actor alone's best clean lap (over the reference and over the teacher's lap) and held."""
+    if not any("rl_share" in e for e in evals):
+        return {}
+    late = [e for e in evals if e.get("policy_updates", e["updates"]) >= 1000]
+
+    def mean_last(key: str) -> tuple[float | None, float | None]:
+        values = [e[key] for e in late if _finite(e.get(key))]
+        return (round(statistics.fmean(values), 3), round(values[-1], 3)) if values else (None, None)
+
+    out = {}
+    for key in ("rl_share", "acting_rl_share", "target_rl_share"):
+        out[f"{key}_mean"], out[f"{key}_last"] = mean_last(key)
+    laps = [e["actor_best_lap_s"] for e in evals if _finite(e.get("actor_best_lap_s"))]
+    actor = round(min(laps) / reference_s, 4) if laps else None
+    shares = [e.get("actor_clean_share", 0.0) for e in late if e.get("actor_cars")]
+    out.update({
+        "actor_best_ratio": actor,
+        "actor_margin": round(actor / teacher, 4) if actor is not None and teacher else None,
+        "actor_held": round(statistics.fmean(shares), 3) if shares else None,
+        # every eval after the first fully clean one (the acceptance's "none below 0.8")
+        "worst_after_first_clean": _worst_after_first_clean(evals),
+    })
+    return out
+
+
+def _worst_after_first_clean(evals: list[dict]) -> float | None:
+    first = next((i for i, e in enumerate(evals) if e.get("cars") and e.get("clean_share", 0.0) >= 1.0), None)
+    if first is None:
+        return None
+    return round(min(e.get("clean_share", 0.0) for e in evals[first:] if e.get("cars")), 3)
 
 
 def median(values: list) -> float | None:

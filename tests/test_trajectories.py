@@ -166,9 +166,10 @@ def test_recorded_runs_touch_walls_and_cars(recorded):
         assert recorded[f"{run}off_course_time@{last}"].sum() > 0, track
         driven = recorded[f"{track}/ai/distance_m@{last}"] - recorded[f"{track}/ai/distance_m@{trajectories.EVERY}"]
         assert np.median(driven) > 300.0, track
-        passing = sum((recorded[f"{track}/ai_mixed/pass_side@{s}"] != 0).sum()
-                      for s in range(trajectories.EVERY, last + 1, trajectories.EVERY))
-        assert passing > 50, track  # the AI's traffic rules decide in the mixed-pace runs
+        sides = np.stack([recorded[f"{track}/ai_mixed/pass_side@{s}"]
+                          for s in range(trajectories.EVERY, last + 1, trajectories.EVERY)]).reshape(-1, 2, trajectories.N_CARS)
+        assert (sides[:, 0] != 0).sum() > 25, track  # the AI's traffic rules decide in the mixed-pace runs
+        assert not sides[:, 1].any(), track  # and never in the ghost world, whose cars it does not see
 
 
 def test_recorded_env_race(env_recorded):

@@ -33,6 +33,7 @@ FLOATS = ("x", "y", "yaw", "vx", "vy", "yaw_rate", "steer", "ax", "ay", "s", "la
 TYRES = ("tyre_load", "slip_angle", "slip_ratio")  # recorded in the last step only
 EXACT = ("track_index", "tyre_out", "off_course", "wall_contact", "contact", "contact_kind", "laps_completed")
 DRIVERS = ("ai", "ai_mixed", "random")
+N_CARS = 20  # cars per world; world 1 is a ghost world
 
 
 def _field(world, name):
@@ -52,7 +53,7 @@ def record(track_name: str, driver: str, seed: int = 0, start_ulps: int = 0, car
     from sophy.sim.world import World
 
     track = get_track(track_name)
-    world = World(track, car or get_car(track.default_car), 2, 20)
+    world = World(track, car or get_car(track.default_car), 2, N_CARS)
     rng = np.random.default_rng(seed)
     i = np.arange(20)
     s = np.stack([-8.0 * i - 30.0, -8.0 * i - 34.0])

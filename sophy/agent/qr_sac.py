@@ -126,6 +126,10 @@ class QRSACLearner:
         #: the update at which the hand-over from the teacher began (None: not yet; see
         #: ``QRSACConfig.teacher_handover_evals``)
         self.handover_at: int | None = None
+        #: a proposal run's target, summed over its updates: rows with a teacher candidate at s',
+        #: and those of them that bootstrapped from the policy's action
+        self.target_proposed = 0
+        self.target_rl = 0
 
     # ------------------------------------------------------------------ acting
     @property
@@ -302,10 +306,13 @@ class QRSACLearner:
         z = minimum_quantile(proposal.chosen_quantiles(quantiles, index))
         rl = (index == 0).unsqueeze(1).to(z.dtype)
         entropy = alpha * next_log_prob * rl if cfg.backup_entropy else 0.0
+        has = valid[1:].any(dim=0)
+        proposed, rl = int(has.sum()), int((index[has] == 0).sum())
+        self.target_proposed += proposed
+        self.target_rl += rl
         if metrics is not None:
-            has = valid[1:].any(dim=0)
-            metrics["target_rl_share"] = float((index[has] == 0).float().mean()) if bool(has.any()) else 1.0
-            metrics["target_proposed_rows"] = float(has.float().mean())
+            metrics["target_rl_share"] = rl / proposed if proposed else 1.0
+            metrics["target_proposed_rows"] = proposed / max(int(has.numel()), 1)
         return reward + discount * (1.0 - done) * (z - entropy)
 
     def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None,
@@ -370,7 +377,8 @@ class QRSACLearner:
             "critic_opt": self.critic_opt.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
             "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt is not None else None,
-            "counters": {"updates": self.updates, "samples_seen": self.samples_seen, "handover_at": self.handover_at},
+            "counters": {"updates": self.updates, "samples_seen": self.samples_seen, "handover_at": self.handover_at,
+                         "target_proposed": self.target_proposed, "target_rl": self.target_rl},
             "rng": {"torch": torch.get_rng_state(), "numpy": self.np_rng.bit_generator.state},
         }
 
@@ -386,6 +394,8 @@ class QRSACLearner:
         self.samples_seen = int(state["counters"]["samples_seen"])
         handover = state["counters"].get("handover_at")  # absent in checkpoints before the hand-over
         self.handover_at = None if handover is None else int(handover)
+        self.target_proposed = int(state["counters"].get("target_proposed", 0))  # absent before the proposal
+        self.target_rl = int(state["counters"].get("target_rl", 0))
         torch.set_rng_state(state["rng"]["torch"])
         self.np_rng.bit_generator.state = state["rng"]["numpy"]
 

@@ -25,6 +25,8 @@ commands:
                            e.g. sophy select --round-robin experiment=smoke
   race ENTRY... [--track T] [--laps N]
                            race checkpoints and the built-in AI ('ai'); replay, GIF and plots
+  laps CHECKPOINT|RUN [--against teacher]
+                           one flying lap beside the teacher's and the reference's: speed, gap, sections
   compare PARENT | RUN RUN... [--at 10,20,30]
                            runs side by side: differing params against eval figures, and curves
   ui [--port P]            the MLflow UI on the local store (runs/mlflow.db)
@@ -32,7 +34,7 @@ commands:
 
 
 #: Commands that write under the runs directory, which is checked before they start.
-WRITERS = ("train", "select", "race", "tracks", "compare")
+WRITERS = ("train", "select", "race", "tracks", "compare", "laps")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
             return run(rest)
         if command == "race":
             from sophy.cli.race import run
+
+            return run(rest)
+        if command == "laps":
+            from sophy.cli.laps import run
 
             return run(rest)
         if command == "compare":

@@ -141,6 +141,10 @@ class RunSession:
         self._last_log_car_steps = 0
         self._reward_sums: dict[str, float] = {}
         self._reward_n = 0
+        # a proposal run's shares of the policy's actions since the last eval: acting (one per
+        # training report) and in the target (the learner's counters at the last eval)
+        self._acting_share: list[float] = []
+        self._target_seen = (0, 0)
         self.rollout_timers: dict[str, float] = {}
         if spec.resume is not None and build_trainer:
             extra = self.trainer.restore(spec.resume)
@@ -200,6 +204,8 @@ class RunSession:
             elif r.kind == DEMO:
                 continue  # the built-in AI's rewards are not the agent's
             elif r.metrics:  # reward_* components, and acting_* shares of a proposal run
+                if "acting_rl_share" in r.metrics:
+                    self._acting_share.append(r.metrics["acting_rl_share"])
                 for k, v in r.metrics.items():
                     self._reward_sums[k] = self._reward_sums.get(k, 0.0) + v
                 self._reward_n += 1
@@ -233,8 +239,21 @@ class RunSession:
         self.sink(out, step)
         # "updates" when the report came in; "policy_updates" those of the weights that drove it
         self.evals.append({"minutes": self.wall_s / 60.0, "epoch": r.epoch, "updates": step,
-                           "policy_updates": int(r.policy_version), **m,
+                           "policy_updates": int(r.policy_version), **m, **self._shares_since_last_eval(),
                            "handover_at": None if self.trainer is None else self.trainer.learner.handover_at})
+
+    def _shares_since_last_eval(self) -> dict[str, float]:
+        """A proposal run's shares of the policy's actions since the eval before: among the
+        training cars' choices, and among the target's rows with a teacher candidate."""
+        if self.trainer is None or not self.spec.algo.proposes:
+            return {}
+        learner = self.trainer.learner
+        proposed, rl = learner.target_proposed - self._target_seen[0], learner.target_rl - self._target_seen[1]
+        self._target_seen = (learner.target_proposed, learner.target_rl)
+        out = {"target_rl_share": rl / proposed if proposed else float("nan"),
+               "acting_rl_share": float(np.mean(self._acting_share)) if self._acting_share else float("nan")}
+        self._acting_share = []
+        return out
 
     def _after_eval(self, m: dict[str, float], policy_updates: int, step: int) -> dict[str, float]:
         """What a finished eval decides: the best clean policy kept, and the teacher's hand-over

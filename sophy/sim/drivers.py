@@ -95,7 +95,7 @@ def line_of(track, ref: ReferenceLap | None) -> Line:
 
 #: The AI's per-car skill and state (flat, the driver's own arrays; ``pass_side`` is +1 passing
 #: on the left, -1 right, 0 not passing), its edge margin and its car's size (m).
-Skill = namedtuple("Skill", "pace line_bias pass_side margin length width")
+Skill = namedtuple("Skill", "pace line_bias pass_side margin length width ghost")
 
 
 # ---------------------------------------------------------------------- the line, sampled
@@ -394,8 +394,9 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
     """The built-in AI's actions for ``cars`` (flat indices) into ``out[n, 2]``."""
     # The traffic rules apply to every car in a world of several, whether or not any is blocked:
     # a car out of the wake of the one it passes is blocked by nobody and must still hold its lane.
-    traffic = n_cars > 1
+    # Ghost worlds (time trials) have no traffic: their cars pass through each other unseen.
     for k in cars:
+        traffic = n_cars > 1 and not sk.ghost[k // n_cars]
         s, v = st.s[k], math.hypot(st.vx[k], st.vy[k])
         v5 = max(v, 5.0)
         pace = sk.pace[k]
@@ -489,7 +490,7 @@ class BuiltinAI:
         self._line = line_of(world.track, self.ref)
         self._skill = Skill(pace=self.pace, line_bias=self.line_bias, pass_side=self.pass_side,
                             margin=line_margin_m(world.car) + AI_EDGE_EXTRA_M, length=world.car.length_m,
-                            width=world.car.width_m)
+                            width=world.car.width_m, ghost=world.ghost)
         self._out = np.zeros((world.n, 2))
         self.resample()
 
