@@ -114,12 +114,14 @@ def section_table(track: Track, laps: dict[str, LapTrace]) -> pd.DataFrame:
     """One row per named section: its span, each lap's time through it, and the driver's delta
     to the teacher and to the reference (s; < 0: the driver gains there)."""
     rows = []
+    length = track.length_m
     for sec in track.sections:
-        if sec.s_end < sec.s_start:  # a section over the line: its part after the line counts
-            start, end = 0.0, sec.s_end
-        else:
-            start, end = sec.s_start, sec.s_end
-        times = {name: float(np.diff(lap.time_at(np.array([start, end])))[0]) for name, lap in laps.items()}
+        start, end = sec.s_start, (sec.s_end if sec.s_end > 0 else length)
+        times = {}
+        for name, lap in laps.items():
+            at = lap.time_at(np.array([start, end, length]))
+            # a section over the line: from its start to the line, then from the line on
+            times[name] = float(at[1] - at[0]) if end > start else float(at[2] - at[0] + at[1])
         rows.append({"section": sec.name, "kind": sec.kind, "start_m": round(start, 1), "end_m": round(end, 1),
                      **{f"{name}_s": round(v, 3) for name, v in times.items()},
                      "delta_teacher_s": round(times["driver"] - times["teacher"], 3),
