@@ -248,3 +248,52 @@ def test_a_hybrid_driver_with_teacher_rating_critics_races_as_the_teacher(tracks
     assert actor.chosen == 0
     # the hybrid drove the teacher's lap: far beyond where the untrained actor got
     assert hybrid.cars["distance_driven_m"][0] > alone.cars["distance_driven_m"][0] + 100
+
+
+def test_a_fresh_residual_drives_the_teacher_exactly_and_any_residual_stays_within_its_bound(tracks):
+    from sophy.env.features import FeatureConfig, FeatureSpec
+    from sophy.sim.world import World
+
+    features = FeatureConfig(n_course_points=10, max_nearby=2)
+    dim = FeatureSpec.default(features).size
+    learner = QRSACLearner(dim, 2, QRSACConfig(hidden=[16, 16], teacher_role="residual", residual_scale=0.15))
+    policy = Policy(dim, 2, learner.config)
+    policy.load_weights(learner.policy_weights())
+    driver = HybridDriver(policy, teacher_pace=0.9, track_name="oval")
+    world = World(tracks["oval"], get_car("gt3"), 1, 4)
+    world.reset(np.ones((1, 4), bool), s=np.array([[10.0, 80.0, 300.0, 900.0]]), lateral=np.zeros((1, 4)),
+                speed=np.full((1, 4), 30.0), heading_offset=0.0)
+    driver.bind(world)
+    cars = np.arange(4)
+    obs = np.random.default_rng(0).normal(size=(4, dim)).astype(np.float32)
+    teacher = Proposer(world, driver.proposer.teachers[0].ref, 0.9).actions(cars)[:, 0]
+    np.testing.assert_allclose(driver.act(obs, cars=cars), teacher, atol=1e-6)  # its mean starts at 0
+    with torch.no_grad():  # any residual: at most residual_scale from the teacher, inside [-1, 1]
+        for p in policy.net.parameters():
+            p.normal_(0.0, 1.0)
+    moved = driver.act(obs, cars=cars)
+    assert np.all(np.abs(moved - teacher) <= 0.15 + 1e-6) and np.all(np.abs(moved) <= 1.0)
+    assert not np.allclose(moved, teacher)
+
+
+def test_the_residual_target_and_policy_loss_judge_the_executed_action():
+    cfg = QRSACConfig(hidden=[16], n_quantiles=4, teacher_role="residual", residual_scale=0.2, alpha=0.0,
+                      auto_alpha=False, residual_critic_only_updates=2, batch_size=16)
+    learner = QRSACLearner(OBS, 2, cfg)
+    rng = np.random.default_rng(4)
+    batch = _batch(rng, b=16)
+    batch = batch.with_fields(teacher_action=rng.uniform(-1, 1, (16, 2)).astype(np.float32))
+    before = {k: v.clone() for k, v in learner.policy.state_dict().items()}
+    m = learner.update(batch)
+    assert m["residual_critic_only"] == 1.0  # the critics learn alone first: the policy is untouched
+    for k, v in learner.policy.state_dict().items():
+        torch.testing.assert_close(v, before[k])
+    learner.update(batch)
+    m = learner.update(batch)
+    assert "residual_critic_only" not in m and m["policy_grad_norm"] > 0
+    # the target's next action is the teacher's at s' plus the bounded residual
+    torch.manual_seed(0)
+    next_obs = torch.as_tensor(batch.next_obs)
+    sample, _ = learner.policy.sample(next_obs)
+    composed = proposal.residual_action(torch.as_tensor(batch.next_proposals[:, 0]), sample, 0.2)
+    assert torch.all((composed - torch.as_tensor(batch.next_proposals[:, 0])).abs() <= 0.2 + 1e-6)

@@ -99,6 +99,10 @@ class QRSACConfig:
     #: (``proposal_imitation`` keeps the imitation terms too). A proposal run always has a
     #: teacher, whatever ``teacher_weight``; the driver that evals, races and is selected is the
     #: choice (:class:`sophy.scenarios.hybrid.HybridDriver`).
+    #: ``residual``: the bounded residual on the teacher (ResFiT, Ankile et al. 2025): the
+    #: executed action is ``clip(teacher(s) + residual_scale * tanh(u), -1, 1)``, ``u`` the
+    #: policy's sample, whose last layer starts at a zero mean; the critics judge the executed
+    #: action, and the actor learns from the RL loss alone through the sum.
     teacher_role: str = "loss"
     #: The pessimistic value of a candidate: per critic, the mean of its lowest
     #: ``proposal_quantiles`` share of quantiles, then the least over the critics (1.0: the
@@ -120,6 +124,14 @@ class QRSACConfig:
     #: The entropy bonus ``- alpha log pi`` in the backup where the policy's action is the one
     #: bootstrapped from (False: none anywhere, a critic of the driver, not of its noise).
     backup_entropy: bool = True
+    #: The residual's bound (``teacher_role: residual``): at most this far from the teacher's
+    #: action, per action dimension (ResFiT: 0.1).
+    residual_scale: float = 0.15
+    #: The residual's exploration at the start: the standard deviation of ``u`` its zeroed last
+    #: layer starts with (the log-std's bias).
+    residual_init_std: float = 0.5
+    #: Updates of the critics alone before the residual's policy learns (ResFiT: 10k).
+    residual_critic_only_updates: int = 0
     #: With ``teacher_role: proposal``, keep the imitation terms (``teacher_weight``, its
     #: schedule and start) in the actor's loss too.
     proposal_imitation: bool = False
@@ -169,7 +181,11 @@ class QRSACConfig:
             (self.batch_size >= 1, "batch_size must be >= 1"),
             (self.huber_kappa > 0, "huber_kappa must be > 0"),
             (self.reward_scale > 0, "reward_scale must be > 0"),
-            (self.teacher_role in ("loss", "proposal"), f"teacher_role must be loss or proposal, got {self.teacher_role!r}"),
+            (self.teacher_role in ("loss", "proposal", "residual"),
+             f"teacher_role must be loss, proposal or residual, got {self.teacher_role!r}"),
+            (0.0 < self.residual_scale <= 2.0, "residual_scale must be in (0, 2]"),
+            (0.0 < self.residual_init_std <= 2.0, "residual_init_std must be in (0, 2]"),
+            (self.residual_critic_only_updates >= 0, "residual_critic_only_updates must be >= 0"),
             (0.0 < self.proposal_quantiles <= 1.0, "proposal_quantiles must be in (0, 1]"),
             (self.proposal_temperature >= 0.0, "proposal_temperature must be >= 0"),
             (len(self.proposal_paces) >= 1 and all(0.5 <= p <= 1.2 for p in self.proposal_paces),
@@ -205,13 +221,20 @@ class QRSACConfig:
         return self.teacher_role == "proposal"
 
     @property
+    def residual(self) -> bool:
+        """Whether the policy is a bounded residual on the teacher's action (``teacher_role``)."""
+        return self.teacher_role == "residual"
+
+    @property
     def has_teacher(self) -> bool:
-        """Whether the run has a teacher: a proposer, or an imitation weight above 0."""
-        return self.proposes or self.teacher_weight > 0
+        """Whether the run has a teacher: a proposer, a residual's base, or an imitation weight above 0."""
+        return self.proposes or self.residual or self.teacher_weight > 0
 
     @property
     def imitates(self) -> bool:
         """Whether the actor's loss has the teacher's imitation terms (rollouts then label states)."""
+        if self.residual:
+            return False
         return self.teacher_weight > 0 and (not self.proposes or self.proposal_imitation)
 
     def teacher_weight_at(self, updates: int, handover_at: int | None = None) -> float:

@@ -81,3 +81,13 @@ def chosen_quantiles(quantiles: torch.Tensor, index: torch.Tensor) -> torch.Tens
     """The stacked critics' quantiles of the chosen candidate: ``[K, C, B, M]`` -> ``[K, B, M]``."""
     rows = torch.arange(quantiles.shape[2])
     return quantiles[:, index, rows]
+
+
+def residual_action(teacher: torch.Tensor, residual: torch.Tensor, scale: float) -> torch.Tensor:
+    """The bounded residual's action ``clip(teacher + scale * residual, -1, 1)`` (``residual``
+    is the policy's squashed ``tanh(u)``); a row without a teacher action (NaN) takes the
+    policy's own action."""
+    missing = torch.isnan(teacher).any(dim=-1, keepdim=True)
+    base = torch.where(missing, torch.zeros_like(teacher), teacher)
+    composed = (base + scale * residual).clamp(-1.0, 1.0)
+    return torch.where(missing, residual, composed)

@@ -99,6 +99,8 @@ class QRSACLearner:
         self.np_rng = np.random.default_rng(config.seed)
         self.policy = SquashedGaussianPolicy(obs_dim, act_dim, config.hidden, config.policy_dropout)
         self.policy.attach_mask_rng(self.np_rng)  # the update's dropout masks, checkpointed with it
+        if config.residual:  # a residual on the teacher: none at the start, explored around it
+            init_residual_head(self.policy, config.residual_init_std)
         self.critics = QuantileCritics(obs_dim, act_dim, config.hidden, config.n_quantiles, config.n_critics,
                                        config.critic_layer_norm)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
@@ -212,8 +214,16 @@ class QRSACLearner:
                 margin = cfg.teacher_handover_margin if handed_over else 0.0
                 imitation.append(Imitation("teacher", rows, a_teacher, q_teacher, weight, margin))
                 metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
-        loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only)
-        if self.alpha_opt is not None:
+        teacher_obs = None
+        if cfg.residual:
+            teacher_obs = _teacher_of(batch.teacher_action, len(batch), self.act_dim)
+        if cfg.residual and self.updates < cfg.residual_critic_only_updates:  # the critics learn alone first
+            loss_policy, policy_grad_norm = torch.zeros(()), torch.zeros(())
+            log_prob = self.policy.sample(obs)[1].detach()
+            metrics["residual_critic_only"] = 1.0
+        else:
+            loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only, teacher_obs)
+        if self.alpha_opt is not None and not metrics.get("residual_critic_only"):
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
             loss_alpha.backward()
@@ -270,6 +280,10 @@ class QRSACLearner:
         cfg = self.config
         with torch.no_grad():
             next_action, next_log_prob = self.policy.sample(next_obs)
+            if cfg.residual:
+                next_teacher = _teacher_of(None if next_proposals is None else next_proposals[:, 0], len(next_obs),
+                                           self.act_dim)
+                next_action = proposal.residual_action(next_teacher, next_action, cfg.residual_scale)
             if cfg.proposes and cfg.proposal_target and next_proposals is not None:
                 target = self._proposal_target(next_obs, next_action, next_log_prob, next_proposals, reward, done,
                                                discount, alpha, metrics)
@@ -316,7 +330,7 @@ class QRSACLearner:
         return reward + discount * (1.0 - done) * (z - entropy)
 
     def _policy_step(self, obs, alpha: float, imitation=(), metrics: dict[str, float] | None = None,
-                     imitation_only: bool = False):
+                     imitation_only: bool = False, teacher: torch.Tensor | None = None):
         """Policy: E[alpha log pi(a|s) - min_k mean_i Z_k,i(s, a)], a reparameterised. The critics
         are frozen for this pass, so the loss moves only the policy and no critic grads are computed.
 
@@ -324,10 +338,14 @@ class QRSACLearner:
         each adding ``weight * max(mean|Q(s, a_pi)|, 1) * bc_loss`` on its rows from the same
         forward pass (its mean), Q-filtered where a Q is given (:func:`losses.bc_loss`). ``bc``
         clones the demo rows' actions; ``teacher`` the teacher's labels. With ``imitation_only``
-        the loss is the terms, unscaled, and the entropy term alone; the critics are not run."""
+        the loss is the terms, unscaled, and the entropy term alone; the critics are not run.
+        With ``teacher`` (a residual run) the critics judge ``clip(teacher + residual_scale *
+        action)``, the action the car executes."""
         self.critics.requires_grad_(False)
         mean, log_std = self.policy.distribution(obs)
         action, log_prob = self.policy.draw(mean, log_std)
+        if teacher is not None:
+            action = proposal.residual_action(teacher, action, self.config.residual_scale)
         value, scale = None, 1.0
         if imitation_only:  # keep the entropy term: with the mean's loss alone the log-std drifts
             loss_policy = alpha * log_prob.mean()
@@ -424,6 +442,25 @@ class QRSACLearner:
         learner = cls(state["obs_dim"], state["act_dim"], QRSACConfig.from_dict(state["config"]))
         learner.load_state_dict(state)
         return learner
+
+
+def init_residual_head(policy: SquashedGaussianPolicy, std: float) -> None:
+    """A residual policy's head at the start: a zero mean everywhere (the teacher's action
+    exactly), and the log-std ``log(std)`` everywhere (its exploration around the teacher)."""
+    from sophy.agent.networks import LOG_STD_MAX, LOG_STD_MIN
+
+    frac = (math.log(std) - LOG_STD_MIN) / (0.5 * (LOG_STD_MAX - LOG_STD_MIN)) - 1.0  # tanh(raw)
+    with torch.no_grad():
+        policy.head.weight.zero_()
+        policy.head.bias.zero_()
+        policy.head.bias[policy.act_dim:] = math.atanh(frac)
+
+
+def _teacher_of(labels: np.ndarray | None, rows: int, act_dim: int) -> torch.Tensor:
+    """The teacher's actions of a batch's rows as a tensor, NaN where a row has none."""
+    if labels is None:
+        return torch.full((rows, act_dim), float("nan"))
+    return torch.as_tensor(np.asarray(labels, np.float32))
 
 
 def save_atomic(state: dict[str, Any], path: str | os.PathLike) -> Path:

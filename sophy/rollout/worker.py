@@ -20,8 +20,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from sophy.agent.config import QRSACConfig
+from sophy.agent.proposal import residual_action
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.env.config import EnvConfig
@@ -175,10 +177,13 @@ class RolloutWorker:
         # The teacher as a proposal (algo.teacher_role: proposal; sophy/scenarios/hybrid.py): its
         # candidates in each driven car's state, chosen among by the critics; kept per car from
         # the end of a step, where they are also the candidates at the transitions' next state.
+        # A residual run (algo.teacher_role: residual) drives clip(teacher + scale x policy) with
+        # the same teacher's actions.
         self.proposer = None
-        if algo.proposes:
+        self.residual_scale = algo.residual_scale if algo.residual else None
+        if algo.proposes or algo.residual:
             pace = fastest_clean_pace(track, car).pace if teacher_pace is None else teacher_pace
-            self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces)
+            self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces if algo.proposes else [1.0])
             self.proposals = np.full((self.world.n, self.proposer.count, 2), np.nan, np.float32)
         self.fresh = np.zeros(self.world.n, bool)  # proposals of the car's present state
         #: eval cars driven by the actor alone (a proposal run's evals: every other car)
@@ -245,7 +250,8 @@ class RolloutWorker:
         self._actor_stats[w] = TaskStats(self.version)
         self.fresh[cars] = False
         # a proposal run's evals drive every other car by the actor alone: each eval reports both
-        self.actor_only[cars] = (task.kind == EVAL and self.proposer is not None) & (np.arange(c) % 2 == 1)
+        hybrid = self.proposer is not None and self.residual_scale is None
+        self.actor_only[cars] = (task.kind == EVAL and hybrid) & (np.arange(c) % 2 == 1)
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task, ghost: bool) -> None:
         world = self.world
@@ -307,7 +313,9 @@ class RolloutWorker:
             if driven.any():
                 actions[driven] = self.policy.act_mixed(self.obs[cars[driven]], explore[driven])
             t_teacher = time.perf_counter()
-            if self.proposer is not None:
+            if self.residual_scale is not None:
+                self._add_residual(cars, actions, driven)
+            elif self.proposer is not None:
                 self._choose(cars, actions, explore, exploit & ~self.actor_only[cars])
             t_choice = time.perf_counter()
             if warm.any():
@@ -353,11 +361,7 @@ class RolloutWorker:
         chooses = explore | hybrid_eval
         if not chooses.any():
             return
-        rows = cars[chooses]
-        stale = rows[~self.fresh[rows]]
-        if stale.size:
-            self.proposals[stale] = self._proposals_of(stale)
-            self.fresh[stale] = True
+        self._refresh(cars[chooses])
         groups = [(explore, True), (hybrid_eval, False)] if self.soft_choice else [(chooses, False)]
         for mask, soft in groups:
             if not mask.any():
@@ -371,6 +375,23 @@ class RolloutWorker:
                 st = self._stats[w]
                 st.proposed += int(sel.sum())
                 st.chosen_rl += int((index[sel] == 0).sum())
+
+    def _add_residual(self, cars: np.ndarray, actions: np.ndarray, driven: np.ndarray) -> None:
+        """A residual run's executed actions, in place: ``clip(teacher + scale x policy)`` for
+        every car the policy drives (``sophy.agent.proposal.residual_action``)."""
+        if not driven.any():
+            return
+        rows = cars[driven]
+        self._refresh(rows)
+        teacher = torch.as_tensor(self.proposals[rows, 0])
+        actions[driven] = residual_action(teacher, torch.as_tensor(actions[driven]), self.residual_scale).numpy()
+
+    def _refresh(self, rows: np.ndarray) -> None:
+        """The teacher's candidates of the cars ``rows`` whose present state has none yet."""
+        stale = rows[~self.fresh[rows]]
+        if stale.size:
+            self.proposals[stale] = self._proposals_of(stale)
+            self.fresh[stale] = True
 
     def _proposals_of(self, cars: np.ndarray) -> np.ndarray:
         """The teacher's candidates ``[len(cars), P, 2]`` in the cars' present states; NaN for a
@@ -396,7 +417,13 @@ class RolloutWorker:
     def _labels(self, cars: np.ndarray, exploit: np.ndarray) -> np.ndarray | None:
         """The teacher's action in each car's present state (the label of this step's obs), NaN
         for eval cars (never labelled nor recorded) and, with ``teacher_clear_m``, for cars in
-        traffic; None without a teacher or when every car is an eval car."""
+        traffic; None without a teacher or when every car is an eval car. A residual run's labels
+        are its teacher's actions, the base its actor learns a residual on."""
+        if self.residual_scale is not None and not exploit.all():
+            self._refresh(cars[~exploit])
+            labels = self.proposals[cars, 0].copy()
+            labels[exploit] = np.nan
+            return labels
         if self.teacher is None or exploit.all():
             return None
         labels = self.teacher.actions(cars).reshape(-1, 2)[cars].astype(np.float32)
@@ -554,7 +581,7 @@ class RolloutWorker:
                 "lost_control": float(len(st.mistakes)),
             })
             actor = in_world[self.actor_only[in_world]]
-            if self.proposer is not None:
+            if self.proposer is not None and self.residual_scale is None:
                 metrics["rl_share"] = st.chosen_rl / st.proposed if st.proposed else float("nan")
             if actor.size:  # a proposal run's eval: the actor alone on every other car
                 ast = self._actor_stats[w]

@@ -18,8 +18,10 @@ from __future__ import annotations
 import os
 
 import numpy as np
+import torch
 
 from sophy.agent.policy import Policy
+from sophy.agent.proposal import residual_action
 from sophy.scenarios.teacher import fastest_clean_pace, make_teacher
 from sophy.sim.reference import ReferenceLap, reference_lap
 from sophy.sim.world import World
@@ -50,13 +52,15 @@ class Proposer:
 
 class HybridDriver:
     """A racing driver that executes, car by car, the better of its actor's action and the
-    teacher's by its critics (the proposal run's deployed driver). Until :meth:`bind` gives it a
-    world, or with ``actor_only``, it drives as its actor alone. ``rl_share`` counts how often
-    the actor's action was the one taken."""
+    teacher's by its critics (the proposal run's deployed driver), or for a residual run
+    (``teacher_role: residual``) the teacher's action plus its bounded residual. Until
+    :meth:`bind` gives it a world, or with ``actor_only``, it drives as its actor alone.
+    ``rl_share`` counts how often the actor's action was the one taken."""
 
     def __init__(self, policy: Policy, teacher_pace: float | None, track_name: str | None = None,
                  actor_only: bool = False):
-        if policy.critics is None:
+        self.residual = policy.config.residual
+        if policy.critics is None and not self.residual:
             raise ValueError("a hybrid driver needs a policy with critics (a teacher_role: proposal checkpoint)")
         self.policy, self.teacher_pace, self.track_name = policy, teacher_pace, track_name
         self.actor_only = actor_only
@@ -86,13 +90,16 @@ class HybridDriver:
         if pace is None or (self.track_name is not None and world.track.name != self.track_name):
             pace = fastest_clean_pace(world.track, world.car).pace
         self.proposer = Proposer(world, ref or reference_lap(world.track, world.car), pace,
-                                 self.policy.config.proposal_paces)
+                                 [1.0] if self.residual else self.policy.config.proposal_paces)
 
     def act(self, obs: np.ndarray, explore: bool = False, cars: np.ndarray | None = None) -> np.ndarray:
         """Actions for ``obs``, the observations of the world's cars ``cars`` (flat indices)."""
         action = self.policy.act(obs, explore=explore)
         if self.proposer is None or cars is None or len(obs) == 0:
             return action
+        if self.residual:
+            teacher = torch.as_tensor(self.proposer.actions(cars)[:, 0])
+            return residual_action(teacher, torch.as_tensor(action), self.policy.config.residual_scale).numpy()
         chosen, index = self.policy.choose(obs, action, self.proposer.actions(cars), soft=False)
         self.chosen += index.size
         self.chosen_rl += int((index == 0).sum())
@@ -125,7 +132,7 @@ def load_driver(path: str | os.PathLike, actor_only: bool = False, seed: int = 0
     from sophy.agent.qr_sac import load_checkpoint
 
     policy = Policy.from_checkpoint(path, seed=seed)
-    if policy.critics is None:
+    if policy.critics is None and not policy.config.residual:
         return policy
     extra = load_checkpoint(path).get("extra", {})
     pace = extra.get("teacher_pace")
