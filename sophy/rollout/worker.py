@@ -470,8 +470,11 @@ class RolloutWorker:
                 continue
             stuck = self.stuck_s[cars] >= max(self.stuck_reset_s, 1e-9)
             if task.kind == EVAL:
-                # an eval ends early once every agent car has its laps or is stuck for good
-                done[w] = bool(np.all(stuck | (self.world.laps_completed[cars] >= self.eval_laps)))
+                # an eval ends early once every agent car has its laps or is stuck for good; a
+                # proposal run's actor-only cars do not hold it (a crawling actor would to the limit)
+                finished = stuck | (self.world.laps_completed[cars] >= self.eval_laps)
+                deployed = ~self.actor_only[cars]
+                done[w] = bool(np.all(finished[deployed] if deployed.any() else finished))
             elif not self.world.ghost[w] and self.stuck_reset_s > 0 and np.all(stuck):
                 done[w] = True  # every agent of a race world is stuck: the task ends
             elif task.distance_limit_m is not None:
