@@ -30,6 +30,7 @@ proposal_quantiles: 1.0    # a candidate's pessimistic value: the mean of each c
 proposal_temperature: 0.0  # 0: the hard choice; > 0: softmax over the candidates in training, T = this x the mean |Q gap|
 proposal_paces: [1.0]      # the teacher's candidates, as factors of its pace ([1.0, 1.03]: the AI 3 % faster too)
 proposal_margin: 0.0       # a teacher candidate wins ties by this much (scaled reward units)
+proposal_actor: true       # the policy's action a candidate (false: the critics choose among the teacher's paces alone)
 proposal_target: true      # the critics' target bootstraps from the better of the policy's and the teacher's action at s'
 backup_entropy: true       # the entropy bonus in the backup where the policy's action is bootstrapped from
 residual_scale: 0.15       # teacher_role: residual: the executed action is clip(teacher + this x tanh(u))

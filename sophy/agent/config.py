@@ -119,6 +119,9 @@ class QRSACConfig:
     #: A teacher candidate wins ties by this much (scaled reward units): the policy's action is
     #: taken only where its value beats every teacher candidate's by more than the margin.
     proposal_margin: float = 0.0
+    #: The policy's action as a candidate (False: the critics choose among the teacher's
+    #: candidates alone, ``proposal_paces``; the actor still learns and evals still drive it).
+    proposal_actor: bool = True
     #: The teacher's candidate in the critics' target (False: acting only, the plain SAC target).
     proposal_target: bool = True
     #: The entropy bonus ``- alpha log pi`` in the backup where the policy's action is the one

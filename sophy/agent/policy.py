@@ -82,7 +82,7 @@ class Policy:
                 return action, np.zeros(len(action), np.int64)
             values = proposal.pessimistic_value(self.critics.candidates(o, cands), cfg.proposal_quantiles)
             index = proposal.choose(values, valid, cfg.proposal_margin, cfg.proposal_temperature if soft else 0.0,
-                                    self.generator)
+                                    self.generator, cfg.proposal_actor)
             return proposal.take(cands, index).numpy(), index.numpy()
 
     def act_mixed(self, obs: np.ndarray, explore: np.ndarray) -> np.ndarray:

@@ -47,28 +47,34 @@ def fill_candidates(policy_action: torch.Tensor, proposals: torch.Tensor | None)
 
 
 def choose(values: torch.Tensor, valid: torch.Tensor, margin: float = 0.0, temperature: float = 0.0,
-           generator: torch.Generator | None = None) -> torch.Tensor:
+           generator: torch.Generator | None = None, actor: bool = True) -> torch.Tensor:
     """The chosen candidate per row ``[B]`` from values ``[C, B]`` and validity ``[C, B]``.
 
     A teacher candidate (index >= 1) counts ``margin`` higher than its value: the policy's
-    action is taken only where it beats every valid proposal by more than that. Hard choice
-    (``temperature`` 0): the highest, ties to the lowest index after the margin (so to the
-    policy at margin 0). Soft: a draw from ``softmax(value / T)`` over the valid candidates,
-    ``T = temperature x`` the mean absolute gap between the policy's value and the best
-    proposal's over the rows that have one (the scale of this project's Q, tens).
+    action is taken only where it beats every valid proposal by more than that. Without
+    ``actor`` the policy's action is no candidate where a row has a proposal (the critics
+    choose among the teacher's paces alone). Hard choice (``temperature`` 0): the highest,
+    ties to the lowest index after the margin (so to the policy at margin 0). Soft: a draw from
+    ``softmax(value / T)`` over the valid candidates, ``T = temperature x`` the mean spread
+    (highest less lowest valid value) over the rows with a choice: the scale of this project's
+    Q is tens, not IBRL's [0, 1].
     """
     v = values.clone()
     if v.shape[0] > 1 and margin:
         v[1:] += margin
+    valid = valid.clone()
+    if not actor and valid.shape[0] > 1:
+        valid[0] = ~valid[1:].any(dim=0)  # the policy's action only where no proposal is
     v = torch.where(valid, v, torch.full_like(v, -math.inf))
     if temperature <= 0 or v.shape[0] == 1:
         return v.argmax(dim=0)  # torch's argmax returns the first of equal maxima
-    has = valid[1:].any(dim=0)
-    if not bool(has.any()):
-        return torch.zeros(v.shape[1], dtype=torch.long)
-    gap = (values[0] - v[1:].max(dim=0).values).abs()[has].mean()
-    scale = temperature * float(gap.clamp_min(1e-6))
-    probs = torch.softmax(v / scale, dim=0)  # -inf rows: probability 0
+    several = valid.sum(dim=0) > 1
+    if not bool(several.any()):
+        return v.argmax(dim=0)
+    low = torch.where(valid, v, torch.full_like(v, math.inf)).min(dim=0).values
+    spread = (v.max(dim=0).values - low)[several].mean()
+    scale = temperature * float(spread.clamp_min(1e-6))
+    probs = torch.softmax(v / scale, dim=0)  # invalid candidates (-inf): probability 0
     return torch.multinomial(probs.T, 1, generator=generator).squeeze(1)
 
 

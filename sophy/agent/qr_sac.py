@@ -316,7 +316,7 @@ class QRSACLearner:
         cands, valid = proposal.fill_candidates(next_action, torch.as_tensor(next_proposals))
         quantiles = self.target_critics.candidates(next_obs, cands)  # [K, C, B, M]
         values = proposal.pessimistic_value(quantiles, cfg.proposal_quantiles)
-        index = proposal.choose(values, valid, cfg.proposal_margin, cfg.proposal_temperature)
+        index = proposal.choose(values, valid, cfg.proposal_margin, cfg.proposal_temperature, actor=cfg.proposal_actor)
         z = minimum_quantile(proposal.chosen_quantiles(quantiles, index))
         rl = (index == 0).unsqueeze(1).to(z.dtype)
         entropy = alpha * next_log_prob * rl if cfg.backup_entropy else 0.0
