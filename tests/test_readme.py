@@ -89,10 +89,10 @@ def test_every_sophy_command_in_the_readme_parses(sandbox, monkeypatch):
             with pytest.raises(_Parsed):
                 main(argv)
         checked.add(command)
-    assert checked == {"train", "select", "race", "compare", "tracks", "env", "ui"}
+    assert checked == {"train", "select", "race", "laps", "compare", "tracks", "env", "ui"}
 
 
-@pytest.mark.parametrize("command", ["train", "select", "race", "compare", "tracks", "env", "ui"])
+@pytest.mark.parametrize("command", ["train", "select", "race", "laps", "compare", "tracks", "env", "ui"])
 def test_every_subcommand_has_help(command):
     proc = subprocess.run([sys.executable, "-m", "sophy.cli.main", command, "--help"], capture_output=True,
                           text=True, timeout=120)

@@ -171,9 +171,9 @@ class QRSACLearner:
         return True
 
     # ------------------------------------------------------------------ update
-    # Over 60 lines on purpose: one gradient step in the paper's order (critics, then the actor
-    # with the teacher and cloning terms, then the temperature and the targets), whose phases
-    # share the batch's tensors and the metrics they report.
+    # One gradient step in the paper's order: the critics (with the teacher's candidates in the
+    # target for a proposal run), the actor (with the imitation terms for the loss role), the
+    # temperature, then the targets.
     def update(self, batch: TransitionBatch, demo_rows: np.ndarray | None = None) -> dict[str, float]:
         """One gradient step on the critics, then the policy (and alpha), then Polyak.
 
@@ -188,41 +188,8 @@ class QRSACLearner:
         loss_critic, critic_grad_norm, quantiles, target = self._critic_step(
             obs, act, reward, next_obs, done, discount, alpha, batch.next_proposals, metrics)
         t1 = time.perf_counter()
-        imitation: list[Imitation] = []
-        if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
-            rows = torch.as_tensor(np.asarray(demo_rows, bool))
-            q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
-            imitation.append(Imitation("bc", rows, act[rows], q_demo, cfg.bc_weight))
-        weight = cfg.teacher_weight_at(self.updates, self.handover_at) if cfg.imitates else 0.0
-        handed_over = self.handover_at is not None
-        only = False  # the imitation-only start (teacher_only_updates): the teacher's term alone
-        if cfg.imitates:
-            metrics["teacher_weight"] = weight
-        if weight > 0 and batch.teacher_action is not None:  # at 0 the update is the pure-RL one
-            labelled = ~np.isnan(batch.teacher_action[:, 0])
-            if labelled.any():
-                only = self.updates < cfg.teacher_only_updates and not handed_over
-                rows = torch.as_tensor(labelled)
-                a_teacher = torch.as_tensor(batch.teacher_action[labelled], dtype=torch.float32)
-                q_teacher = None
-                filtered = (cfg.teacher_q_filter and self.updates >= cfg.teacher_q_filter_from) or (
-                    cfg.teacher_handover_filter and handed_over)
-                if filtered and not only:
-                    with torch.no_grad():  # the critics just updated, as the policy pass sees them
-                        q_teacher = critic_value(self.critics(obs[rows], a_teacher))
-                imitation = [] if only else imitation
-                margin = cfg.teacher_handover_margin if handed_over else 0.0
-                imitation.append(Imitation("teacher", rows, a_teacher, q_teacher, weight, margin))
-                metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
-        teacher_obs = None
-        if cfg.residual:
-            teacher_obs = _teacher_of(batch.teacher_action, len(batch), self.act_dim)
-        if cfg.residual and self.updates < cfg.residual_critic_only_updates:  # the critics learn alone first
-            loss_policy, policy_grad_norm = torch.zeros(()), torch.zeros(())
-            log_prob = self.policy.sample(obs)[1].detach()
-            metrics["residual_critic_only"] = 1.0
-        else:
-            loss_policy, policy_grad_norm, log_prob = self._policy_step(obs, alpha, imitation, metrics, only, teacher_obs)
+        imitation, only = self._imitation_terms(batch, demo_rows, obs, act, quantiles, metrics)
+        loss_policy, policy_grad_norm, log_prob = self._actor_step(batch, obs, alpha, imitation, only, metrics)
         if self.alpha_opt is not None and not metrics.get("residual_critic_only"):
             loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
             self.alpha_opt.zero_grad(set_to_none=True)
@@ -253,6 +220,55 @@ class QRSACLearner:
         )
         metrics["time_polyak_and_metrics_s"] = time.perf_counter() - t2
         return metrics
+
+    def _imitation_terms(self, batch: TransitionBatch, demo_rows, obs, act, quantiles,
+                         metrics: dict[str, float]) -> tuple[list[Imitation], bool]:
+        """The imitation terms of the actor's loss (``teacher_role: loss``, or a proposal with
+        ``proposal_imitation``): cloning the demo rows (``bc_weight``) and the teacher's labels
+        at their scheduled weight; and whether this is the imitation-only start."""
+        cfg = self.config
+        imitation: list[Imitation] = []
+        if cfg.bc_weight > 0 and demo_rows is not None and np.any(demo_rows):
+            rows = torch.as_tensor(np.asarray(demo_rows, bool))
+            q_demo = critic_value(quantiles.detach()[:, rows]) if cfg.bc_q_filter else None
+            imitation.append(Imitation("bc", rows, act[rows], q_demo, cfg.bc_weight))
+        if not cfg.imitates:
+            return imitation, False
+        weight = cfg.teacher_weight_at(self.updates, self.handover_at)
+        metrics["teacher_weight"] = weight
+        if weight <= 0 or batch.teacher_action is None:  # at 0 the update is the pure-RL one
+            return imitation, False
+        labelled = ~np.isnan(batch.teacher_action[:, 0])
+        if not labelled.any():
+            return imitation, False
+        handed_over = self.handover_at is not None
+        only = self.updates < cfg.teacher_only_updates and not handed_over
+        rows = torch.as_tensor(labelled)
+        a_teacher = torch.as_tensor(batch.teacher_action[labelled], dtype=torch.float32)
+        q_teacher = None
+        filtered = (cfg.teacher_q_filter and self.updates >= cfg.teacher_q_filter_from) or (
+            cfg.teacher_handover_filter and handed_over)
+        if filtered and not only:
+            with torch.no_grad():  # the critics just updated, as the policy pass sees them
+                q_teacher = critic_value(self.critics(obs[rows], a_teacher))
+        imitation = [] if only else imitation
+        margin = cfg.teacher_handover_margin if handed_over else 0.0
+        imitation.append(Imitation("teacher", rows, a_teacher, q_teacher, weight, margin))
+        metrics.update(teacher_rows=float(labelled.mean()), teacher_only=float(only))
+        return imitation, only
+
+    def _actor_step(self, batch: TransitionBatch, obs, alpha: float, imitation: list[Imitation], only: bool,
+                    metrics: dict[str, float]):
+        """The policy's step (:meth:`_policy_step`); a residual run's judges the action on the
+        teacher's, and skips the step during its critic-only start."""
+        cfg = self.config
+        teacher_obs = _teacher_of(batch.teacher_action, len(batch), self.act_dim) if cfg.residual else None
+        if cfg.residual and self.updates < cfg.residual_critic_only_updates:  # the critics learn alone first
+            metrics["residual_critic_only"] = 1.0
+            with torch.no_grad():
+                log_prob = self.policy.sample(obs)[1]
+            return torch.zeros(()), torch.zeros(()), log_prob
+        return self._policy_step(obs, alpha, imitation, metrics, only, teacher_obs)
 
     def _tensors(self, batch: TransitionBatch) -> tuple[torch.Tensor, ...]:
         """obs, action, scaled reward, next obs, done, discount ([B, 1] for the scalars). The
