@@ -28,6 +28,15 @@ run's ``summary.json``. Per seed and as the median:
   track and car, the built-in AI at its fastest clean pace (``sophy/scenarios/teacher.py``): the
   bar a learned driver must beat.
 
+- a proposal run's ``rl_share_*`` (the actor's share of the hybrid's choices in evals),
+  ``acting_rl_share_*`` and ``target_rl_share_*`` (in training and in the critics' target),
+  each the mean from 1,000 updates on and the last, and the actor alone's ``actor_best_ratio``,
+  ``actor_margin`` and ``actor_held``; ``worst_after_first_clean``, the least clean share of the
+  evals from the first fully clean one on;
+- ``laps``: the run's deployed driver on one flying lap beside the teacher's (``sophy laps``):
+  the lap times and the sections where it gains (``gains``) and loses (``losses``) most on the
+  teacher.
+
 ``--read`` takes run folders (``runs/.../train/<stamp>``) or folders holding them (a bench
 folder, a multirun) and reports the same figures, one seed per run found.
 
@@ -182,6 +191,37 @@ def _worst_after_first_clean(evals: list[dict]) -> float | None:
     return round(min(e.get("clean_share", 0.0) for e in evals[first:] if e.get("cars")), 3)
 
 
+def lap_figures(run_dir: str | None) -> dict | None:
+    """The run's deployed driver (its best clean policy, else its latest checkpoint) on one flying
+    lap beside the teacher's (``sophy laps``): the lap times and the three sections where it gains
+    and loses most on the teacher. None without a checkpoint."""
+    if run_dir is None:
+        return None
+    sys.path.insert(0, str(ROOT))
+    from sophy.agent.qr_sac import load_checkpoint
+    from sophy.cli.laps import checkpoint_of
+    from sophy.core.errors import CheckpointError
+    from sophy.selection.laps import compare_laps, gains_and_losses, section_table
+    from sophy.selection.race import load_racer
+    from sophy.sim.car import get_car
+    from sophy.sim.track_io import get_track
+
+    try:
+        path = checkpoint_of(run_dir)
+        extra = load_checkpoint(path).get("extra", {})
+        driver, features = load_racer(str(path))
+    except CheckpointError:
+        return None
+    track = get_track(extra["track"])
+    car = get_car(extra.get("car") or track.default_car)
+    laps = compare_laps(track, car, driver, features, extra.get("teacher_pace"))
+    lap = lambda name: round(laps[name].lap_s, 3) if _finite(laps[name].lap_s) else None  # noqa: E731
+    clean = laps["driver"].clean  # the sections of a lap that left the track say nothing of pace
+    return {"checkpoint": str(path), "driver_lap_s": lap("driver"), "driver_clean": clean,
+            "teacher_lap_s": lap("teacher"), "reference_lap_s": lap("reference"),
+            **(gains_and_losses(section_table(track, laps)) if clean else {"gains": None, "losses": None})}
+
+
 def median(values: list) -> float | None:
     """The median with a missing figure counted as the worst (no clean lap is worse than any)."""
     if not values:
@@ -219,7 +259,7 @@ def run_seed(track: str, limit: list[str], seed: int, extra: list[str], folder: 
         print(proc.stderr[-3000:], file=sys.stderr)
         raise SystemExit(proc.returncode)
     run_dir = next((runs / "train").iterdir())
-    return json.loads((run_dir / "summary.json").read_text())
+    return {**json.loads((run_dir / "summary.json").read_text()), "run_dir": str(run_dir)}
 
 
 def find_summaries(folders: list[str]) -> dict[str, dict]:
@@ -229,7 +269,8 @@ def find_summaries(folders: list[str]) -> dict[str, dict]:
         path = Path(folder)
         listed = [path / "summary.json"] if (path / "summary.json").is_file() else path.rglob("summary.json")
         for summary in sorted(x for x in listed if "mlartifacts" not in x.parts):  # not MLflow's copies
-            found[str(summary.parent.relative_to(path) if summary.parent != path else path.name)] = json.loads(summary.read_text())
+            found[str(summary.parent.relative_to(path) if summary.parent != path else path.name)] = {
+                **json.loads(summary.read_text()), "run_dir": str(summary.parent)}
     return found
 
 
@@ -278,7 +319,7 @@ def main() -> None:
         folder = ROOT / "runs" / "bench" / f"competence-{args.track}-{time.strftime('%Y%m%d-%H%M%S')}"
         summaries = {f"seed {seed}": run_seed(args.track, limit, seed, extra, folder) for seed in range(args.seeds)}
     teacher = teacher_ratio(args.track, extra)
-    per_seed = {name: seed_figures(s, teacher) for name, s in summaries.items()}
+    per_seed = {name: {**seed_figures(s, teacher), "laps": lap_figures(s.get("run_dir"))} for name, s in summaries.items()}
     keys = ("first_clean_lap_updates", "first_clean_lap_min", *(f"ratio_at_{m // 1000}k" for m in MARKS_UPDATES),
             *(f"ratio_at_{int(m)}" for m in MARKS_MIN), "best_ratio", "consistency", "held", "worst_after_1k",
             "updates_per_s", "best_policy_ratio", *(f"margin_at_{m // 1000}k" for m in MARKS_UPDATES[1:]))

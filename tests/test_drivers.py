@@ -77,3 +77,21 @@ def test_the_ai_decides_for_the_cars_asked_as_for_all(tracks):
     np.testing.assert_array_equal(some[cars], every[cars])
     assert not np.delete(some, cars, axis=0).any()
     assert np.abs(every).sum() > 0
+
+
+def test_in_a_ghost_world_the_ai_drives_as_if_alone(tracks):
+    """A time trial's cars pass through each other: the AI neither brakes for a slow ghost ahead
+    nor holds a lane off one alongside, while in a racing world the same scene changes its action."""
+    t = tracks["oval"]
+    w = World(t, get_car("gt3"), 2, 2)
+    scene = dict(s=np.array([[500.0, 530.0], [500.0, 530.0]]), lateral=np.zeros((2, 2)),
+                 speed=np.array([[40.0, 15.0], [40.0, 15.0]]))
+    w.reset(np.ones((2, 2), bool), **scene)
+    w.ghost[1] = True
+    ai = BuiltinAI(w, skill_std=0.0, line_std_m=0.0)
+    both = ai.actions()
+    alone_world = World(t, get_car("gt3"), 1, 1)
+    alone_world.reset(np.ones((1, 1), bool), s=np.array([[500.0]]), lateral=np.zeros((1, 1)), speed=np.array([[40.0]]))
+    alone = BuiltinAI(alone_world, skill_std=0.0, line_std_m=0.0).actions()
+    np.testing.assert_allclose(both[1, 0], alone[0, 0], atol=1e-12)  # the ghost: as alone
+    assert not np.allclose(both[0, 0], alone[0, 0])  # the racing world: it reacts to the slow car
