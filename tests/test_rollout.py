@@ -90,3 +90,29 @@ def test_the_worlds_of_one_eval_merge_into_one_report():
     assert m["best_lap_s"] == 110.0 and m["mean_lap_s"] == 112.0
     assert m["clean_share"] == pytest.approx(2.0 / 30) and m["cars"] == 30.0
     assert merge_eval_metrics([a]) == a
+
+
+def test_an_eval_drives_the_weights_it_was_launched_with_to_its_end():
+    from sophy.agent.qr_sac import QRSACLearner
+
+    mix = ScenarioMix.from_dict({"name": "tt", "scenarios": [{"name": "time_trial", "share": 1.0}]})
+    env = EnvConfig()
+    env.features.n_course_points, env.features.max_nearby = 10, 2
+    algo = QRSACConfig(hidden=[16, 16], policy_dropout=0.0)
+    worker = RolloutWorker(0, get_track("oval"), get_car("gt3"), RewardConfig(), env, mix, None, algo,
+                           n_worlds=2, n_cars=2, stuck_reset_s=0.0, seed=3)
+    first, second = (QRSACLearner(worker.obs_dim, 2, QRSACConfig(hidden=[16, 16], policy_dropout=0.0, seed=k)).policy_weights()
+                     for k in (1, 2))
+    worker.set_weights(first, 500)
+    tasks = iter([Task(EVAL, "", 9, 30.0), Task(TRAIN, "time_trial", 2, 1e3)])
+    worker.collect(3, lambda wid: next(tasks))
+    worker.set_weights(second, 1000)  # new weights mid-eval: the eval keeps its own
+    frozen = worker.eval_policies[0]
+    assert frozen.version == 500 and worker.version == 1000
+    obs = worker.obs[:2].copy()
+    executed = []
+    step = worker.race.step
+    worker.race.step = lambda actions: executed.append(np.array(actions, copy=True)) or step(actions)
+    worker.collect(1, lambda wid: Task(TRAIN, "time_trial", 3, 1e3))
+    np.testing.assert_allclose(executed[0][:2], frozen.act(obs, explore=False), rtol=1e-5, atol=1e-6)
+    assert not np.allclose(executed[0][:2], worker.policy.act(obs, explore=False), atol=1e-4)

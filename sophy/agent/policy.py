@@ -51,6 +51,16 @@ class Policy:
         policy.load_weights(weights, version=int(state["counters"]["updates"]))
         return policy
 
+    def frozen_copy(self) -> "Policy":
+        """A copy with these weights (and critics) and version, for a driver that must not change
+        while it drives (an eval)."""
+        copy = Policy(self.obs_dim, self.act_dim, self.config)
+        copy.net.load_state_dict(self.net.state_dict())
+        if self.critics is not None:
+            copy.critics.load_state_dict(self.critics.state_dict())
+        copy.version = self.version
+        return copy
+
     def load_weights(self, weights: dict[str, Any], version: int | None = None) -> None:
         """The policy's weights, and the critics' (keys ``critics.*``) where it holds critics;
         a policy without critics ignores theirs (an opponent snapshot drives as its actor)."""

@@ -193,6 +193,9 @@ class RolloutWorker:
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
+        #: each eval world's driver: the weights at its launch, frozen for the whole eval (an eval
+        #: spans more updates than an epoch: new weights mid-lap would mix several drivers)
+        self.eval_policies: dict[int, Policy] = {}
         self.writer = NStepWriter(self.world.n, self.obs_dim, 2, algo.n_step, algo.gamma)
         self.rng = np.random.default_rng(seed + 17)
         self.ai_pace = ai_pace
@@ -248,6 +251,10 @@ class RolloutWorker:
         self.start_distance[cars] = self.world.distance_m[cars]
         self._stats[w] = TaskStats(self.version)
         self._actor_stats[w] = TaskStats(self.version)
+        if task.kind == EVAL:
+            self.eval_policies[w] = self.policy.frozen_copy()
+        else:
+            self.eval_policies.pop(w, None)
         self.fresh[cars] = False
         # a proposal run's evals drive every other car by the actor alone: each eval reports both
         hybrid = self.proposer is not None and self.residual_scale is None
@@ -310,8 +317,12 @@ class RolloutWorker:
             warm = car_kind == WARMUP
             demo = car_kind == DEMO
             driven = explore | exploit  # the policy's cars: sampled in training, the mean in evals
-            if driven.any():
-                actions[driven] = self.policy.act_mixed(self.obs[cars[driven]], explore[driven])
+            if explore.any():
+                actions[explore] = self.policy.act_mixed(self.obs[cars[explore]], np.ones(int(explore.sum()), bool))
+            for w, frozen in self.eval_policies.items():  # each eval's own weights
+                rows = exploit & (cars // c == w)
+                if rows.any():
+                    actions[rows] = frozen.act_mixed(self.obs[cars[rows]], np.zeros(int(rows.sum()), bool))
             t_teacher = time.perf_counter()
             if self.residual_scale is not None:
                 self._add_residual(cars, actions, driven)
@@ -362,11 +373,13 @@ class RolloutWorker:
         if not chooses.any():
             return
         self._refresh(cars[chooses])
-        groups = [(explore, True), (hybrid_eval, False)] if self.soft_choice else [(chooses, False)]
-        for mask, soft in groups:
+        world_of_car = cars // self.world.n_cars
+        groups = [(explore, self.policy, self.soft_choice)] + [
+            (hybrid_eval & (world_of_car == w), frozen, False) for w, frozen in self.eval_policies.items()]
+        for mask, policy, soft in groups:
             if not mask.any():
                 continue
-            picked, index = self.policy.choose(self.obs[cars[mask]], actions[mask], self.proposals[cars[mask]], soft)
+            picked, index = policy.choose(self.obs[cars[mask]], actions[mask], self.proposals[cars[mask]], soft)
             actions[mask] = picked
             has = ~np.isnan(self.proposals[cars[mask], :, 0]).all(axis=1)
             world_of = cars[mask] // self.world.n_cars
