@@ -89,7 +89,7 @@ def drive_lap(track: Track, car: CarParams, name: str, driver=None, pace: float 
         return LapTrace(name, np.zeros(1), np.zeros(1), np.zeros(1), float("nan"), False)
     s_arr = np.asarray(s)
     s_arr[np.arange(s_arr.size) > np.argmax(s_arr)] = track.length_m  # the step over the line
-    return LapTrace(name, s_arr, np.asarray(t), np.asarray(v), lap_time, clean and np.isfinite(lap_time))
+    return LapTrace(name, s_arr, np.asarray(t), np.asarray(v), lap_time, bool(clean and np.isfinite(lap_time)))
 
 
 def compare_laps(track: Track, car: CarParams, driver, features: FeatureConfig | None = None,
@@ -132,6 +132,6 @@ def section_table(track: Track, laps: dict[str, LapTrace]) -> pd.DataFrame:
 def gains_and_losses(table: pd.DataFrame, k: int = 3) -> dict[str, list[dict]]:
     """The ``k`` sections where the driver gains most on the teacher, and the ``k`` where it loses."""
     order = table.sort_values("delta_teacher_s")
-    pick = lambda rows: [{"section": r.section, "delta_teacher_s": r.delta_teacher_s} for r in rows.itertuples()]  # noqa: E731
+    pick = lambda rows: [{"section": str(r.section), "delta_teacher_s": float(r.delta_teacher_s)} for r in rows.itertuples()]  # noqa: E731
     return {"gains": pick(order[order.delta_teacher_s < 0].head(k)),
             "losses": pick(order[order.delta_teacher_s > 0].iloc[::-1].head(k))}
