@@ -181,7 +181,6 @@ class QuantileCritics(nn.Module):
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         k, d = self.n_critics, self.obs_dim
-        last = len(self.weights) - 1
         dtype = self.compute_dtype or torch.float32
         low = (lambda t: t.to(dtype))  # noqa: E731
         par = (lambda p: low_view(self, p, dtype))  # noqa: E731  (a FlatParams shadow: no cast)
@@ -194,6 +193,26 @@ class QuantileCritics(nn.Module):
             x = torch.baddbmm(x, low(act).unsqueeze(0).expand(k, -1, -1), w0[:, d:])
         else:  # one matmul; the weight's gradient in one piece
             x = torch.baddbmm(b0, torch.cat([low(obs), low(act)], dim=-1).unsqueeze(0).expand(k, -1, -1), w0)
+        return self._layers(x, par)
+
+    def candidates(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The quantiles of ``C`` candidate actions ``[C, B, A]`` at the same observations
+        ``[B, D]``: ``[K, C, B, M]``, as :meth:`forward` of each candidate, with the first
+        layer's observation part (``obs @ W_obs``, the large one) computed once for all of them."""
+        k, d = self.n_critics, self.obs_dim
+        c, b = actions.shape[0], actions.shape[1]
+        dtype = self.compute_dtype or torch.float32
+        par = (lambda p: low_view(self, p, dtype))  # noqa: E731
+        w0, b0 = par(self.weights[0]), par(self.biases[0])
+        x_obs = torch.baddbmm(b0, obs.to(dtype).unsqueeze(0).expand(k, -1, -1), w0[:, :d])  # [K, B, H]
+        x_act = torch.matmul(actions.to(dtype).unsqueeze(1), w0[:, d:].unsqueeze(0))  # [C, K, B, H]
+        x = (x_act + x_obs.unsqueeze(0)).transpose(0, 1).reshape(k, c * b, -1)
+        return self._layers(x, par).reshape(k, c, b, -1)
+
+    def _layers(self, x: torch.Tensor, par) -> torch.Tensor:
+        """From the first layer's pre-activation ``[K, rows, H]`` on: the hidden layers (LayerNorm,
+        ReLU) in the compute dtype, then the float32 output layer, ``[K, rows, M]``."""
+        last = len(self.weights) - 1
         for i in range(last):
             if i > 0:
                 x = torch.baddbmm(par(self.biases[i]), x, par(self.weights[i]))
@@ -202,26 +221,3 @@ class QuantileCritics(nn.Module):
                                   par(self.norm_gains[i]))
             x = torch.relu(x)
         return torch.baddbmm(self.biases[last], x.float(), self.weights[last])
-
-    def candidates(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """The quantiles of ``C`` candidate actions ``[C, B, A]`` at the same observations
-        ``[B, D]``: ``[K, C, B, M]``, as :meth:`forward` of each candidate, with the first
-        layer's observation part (``obs @ W_obs``, the large one) computed once for all of them."""
-        k, d = self.n_critics, self.obs_dim
-        c, b = actions.shape[0], actions.shape[1]
-        last = len(self.weights) - 1
-        dtype = self.compute_dtype or torch.float32
-        par = (lambda p: low_view(self, p, dtype))  # noqa: E731
-        w0, b0 = par(self.weights[0]), par(self.biases[0])
-        x_obs = torch.baddbmm(b0, obs.to(dtype).unsqueeze(0).expand(k, -1, -1), w0[:, :d])  # [K, B, H]
-        x_act = torch.matmul(actions.to(dtype).unsqueeze(1), w0[:, d:].unsqueeze(0))  # [C, K, B, H]
-        x = (x_act + x_obs.unsqueeze(0)).transpose(0, 1).reshape(k, c * b, -1)
-        for i in range(last):
-            if i > 0:
-                x = torch.baddbmm(par(self.biases[i]), x, par(self.weights[i]))
-            if self.layer_norm:
-                x = torch.addcmul(par(self.norm_biases[i]), nn.functional.layer_norm(x, x.shape[-1:]),
-                                  par(self.norm_gains[i]))
-            x = torch.relu(x)
-        out = torch.baddbmm(self.biases[last], x.float(), self.weights[last])
-        return out.reshape(k, c, b, -1)
