@@ -6,9 +6,9 @@ a policy-v-policy tournament with team scoring. Everything lands in one MLflow r
 track's experiment: the tables (CSV and HTML), the plots, and a registered model version per
 candidate with the alias ``champion`` on the winner. Load the champion with::
 
-    from sophy.agent.policy import Policy
     from sophy.reports.run_store import local_path
-    policy = Policy.from_checkpoint(local_path("models:/sophy-<track>@champion"))
+    from sophy.scenarios.hybrid import load_driver
+    driver = load_driver(local_path("models:/sophy-<track>@champion"))   # the hybrid of a proposal run
 """
 
 from __future__ import annotations
