@@ -297,3 +297,28 @@ def test_the_residual_target_and_policy_loss_judge_the_executed_action():
     sample, _ = learner.policy.sample(next_obs)
     composed = proposal.residual_action(torch.as_tensor(batch.next_proposals[:, 0]), sample, 0.2)
     assert torch.all((composed - torch.as_tensor(batch.next_proposals[:, 0])).abs() <= 0.2 + 1e-6)
+
+
+def test_a_hybrid_drives_the_pettingzoo_and_gymnasium_envs_as_it_races():
+    import gymnasium as gym
+
+    from sophy.env.pettingzoo_env import RaceParallelEnv
+    from sophy.scenarios.hybrid import act_in_env
+
+    env = RaceParallelEnv(track="oval", n_agents=2, n_opponents=0, seed=1)
+    obs, _ = env.reset(seed=1)
+    cfg = QRSACConfig(hidden=[16, 16], teacher_role="proposal", policy_dropout=0.0, proposal_margin=1.0)
+    policy = Policy(env.race.obs_dim, 2, cfg)
+    with torch.no_grad():  # one value for every action: the margin gives the teacher each tie
+        for p in policy.critics.parameters():
+            p.zero_()
+    driver = HybridDriver(policy, teacher_pace=0.9, track_name="oval")
+    actions = act_in_env(driver, env, obs)
+    teacher = Proposer(env.race.world, env.ref, 0.9).actions(np.arange(2))[:, 0]
+    np.testing.assert_allclose(np.stack([actions["car_0"], actions["car_1"]]), teacher, atol=1e-6)
+    single = gym.make("sophy/Race-v0", track="oval")
+    o, _ = single.reset(seed=2)
+    a = act_in_env(driver, single, o)
+    base = single.unwrapped
+    expected = Proposer(base.race.world, base.ref, 0.9).actions(base.race.agent_cars[:1])[0, 0]
+    np.testing.assert_allclose(a, expected, atol=1e-6)

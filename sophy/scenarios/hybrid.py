@@ -138,3 +138,19 @@ def load_driver(path: str | os.PathLike, actor_only: bool = False, seed: int = 0
     pace = extra.get("teacher_pace")
     track_name = extra.get("track")
     return HybridDriver(policy, None if pace is None else float(pace), track_name, actor_only=actor_only)
+
+
+def act_in_env(driver, env, observations):
+    """The exploit actions of ``driver`` in sophy's own envs: a gymnasium ``RaceEnv`` (one
+    observation in, one action out) or a PettingZoo ``RaceParallelEnv`` (dicts by agent name,
+    ``car_i`` being the world's car ``i``). A hybrid driver is bound to the env's world first."""
+    base = getattr(env, "unwrapped", env)
+    race = base.race
+    if isinstance(driver, HybridDriver) and (driver.proposer is None or driver.proposer.world is not race.world):
+        driver.bind(race.world, base.ref)
+    if isinstance(observations, dict):
+        names = list(observations)
+        cars = np.array([int(name.rsplit("_", 1)[1]) for name in names], np.int64)
+        actions = drive(driver, np.stack([observations[n] for n in names]).astype(np.float32), cars)
+        return {name: action for name, action in zip(names, actions)}
+    return drive(driver, np.asarray(observations, np.float32)[None], np.asarray(race.agent_cars[:1], np.int64))[0]
