@@ -23,6 +23,7 @@ def scripted_worker(n_step=3, gamma=0.9, stuck_reset_s=0.0):
     worker = RolloutWorker(0, get_track("oval"), get_car("gt3"), RewardConfig(), env, mix, None, algo,
                            n_worlds=1, n_cars=1, stuck_reset_s=stuck_reset_s, seed=3)
     worker.policy.act = lambda obs, explore: np.tile(ACTION, (len(obs), 1))
+    worker.policy.frozen_copy = lambda: worker.policy  # evals drive the same script
     rewards = []
     step = worker.race.step
 

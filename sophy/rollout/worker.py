@@ -171,25 +171,7 @@ class RolloutWorker:
         # recorded like the policy's); a separate instance, so opponents keep their own paces.
         self.demo_ai = BuiltinAI(self.world, ref=self.ref, seed=seed + 19)
         self.demo_pace = demo_pace
-        # The teacher's labels (algo.imitates): a noiseless AI that labels every learning car's
-        # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
-        self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.imitates else None
-        # The teacher as a proposal (algo.teacher_role: proposal; sophy/scenarios/hybrid.py): its
-        # candidates in each driven car's state, chosen among by the critics; kept per car from
-        # the end of a step, where they are also the candidates at the transitions' next state.
-        # A residual run (algo.teacher_role: residual) drives clip(teacher + scale x policy) with
-        # the same teacher's actions.
-        self.proposer = None
-        self.residual_scale = algo.residual_scale if algo.residual else None
-        if algo.proposes or algo.residual:
-            pace = fastest_clean_pace(track, car).pace if teacher_pace is None else teacher_pace
-            self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces if algo.proposes else [1.0])
-            self.proposals = np.full((self.world.n, self.proposer.count, 2), np.nan, np.float32)
-        self.fresh = np.zeros(self.world.n, bool)  # proposals of the car's present state
-        #: eval cars driven by the actor alone (a proposal run's evals: every other car)
-        self.actor_only = np.zeros(self.world.n, bool)
-        self.soft_choice = algo.proposal_temperature > 0
-        self.teacher_clear_m = teacher_clear_m  # > 0: no label or proposal for a car with another this close
+        self._init_teacher(algo, teacher_pace, teacher_clear_m)
         self.population = population
         self.obs_dim = self.race.obs_dim
         self.policy = Policy(self.obs_dim, 2, algo, seed=seed + 13)
@@ -214,6 +196,28 @@ class RolloutWorker:
         self._t = 0
         self.stuck_s = np.zeros(n)  # time each car has been off course or crawling
         self.race_stats = self.race.stats  # collisions, fouls, passes (the race counts every step)
+
+    def _init_teacher(self, algo: QRSACConfig, teacher_pace: float | None, teacher_clear_m: float) -> None:
+        """The teacher in its role (``algo.teacher_role``): the labeller, or the proposer."""
+        # The teacher's labels (algo.imitates): a noiseless AI that labels every learning car's
+        # state with its own action (sophy/scenarios/teacher.py); it never drives a car.
+        self.teacher = make_teacher(self.world, self.ref, teacher_pace) if algo.imitates else None
+        # The teacher as a proposal (algo.teacher_role: proposal; sophy/scenarios/hybrid.py): its
+        # candidates in each driven car's state, chosen among by the critics; kept per car from
+        # the end of a step, where they are also the candidates at the transitions' next state.
+        # A residual run (algo.teacher_role: residual) drives clip(teacher + scale x policy) with
+        # the same teacher's actions.
+        self.proposer = None
+        self.residual_scale = algo.residual_scale if algo.residual else None
+        if algo.proposes or algo.residual:
+            pace = fastest_clean_pace(self.track, self.car).pace if teacher_pace is None else teacher_pace
+            self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces if algo.proposes else [1.0])
+            self.proposals = np.full((self.world.n, self.proposer.count, 2), np.nan, np.float32)
+        self.fresh = np.zeros(self.world.n, bool)  # proposals of the car's present state
+        #: eval cars driven by the actor alone (a proposal run's evals: every other car)
+        self.actor_only = np.zeros(self.world.n, bool)
+        self.soft_choice = algo.proposal_temperature > 0
+        self.teacher_clear_m = teacher_clear_m  # > 0: no label or proposal for a car with another this close
 
     # ------------------------------------------------------------------ control
     def set_weights(self, weights: dict, version: int) -> None:
@@ -311,28 +315,7 @@ class RolloutWorker:
             cars = self.race.agent_cars
             kinds = np.array([self.tasks[w].kind for w in range(world.n_worlds)])
             car_kind = kinds[cars // c]
-            actions = np.zeros((cars.size, 2), np.float32)
-            explore = np.isin(car_kind, (TRAIN, MISTAKE))
-            exploit = car_kind == EVAL
-            warm = car_kind == WARMUP
-            demo = car_kind == DEMO
-            driven = explore | exploit  # the policy's cars: sampled in training, the mean in evals
-            if explore.any():
-                actions[explore] = self.policy.act_mixed(self.obs[cars[explore]], np.ones(int(explore.sum()), bool))
-            for w, frozen in self.eval_policies.items():  # each eval's own weights
-                rows = exploit & (cars // c == w)
-                if rows.any():
-                    actions[rows] = frozen.act_mixed(self.obs[cars[rows]], np.zeros(int(rows.sum()), bool))
-            t_teacher = time.perf_counter()
-            if self.residual_scale is not None:
-                self._add_residual(cars, actions, driven)
-            elif self.proposer is not None:
-                self._choose(cars, actions, explore, exploit & ~self.actor_only[cars])
-            t_choice = time.perf_counter()
-            if warm.any():
-                actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
-            if demo.any():
-                actions[demo] = self.demo_ai.actions(cars[demo]).reshape(-1, 2)[cars[demo]]
+            actions, exploit, t_teacher, t_choice = self._act(cars, car_kind)
             t_label = time.perf_counter()
             labels = self._labels(cars, exploit)
             t1 = time.perf_counter()
@@ -388,6 +371,35 @@ class RolloutWorker:
                 st = self._stats[w]
                 st.proposed += int(sel.sum())
                 st.chosen_rl += int((index[sel] == 0).sum())
+
+    def _act(self, cars: np.ndarray, car_kind: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """This step's actions of the agent cars: the policy's (sampled in training, each eval's
+        frozen weights' mean in evals) and the teacher's hybrid or residual on them; random in
+        the warm-up, the built-in AI's in demos. Also the eval mask, and the clock at the start
+        and end of the teacher's part."""
+        c = self.world.n_cars
+        actions = np.zeros((cars.size, 2), np.float32)
+        explore = np.isin(car_kind, (TRAIN, MISTAKE))
+        exploit = car_kind == EVAL
+        warm = car_kind == WARMUP
+        demo = car_kind == DEMO
+        if explore.any():
+            actions[explore] = self.policy.act_mixed(self.obs[cars[explore]], np.ones(int(explore.sum()), bool))
+        for w, frozen in self.eval_policies.items():  # each eval's own weights
+            rows = exploit & (cars // c == w)
+            if rows.any():
+                actions[rows] = frozen.act_mixed(self.obs[cars[rows]], np.zeros(int(rows.sum()), bool))
+        t_teacher = time.perf_counter()
+        if self.residual_scale is not None:
+            self._add_residual(cars, actions, explore | exploit)
+        elif self.proposer is not None:
+            self._choose(cars, actions, explore, exploit & ~self.actor_only[cars])
+        t_choice = time.perf_counter()
+        if warm.any():
+            actions[warm] = self.rng.uniform(-1.0, 1.0, (int(warm.sum()), 2))
+        if demo.any():
+            actions[demo] = self.demo_ai.actions(cars[demo]).reshape(-1, 2)[cars[demo]]
+        return actions, exploit, t_teacher, t_choice
 
     def _add_residual(self, cars: np.ndarray, actions: np.ndarray, driven: np.ndarray) -> None:
         """A residual run's executed actions, in place: ``clip(teacher + scale x policy)`` for
