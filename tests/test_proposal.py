@@ -223,26 +223,19 @@ def test_an_eval_reports_the_hybrid_and_the_actor_alone_with_the_rl_share():
 
 
 def test_a_hybrid_driver_with_teacher_rating_critics_races_as_the_teacher(tracks):
+    from sophy.env.features import FeatureConfig, FeatureSpec
     from sophy.selection.race import Entry, run_race
 
     track, car = tracks["oval"], get_car("gt3")
-    from sophy.env.features import FeatureConfig, FeatureSpec
-
     features = FeatureConfig(n_course_points=10, max_nearby=2)
-    dim = FeatureSpec.default(features).size
-    policy = Policy(dim, 2, QRSACConfig(hidden=[16, 16], teacher_role="proposal", policy_dropout=0.0))
-    critics = policy.critics
-    with torch.no_grad():  # rate every action by its distance to the teacher's: none: a constant, ties
-        for p in critics.parameters():
+    cfg = QRSACConfig(hidden=[16, 16], teacher_role="proposal", policy_dropout=0.0, proposal_margin=1.0)
+    policy = Policy(FeatureSpec.default(features).size, 2, cfg)
+    with torch.no_grad():  # one value for every action: the margin gives the teacher each tie
+        for p in policy.critics.parameters():
             p.zero_()
-    # a constant value ties every candidate; with a margin the teacher wins every tie
-    policy.config = QRSACConfig(hidden=[16, 16], teacher_role="proposal", policy_dropout=0.0, proposal_margin=1.0)
     driver = HybridDriver(policy, teacher_pace=0.9, track_name="oval")
-    hybrid = run_race(track, car, [Entry("hybrid", driver)], laps=1, features=features, seed=3,
-                      time_limit_s=20.0)
+    hybrid = run_race(track, car, [Entry("hybrid", driver)], laps=1, features=features, seed=3, time_limit_s=20.0)
     assert driver.chosen > 0 and driver.rl_share == 0.0
-    from sophy.sim.drivers import BuiltinAI  # noqa: F401  (the teacher: the AI without noise)
-
     actor = HybridDriver(policy, teacher_pace=0.9, track_name="oval", actor_only=True)
     alone = run_race(track, car, [Entry("actor", actor)], laps=1, features=features, seed=3, time_limit_s=20.0)
     assert actor.chosen == 0
@@ -322,3 +315,25 @@ def test_a_hybrid_drives_the_pettingzoo_and_gymnasium_envs_as_it_races():
     base = single.unwrapped
     expected = Proposer(base.race.world, base.ref, 0.9).actions(base.race.agent_cars[:1])[0, 0]
     np.testing.assert_allclose(a, expected, atol=1e-6)
+
+
+def test_a_proposal_checkpoint_races_as_its_hybrid_and_as_its_actor_alone(tmp_path, monkeypatch):
+    from sophy.cli.main import main
+    from sophy.env.features import FeatureConfig, FeatureSpec
+    from sophy.selection.race import load_racer
+
+    monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path / "runs"))
+    features = {"n_course_points": 10, "max_nearby": 2}
+    dim = FeatureSpec.default(FeatureConfig(**features)).size
+    learner = QRSACLearner(dim, 2, QRSACConfig(hidden=[16, 16], teacher_role="proposal", policy_dropout=0.0))
+    path = learner.save(tmp_path / "run" / "checkpoint.pt", extra={
+        "config": {"env": {"features": features}}, "track": "oval", "car": "gt3", "teacher_pace": 0.9})
+    driver, _ = load_racer(str(path))
+    assert isinstance(driver, HybridDriver) and driver.teacher_pace == 0.9 and not driver.actor_only
+    for name, p in driver.policy.critics.state_dict().items():  # the run's critics choose
+        torch.testing.assert_close(p, learner.critics.state_dict()[name])
+    actor, _ = load_racer(str(path), actor_only=True)
+    assert actor.actor_only
+    assert main(["race", "--track", "oval", str(path), "ai", "--laps", "1", "--no-video"]) == 0
+    assert main(["race", "--track", "oval", str(path), "--actor-only", "--laps", "1", "--no-video"]) == 0
+    assert len(list((tmp_path / "runs" / "race").glob("*/results.csv"))) >= 1

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from sophy.cli.args import Parser
-from sophy.core.errors import CheckpointError, SophyInputError
+from sophy.core.errors import CheckpointError
 from sophy.core.paths import runs_dir
 
 
