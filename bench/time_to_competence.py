@@ -198,23 +198,15 @@ def lap_figures(run_dir: str | None) -> dict | None:
     if run_dir is None:
         return None
     sys.path.insert(0, str(ROOT))
-    from sophy.agent.qr_sac import load_checkpoint
-    from sophy.cli.laps import checkpoint_of
     from sophy.core.errors import CheckpointError
-    from sophy.selection.laps import compare_laps, gains_and_losses, section_table
-    from sophy.selection.race import load_racer
-    from sophy.sim.car import get_car
-    from sophy.sim.track_io import get_track
+    from sophy.selection.laps import checkpoint_laps, checkpoint_of, gains_and_losses, section_table
 
     try:
         path = checkpoint_of(run_dir)
-        extra = load_checkpoint(path).get("extra", {})
-        driver, features = load_racer(str(path))
+        found = checkpoint_laps(str(path))
     except CheckpointError:
         return None
-    track = get_track(extra["track"])
-    car = get_car(extra.get("car") or track.default_car)
-    laps = compare_laps(track, car, driver, features, extra.get("teacher_pace"))
+    track, laps = found.track, found.laps
     lap = lambda name: round(laps[name].lap_s, 3) if _finite(laps[name].lap_s) else None  # noqa: E731
     clean = laps["driver"].clean  # the sections of a lap that left the track say nothing of pace
     return {"checkpoint": str(path), "driver_lap_s": lap("driver"), "driver_clean": clean,

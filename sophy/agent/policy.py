@@ -74,6 +74,13 @@ class Policy:
         if version is not None:
             self.version = version
 
+    def on_teacher(self, teacher: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """A residual run's executed actions: ``clip(teacher + residual_scale * action)``, the
+        policy's own action where a row has no teacher action (NaN); ``[B, A]`` in and out."""
+        composed = proposal.residual_action(torch.as_tensor(np.asarray(teacher, np.float32)),
+                                            torch.as_tensor(np.asarray(action, np.float32)), self.config.residual_scale)
+        return composed.numpy()
+
     def choose(self, obs: np.ndarray, action: np.ndarray, proposals: np.ndarray | None,
                soft: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The executed actions ``[B, A]`` and the chosen candidate per row ``[B]`` (0: the

@@ -16,17 +16,7 @@ import time
 from pathlib import Path
 
 from sophy.cli.args import Parser
-from sophy.core.errors import CheckpointError
 from sophy.core.paths import runs_dir
-
-
-def checkpoint_of(target: str) -> Path:
-    """A checkpoint file or folder as given, or a run folder's best clean policy, else its latest."""
-    path = Path(target)
-    for candidate in (path, path / "checkpoints" / "best", path / "checkpoints" / "latest"):
-        if (candidate / "checkpoint.pt").is_file() or (candidate.is_file() and candidate.suffix == ".pt"):
-            return candidate
-    raise CheckpointError(f"{target}: no checkpoint there (a checkpoint file or folder, or a run folder)")
 
 
 def run(argv: list[str]) -> int:
@@ -39,31 +29,23 @@ def run(argv: list[str]) -> int:
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
 
-    from sophy.agent.qr_sac import load_checkpoint
+    import numpy as np
+
     from sophy.reports.lap_plots import lap_telemetry
     from sophy.reports.run_store import local_path
-    from sophy.selection.laps import compare_laps, gains_and_losses, gap_s, section_table
-    from sophy.selection.race import load_racer
-    from sophy.sim.car import get_car
+    from sophy.selection.laps import checkpoint_laps, checkpoint_of, gains_and_losses, gap_s, section_table
     from sophy.sim.track_io import get_track
 
     target = args.target if args.target.startswith(("models:/", "runs:/")) else str(checkpoint_of(args.target))
     path = local_path(target)
-    extra = load_checkpoint(path).get("extra", {})
-    track = get_track(args.track or extra.get("track") or "maggiore")
-    car = get_car(extra.get("car") or track.default_car)
-    driver, features = load_racer(path, actor_only=args.actor_only)
-    same_track = extra.get("track") in (None, track.name)
-    laps = compare_laps(track, car, driver, features, extra.get("teacher_pace") if same_track else None, args.seed)
+    found = checkpoint_laps(path, get_track(args.track) if args.track else None, args.actor_only, args.seed)
+    track, car, laps, kind = found.track, found.car, found.laps, found.kind
     table = section_table(track, laps)
     others = [args.against] + [n for n in ("teacher", "reference") if n != args.against]
-    import numpy as np
-
     stations = np.linspace(0.0, track.length_m, 600)
     gaps = {name: gap_s(laps, name, stations) for name in others}
     out = runs_dir() / "laps" / time.strftime("%Y-%m-%d_%H-%M-%S")
     out.mkdir(parents=True, exist_ok=True)
-    kind = "actor" if args.actor_only or not hasattr(driver, "bind") else "hybrid"
     title = f"{track.name} / {car.name}: {Path(path).parent.name if Path(path).is_file() else Path(path).name} ({kind})"
     lap_telemetry(laps, gaps, stations, [(s.name, s.s_start) for s in track.sections], out / "laps.png", title)
     table.to_csv(out / "sections.csv", index=False)

@@ -20,10 +20,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 
 from sophy.agent.config import QRSACConfig
-from sophy.agent.proposal import residual_action
 from sophy.agent.policy import Policy
 from sophy.core.batch import TransitionBatch
 from sophy.env.config import EnvConfig
@@ -208,7 +206,7 @@ class RolloutWorker:
         # A residual run (algo.teacher_role: residual) drives clip(teacher + scale x policy) with
         # the same teacher's actions.
         self.proposer = None
-        self.residual_scale = algo.residual_scale if algo.residual else None
+        self.residual = algo.residual
         if algo.proposes or algo.residual:
             pace = fastest_clean_pace(self.track, self.car).pace if teacher_pace is None else teacher_pace
             self.proposer = Proposer(self.world, self.ref, pace, algo.proposal_paces if algo.proposes else [1.0])
@@ -261,7 +259,7 @@ class RolloutWorker:
             self.eval_policies.pop(w, None)
         self.fresh[cars] = False
         # a proposal run's evals drive every other car by the actor alone: each eval reports both
-        hybrid = self.proposer is not None and self.residual_scale is None
+        hybrid = self.proposer is not None and not self.residual
         self.actor_only[cars] = (task.kind == EVAL and hybrid) & (np.arange(c) % 2 == 1)
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task, ghost: bool) -> None:
@@ -390,7 +388,7 @@ class RolloutWorker:
             if rows.any():
                 actions[rows] = frozen.act_mixed(self.obs[cars[rows]], np.zeros(int(rows.sum()), bool))
         t_teacher = time.perf_counter()
-        if self.residual_scale is not None:
+        if self.residual:
             self._add_residual(cars, actions, explore | exploit)
         elif self.proposer is not None:
             self._choose(cars, actions, explore, exploit & ~self.actor_only[cars])
@@ -408,8 +406,7 @@ class RolloutWorker:
             return
         rows = cars[driven]
         self._refresh(rows)
-        teacher = torch.as_tensor(self.proposals[rows, 0])
-        actions[driven] = residual_action(teacher, torch.as_tensor(actions[driven]), self.residual_scale).numpy()
+        actions[driven] = self.policy.on_teacher(self.proposals[rows, 0], actions[driven])
 
     def _refresh(self, rows: np.ndarray) -> None:
         """The teacher's candidates of the cars ``rows`` whose present state has none yet."""
@@ -444,7 +441,7 @@ class RolloutWorker:
         for eval cars (never labelled nor recorded) and, with ``teacher_clear_m``, for cars in
         traffic; None without a teacher or when every car is an eval car. A residual run's labels
         are its teacher's actions, the base its actor learns a residual on."""
-        if self.residual_scale is not None and not exploit.all():
+        if self.residual and not exploit.all():
             self._refresh(cars[~exploit])
             labels = self.proposals[cars, 0].copy()
             labels[exploit] = np.nan
@@ -609,7 +606,7 @@ class RolloutWorker:
                 "lost_control": float(len(st.mistakes)),
             })
             actor = in_world[self.actor_only[in_world]]
-            if self.proposer is not None and self.residual_scale is None:
+            if self.proposer is not None and not self.residual:
                 metrics["rl_share"] = st.chosen_rl / st.proposed if st.proposed else float("nan")
             if actor.size:  # a proposal run's eval: the actor alone on every other car
                 ast = self._actor_stats[w]

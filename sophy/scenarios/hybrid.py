@@ -18,10 +18,8 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import torch
 
 from sophy.agent.policy import Policy
-from sophy.agent.proposal import residual_action
 from sophy.scenarios.teacher import fastest_clean_pace, make_teacher
 from sophy.sim.reference import ReferenceLap, reference_lap
 from sophy.sim.world import World
@@ -98,8 +96,7 @@ class HybridDriver:
         if self.proposer is None or cars is None or len(obs) == 0:
             return action
         if self.residual:
-            teacher = torch.as_tensor(self.proposer.actions(cars)[:, 0])
-            return residual_action(teacher, torch.as_tensor(action), self.policy.config.residual_scale).numpy()
+            return self.policy.on_teacher(self.proposer.actions(cars)[:, 0], action)
         chosen, index = self.policy.choose(obs, action, self.proposer.actions(cars), soft=False)
         self.chosen += index.size
         self.chosen_rl += int((index == 0).sum())

@@ -17,7 +17,7 @@ from sophy.agent.config import QRSACConfig
 from sophy.agent.policy import Policy
 from sophy.core.errors import SophyInputError
 from sophy.env.features import FeatureComputer
-from sophy.scenarios.hybrid import load_driver
+from sophy.scenarios.hybrid import bind, drive, load_driver
 from sophy.sim.drivers import BuiltinAI, PIDDriver
 from sophy.sim.reference import ReferenceLap
 from sophy.sim.world import World
@@ -135,8 +135,7 @@ class MixedDriver:
     def assign_policy(self, cars: np.ndarray, policy) -> None:
         """Seat a :class:`Policy` or a hybrid driver (``sophy.scenarios.hybrid``, bound here to
         this world's cars) on ``cars``."""
-        if hasattr(policy, "bind"):
-            policy.bind(self.world, self.ref)
+        bind(policy, self.world, self.ref)
         slot = max(self.policies, default=-1) + 1
         self.policies[slot] = policy
         self.kind[cars] = KIND_POLICY
@@ -158,6 +157,5 @@ class MixedDriver:
         for slot, policy in self.policies.items():
             cars = np.flatnonzero((self.kind == KIND_POLICY) & (self.policy_slot == slot))
             if cars.size:
-                obs = self.features(cars)
-                out[cars] = policy.act(obs, explore=False, cars=cars) if hasattr(policy, "bind") else policy.act(obs, explore=False)
+                out[cars] = drive(policy, self.features(cars), cars)
         return out.reshape(w.n_worlds, w.n_cars, 2)

@@ -13,10 +13,12 @@ named section's time and the deltas, and :func:`gap_s` the gap in time against d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from sophy.core.errors import CheckpointError
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.hybrid import bind, drive
@@ -135,3 +137,42 @@ def gains_and_losses(table: pd.DataFrame, k: int = 3) -> dict[str, list[dict]]:
     pick = lambda rows: [{"section": str(r.section), "delta_teacher_s": float(r.delta_teacher_s)} for r in rows.itertuples()]  # noqa: E731
     return {"gains": pick(order[order.delta_teacher_s < 0].head(k)),
             "losses": pick(order[order.delta_teacher_s > 0].iloc[::-1].head(k))}
+
+
+def checkpoint_of(target: str) -> Path:
+    """A checkpoint file or folder as given, or a run folder's best clean policy, else its latest."""
+    path = Path(target)
+    for candidate in (path, path / "checkpoints" / "best", path / "checkpoints" / "latest"):
+        if (candidate / "checkpoint.pt").is_file() or (candidate.is_file() and candidate.suffix == ".pt"):
+            return candidate
+    raise CheckpointError(f"{target}: no checkpoint there (a checkpoint file or folder, or a run folder)")
+
+
+@dataclass
+class CheckpointLaps:
+    """A checkpoint's deployed driver on one flying lap (:func:`checkpoint_laps`)."""
+
+    track: Track
+    car: CarParams
+    kind: str  # "hybrid" (a proposal or residual run's deployed driver) or "actor"
+    laps: dict[str, LapTrace]
+
+
+def checkpoint_laps(path: str, track: Track | None = None, actor_only: bool = False, seed: int = 0) -> CheckpointLaps:
+    """The flying laps of a checkpoint's deployed driver, the teacher (at the pace the run
+    trained with on its own track, else the AI's fastest clean pace) and the reference, on
+    ``track`` (None: the one the checkpoint trained on) with the checkpoint's car."""
+    from sophy.agent.qr_sac import load_checkpoint
+    from sophy.scenarios.hybrid import HybridDriver
+    from sophy.selection.race import load_racer
+    from sophy.sim.car import get_car
+    from sophy.sim.track_io import get_track
+
+    extra = load_checkpoint(path).get("extra", {})
+    track = track or get_track(extra.get("track") or "maggiore")
+    car = get_car(extra.get("car") or track.default_car)
+    driver, features = load_racer(str(path), actor_only=actor_only)
+    same_track = extra.get("track") in (None, track.name)
+    laps = compare_laps(track, car, driver, features, extra.get("teacher_pace") if same_track else None, seed)
+    kind = "hybrid" if isinstance(driver, HybridDriver) and not actor_only else "actor"
+    return CheckpointLaps(track, car, kind, laps)
