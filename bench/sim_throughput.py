@@ -25,7 +25,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sophy.sim.car import get_car  # noqa: E402
-from sophy.sim.drivers import BuiltinAI  # noqa: E402
+from sophy.sim.ai import BuiltinAI  # noqa: E402
 from sophy.sim.track_io import get_track  # noqa: E402
 from sophy.sim.world import World  # noqa: E402
 

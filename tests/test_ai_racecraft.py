@@ -7,7 +7,7 @@ import pytest
 
 from sophy.scenarios.launch import staggered_grid
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.reference import reference_lap
 from sophy.sim.track_io import build_track
 from sophy.sim.world import World

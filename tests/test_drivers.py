@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI, PIDDriver
+from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.reference import reference_lap
 from sophy.sim.world import World
 

@@ -11,7 +11,7 @@ from sophy.env.batched_race import BatchedRace
 from sophy.env.delay import ActionDelay, DelayConfig
 from sophy.env.rewards import COMPONENTS, load_reward
 from sophy.sim.car import get_car
-from sophy.sim.drivers import PIDDriver
+from sophy.sim.ai import PIDDriver
 
 
 def test_registered_and_spaces():

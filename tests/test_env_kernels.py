@@ -13,7 +13,7 @@ from sophy.env.batched_race import BatchedRace
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import KERNEL_COMPONENTS, RaceSnapshot, load_reward
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 
 
 class _Idle:

@@ -17,7 +17,7 @@ from sophy.env.rewards import load_reward
 from sophy.selection.race import Entry, run_race
 from sophy.selection.stewards import Stewards, StewardsConfig
 from sophy.sim.car import get_car
-from sophy.sim.drivers import PIDDriver
+from sophy.sim.ai import PIDDriver
 from sophy.sim.reference import reference_lap
 from sophy.sim.world import STEP_DT, World
 

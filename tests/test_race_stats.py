@@ -8,7 +8,7 @@ import pytest
 from sophy.env.race_stats import RaceStats, gaps_s, standings
 from sophy.selection.race import Entry, grid_positions, run_race
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI, PIDDriver
+from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.track_io import get_track, track_names
 from sophy.sim.world import World
 

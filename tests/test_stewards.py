@@ -12,7 +12,7 @@ from sophy.selection.race import Entry, run_race
 from sophy.selection.stewards import (CUT, HEAVY_COLLISION, PUSHED_OFF, TRACK_LIMITS, Stewards, StewardsConfig,
                                       adjusted_standings, reference_clock)
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI, PIDDriver
+from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.reference import reference_lap
 from sophy.sim.track_io import build_track
 from sophy.sim.world import World

@@ -19,7 +19,7 @@ from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import EVAL, TRAIN, Task
 from sophy.scenarios.teacher import fastest_clean_pace
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.track_io import get_track
 
 

@@ -157,7 +157,7 @@ def test_lap_time_interpolated_within_step(tracks):
     w = make(t, n_cars=1)
     # a car launched just before the line crosses it, then completes one full lap
     w.reset(np.ones((1, 1), bool), s=t.length_m - 5.0, speed=20.0)
-    from sophy.sim.drivers import BuiltinAI
+    from sophy.sim.ai import BuiltinAI
 
     ai = BuiltinAI(w, skill_std=0.0, line_std_m=0.0)
     laps = []

@@ -48,7 +48,7 @@ def record(track_name: str, driver: str, seed: int = 0, start_ulps: int = 0, car
     track's car (a changed constant).
     """
     from sophy.sim.car import get_car
-    from sophy.sim.drivers import BuiltinAI
+    from sophy.sim.ai import BuiltinAI
     from sophy.sim.track_io import get_track
     from sophy.sim.world import World
 

@@ -80,7 +80,7 @@ class BatchedRace:
         self.world_time = np.zeros(n_worlds)
         self.set_agents(agent_mask)
         if opponents is None:
-            from sophy.sim.drivers import BuiltinAI
+            from sophy.sim.ai import BuiltinAI
 
             opponents = BuiltinAI(self.world, seed=seed + 2)
         self.opponents = opponents

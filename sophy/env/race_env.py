@@ -54,7 +54,7 @@ from sophy.env.features import CLIP
 from sophy.env.render import TopDownRenderer
 from sophy.env.rewards import load_reward
 from sophy.sim.car import get_car
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.reference import reference_lap
 from sophy.sim.track_io import get_track
 

@@ -35,7 +35,7 @@ from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
 from sophy.scenarios.hybrid import Proposer
 from sophy.scenarios.teacher import fastest_clean_pace, make_teacher
 from sophy.sim.car import CarParams
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT

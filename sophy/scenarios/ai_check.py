@@ -13,7 +13,7 @@ import numpy as np
 
 from sophy.scenarios.launch import staggered_grid
 from sophy.sim.car import CarParams, get_car
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
 from sophy.sim.world import STEP_DT, World

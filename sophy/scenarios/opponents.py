@@ -18,7 +18,7 @@ from sophy.agent.policy import Policy
 from sophy.core.errors import SophyInputError
 from sophy.env.features import FeatureComputer
 from sophy.scenarios.hybrid import bind, drive, load_driver
-from sophy.sim.drivers import BuiltinAI, PIDDriver
+from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.reference import ReferenceLap
 from sophy.sim.world import World
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from sophy.core.paths import runs_dir
 from sophy.scenarios.ai_check import check_ai_laps
 from sophy.sim.car import CarParams
-from sophy.sim.drivers import BuiltinAI
+from sophy.sim.ai import BuiltinAI
 from sophy.sim.reference import ReferenceLap, cache_key
 from sophy.sim.track import Track
 from sophy.sim.world import World

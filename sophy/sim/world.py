@@ -159,7 +159,7 @@ class World:
             np.ascontiguousarray(held), hold)
         self._laps(s_before)
         # The yaw rate over the step (its mean, not the last frame's): the built-in AI damps its
-        # steering on it (sim/drivers.py says why).
+        # steering on it (sim/ai/steering.py says why).
         self.step_yaw_rate[:] = ((self.state.yaw - yaw_before + np.pi) % (2 * np.pi) - np.pi) / STEP_DT
         self.time_s += STEP_DT
         self.steps += 1
