@@ -47,7 +47,7 @@ def test_the_speed_law_reaches_the_corner_speed_at_the_corner(hairpins, pace):
     start = track.sections[track.section_index("back_straight")].s_start
     world = _world(track, car, [start + 20.0], [float(track.interp(ref.offset, np.array([start + 20.0]))[0])],
                    [pace * float(track.interp(ref.speed, np.array([start + 20.0]))[0])])
-    ai = BuiltinAI(world, pace=pace, skill_std=0.0, line_std_m=0.0, ref=ref)
+    ai = BuiltinAI(world, pace=pace, skill_std=0.0, line_std_m=0.0, ref=ref, speed=ref.speed)  # the profile it follows
     seen = []
     while world.s[0] < apex_s + 20.0:
         a = ai.actions()

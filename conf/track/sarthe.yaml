@@ -12,7 +12,7 @@ name: sarthe
 car: x2019
 reward: sarthe
 scenarios: sarthe
-ai_pace: 0.8  # the built-in AI fraction of the reference speed (about 1.24x; the X2019 spins in the fast Mulsanne chicanes at 0.85)
+ai_pace: 0.82  # the built-in AI fraction of its learned limit (about 1.24x, as the field laps 0.8 of the reference profile)
 double_points: true  # the exhibition counted Sarthe double in team scoring
 description: Le Mans, 13.6 km, Mulsanne straight with two chicanes, standing grid start
 stated_length_m: 13626

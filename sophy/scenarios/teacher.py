@@ -25,13 +25,12 @@ from sophy.core.paths import runs_dir
 from sophy.scenarios.ai_check import check_ai_laps
 from sophy.sim.car import CarParams
 from sophy.sim.ai import BuiltinAI
+from sophy.sim.ai.limits import PACES
 from sophy.sim.reference import ReferenceLap, cache_key
 from sophy.sim.track import Track
 from sophy.sim.world import World
 
-#: Paces tried, fastest first (fractions of the reference speed profile).
-PACES = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.94, 0.92, 0.90, 0.85, 0.80)
-_VERSION = 3  # part of the cache entry: a change to the check or the AI rebuilds it
+_VERSION = 4  # part of the cache entry: a change to the check or the AI rebuilds it
 
 
 @dataclasses.dataclass(frozen=True)

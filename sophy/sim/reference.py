@@ -159,12 +159,19 @@ class _Envelope:
 
 
 def speed_profile(
-    curvature: np.ndarray, ds: np.ndarray, slope: np.ndarray, car: CarParams
+    curvature: np.ndarray, ds: np.ndarray, slope: np.ndarray, car: CarParams,
+    corner_scale: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, float]:
-    """QSS limit speeds (m/s) at each point, the flying lap time and the standing lap time."""
+    """QSS limit speeds (m/s) at each point, the flying lap time and the standing lap time.
+
+    ``corner_scale`` (per point, default 1) scales the cornering limit speed before the
+    acceleration and braking passes: the built-in AI's learned speed factors
+    (:mod:`sophy.sim.ai.limits`) move a corner's speed and so its braking point with it."""
     env = _Envelope(car)
     kabs = np.abs(curvature)
     v_corner = env.corner_speed(kabs)
+    if corner_scale is not None:
+        v_corner = v_corner * corner_scale
     # The flying lap from the slowest corner, where the speed is known: forward, then braking.
     n = len(curvature)
     order = np.roll(np.arange(n), -int(np.argmin(v_corner)))

@@ -34,6 +34,20 @@ Modules: :mod:`.line` (the line and the skill), :mod:`.speed` (the speed law), :
 :mod:`.traffic` (the racecraft) and :mod:`.driver` (the drivers themselves).
 """
 
-from sophy.sim.ai.driver import BuiltinAI, PIDDriver
+from pathlib import Path
+
+from sophy.sim.jit_cache import drop_stale
+
+# The drivers' kernels inline the other modules here and the simulator's: numba's cache of them
+# must follow those files too.
+_HERE = Path(__file__).resolve()
+drop_stale(_HERE, [*_HERE.parent.glob("*.py"), _HERE.parents[1] / "kernel.py", _HERE.parents[1] / "car.py"])
+
+from sophy.sim.ai import driver as _driver  # noqa: E402
+from sophy.sim.ai import limits as _limits  # noqa: E402
+from sophy.sim.ai.driver import BuiltinAI, PIDDriver  # noqa: E402
+
+# The AI drives its own learned limit by default (limits.py says how it is learned).
+_driver.default_speed = lambda track, car: _limits.ai_limit(track, car).speed
 
 __all__ = ["BuiltinAI", "PIDDriver"]

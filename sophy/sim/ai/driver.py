@@ -32,10 +32,11 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
         s, v = st.s[k], math.hypot(st.vx[k], st.vy[k])
         v5 = max(v, 5.0)
         pace = sk.pace[k]
+        speeds = line.ref_speed[sk.profile[k]]
         # The speed profile a step ahead, and its acceleration over the step (d(v^2)/2ds).
         s_lead = s + v5 * SPEED_LEAD_S
-        profile_v = pace * _at(line, line.ref_speed, s_lead)
-        ahead_v = pace * _at(line, line.ref_speed, s_lead + v5 * 0.1)
+        profile_v = pace * _at(line, speeds, s_lead)
+        ahead_v = pace * _at(line, speeds, s_lead + v5 * 0.1)
         accel_ff = (ahead_v * ahead_v - profile_v * profile_v) / (2.0 * v5 * 0.1)
         target_v = profile_v
         look = s + _preview(v)
@@ -51,7 +52,7 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
             straight_ahead = True
             for q in range(STRAIGHT_SAMPLES):
                 straight_ahead = straight_ahead and abs(_at(line, line.curvature, s + v5 * (0.5 * q))) < PASS_MAX_CURVATURE
-            free_ahead = straight_ahead and pace * _at(line, line.ref_speed, s + v5 * 2.0) >= v - 0.5
+            free_ahead = straight_ahead and pace * _at(line, speeds, s + v5 * 2.0) >= v - 0.5
             base = (k // n_cars) * n_cars
             target_n, target_v, decel_need = _pass_or_follow(k, base, n_cars, st, line, sk, target_n, target_v,
                                                              free_ahead)
@@ -81,6 +82,12 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
         _follow_line(k, st, ck, path_n, heading, kappa, st.step_yaw_rate[k], pedal, out)
 
 
+#: The limit profile a :class:`BuiltinAI` drives when given none, per (track, car): the package
+#: sets it to the AI's learned limit (:func:`sophy.sim.ai.limits.ai_limit`), whose practice laps
+#: drive this class; None drives the reference lap's own profile.
+default_speed = None
+
+
 def _cars(world: World, cars) -> np.ndarray:
     return np.arange(world.n) if cars is None else np.asarray(cars, np.int64).reshape(-1)
 
@@ -96,6 +103,9 @@ class BuiltinAI:
         skill_std: per-car standard deviation of the pace (sampled at :meth:`resample`).
         line_std_m: per-car standard deviation of a lateral bias off the racing line.
         seed: RNG seed of the skill noise.
+        speed: the limit speed profile that ``pace`` scales, per track point (m/s): by default
+            the AI's own, learned on its laps (:func:`sophy.sim.ai.limits.ai_limit`); a
+            ``[profiles, points]`` array gives car ``k`` the row ``profile[k]`` (default 0).
     """
 
     def __init__(
@@ -106,6 +116,8 @@ class BuiltinAI:
         line_std_m: float = 0.3,
         seed: int = 0,
         ref: ReferenceLap | None = None,
+        speed: np.ndarray | None = None,
+        profile: np.ndarray | None = None,
     ):
         pace = world.track.ai_pace if pace is None else float(pace)
         if not 0.1 <= pace <= 1.05:
@@ -119,10 +131,15 @@ class BuiltinAI:
         self.pace = np.full(world.n, pace)
         self.line_bias = np.zeros(world.n)
         self.pass_side = np.zeros(world.n, np.int64)  # +1 passing on the left, -1 right, 0 not passing
-        self._line = line_of(world.track, self.ref)
+        if speed is None:
+            speed = self.ref.speed if default_speed is None else default_speed(world.track, world.car)
+        self._line = line_of(world.track, self.ref, speed)
+        self.profile = np.zeros(world.n, np.int64) if profile is None else np.asarray(profile, np.int64).reshape(world.n)
+        if not 0 <= self.profile.min() <= self.profile.max() < len(self._line.ref_speed):
+            raise ValueError("profile: a car's row must index the speed profiles")
         self._skill = Skill(pace=self.pace, line_bias=self.line_bias, pass_side=self.pass_side,
                             margin=line_margin_m(world.car) + AI_EDGE_EXTRA_M, length=world.car.length_m,
-                            width=world.car.width_m, ghost=world.ghost)
+                            width=world.car.width_m, ghost=world.ghost, profile=self.profile)
         self._out = np.zeros((world.n, 2))
         self.resample()
 

@@ -21,10 +21,14 @@ Line = namedtuple("Line", "x y heading curvature width_left width_right ref_offs
                           "ref_speed length_m ds_m")
 
 
-def line_of(track, ref: ReferenceLap | None) -> Line:
+def line_of(track, ref: ReferenceLap | None, speed: np.ndarray | None = None) -> Line:
+    """The line's fields; ``ref_speed`` is ``[profiles, points]``: ``speed`` (one profile or
+    several, one per car's :attr:`Skill.profile`), by default the reference lap's own."""
     zeros = np.zeros(track.n_points)
     fields = {"offset": zeros, "heading": zeros, "curvature": zeros, "speed": zeros} if ref is None else {
-        "offset": ref.offset, "heading": ref.heading, "curvature": ref.curvature, "speed": ref.speed}
+        "offset": ref.offset, "heading": ref.heading, "curvature": ref.curvature,
+        "speed": ref.speed if speed is None else speed}
+    fields["speed"] = np.atleast_2d(fields["speed"])
     return Line(x=track.x, y=track.y, heading=track.heading, curvature=track.curvature, width_left=track.width_left,
                 width_right=track.width_right, **{f"ref_{k}": np.ascontiguousarray(v, np.float64) for k, v in fields.items()},
                 length_m=float(track.length_m), ds_m=float(track.ds_m))
@@ -32,7 +36,8 @@ def line_of(track, ref: ReferenceLap | None) -> Line:
 
 #: The AI's per-car skill and state (flat, the driver's own arrays; ``pass_side`` is +1 passing
 #: on the left, -1 right, 0 not passing), its edge margin and its car's size (m).
-Skill = namedtuple("Skill", "pace line_bias pass_side margin length width ghost")
+#: ``profile`` is each car's row of the line's ``ref_speed``.
+Skill = namedtuple("Skill", "pace line_bias pass_side margin length width ghost profile")
 
 
 # ---------------------------------------------------------------------- the line, sampled

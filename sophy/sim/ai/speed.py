@@ -30,3 +30,4 @@ def _speed_law(k, st, ck, target_speed, accel_ff, max_decel):
     if force >= 0.0:
         return min(force / min(ck.max_drive_force, ck.power / max(speed, 1.0)), 1.0)
     return max(force / ck.max_brake_force, -1.0)
+
