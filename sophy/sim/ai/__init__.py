@@ -9,7 +9,7 @@ throttle/brake) in [-1, 1], so any car can be handed between a driver and a poli
   1.0 it laps within 2-4 % of the reference), with per-car skill noise. It is the teacher, the
   field and the bar, so it drives as a racer:
 
-  - *its speed law* (:func:`~sophy.sim.ai.speed._speed_law`) follows the profile, not a point ahead of it: full
+  - *its speed law* (:func:`~sophy.sim.ai.speed.speed_law`) follows the profile, not a point ahead of it: full
     throttle below it, braking at the profile's own deceleration (fed forward) from the
     profile's braking point, so it reaches each corner at the corner's speed, with a feedback of
     ACCEL_GAIN per m/s that never brakes harder than a car closing on the one ahead needs;

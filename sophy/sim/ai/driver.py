@@ -8,10 +8,10 @@ import math
 import numpy as np
 from numba import njit
 
-from sophy.sim.ai.line import Skill, _angle_at, _at, _bias_at, _preview, line_of
-from sophy.sim.ai.speed import CLOSING_MARGIN, FEEDBACK_DECEL, SPEED_LEAD_S, _speed_law
-from sophy.sim.ai.steering import _follow_line, pid_actions
-from sophy.sim.ai.traffic import _hold_lane, _pass_or_follow
+from sophy.sim.ai.line import Skill, angle_at, at, bias_at, preview, line_of
+from sophy.sim.ai.speed import CLOSING_MARGIN, FEEDBACK_DECEL, SPEED_LEAD_S, speed_law
+from sophy.sim.ai.steering import follow_line, pid_actions
+from sophy.sim.ai.traffic import hold_lane, pass_or_follow
 from sophy.sim.kernel import JIT, clamp
 from sophy.sim.reference import ReferenceLap, line_margin_m, reference_lap
 from sophy.sim.world import World
@@ -35,14 +35,14 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
         speeds = line.ref_speed[sk.profile[k]]
         # The speed profile a step ahead, and its acceleration over the step (d(v^2)/2ds).
         s_lead = s + v5 * SPEED_LEAD_S
-        profile_v = pace * _at(line, speeds, s_lead)
-        ahead_v = pace * _at(line, speeds, s_lead + v5 * 0.1)
+        profile_v = pace * at(line, speeds, s_lead)
+        ahead_v = pace * at(line, speeds, s_lead + v5 * 0.1)
         accel_ff = (ahead_v * ahead_v - profile_v * profile_v) / (2.0 * v5 * 0.1)
         target_v = profile_v
-        look = s + _preview(v)
-        lo = sk.margin - _at(line, line.width_right, look)  # never aim outside the line's own margin
-        hi = _at(line, line.width_left, look) - sk.margin
-        line_n = clamp(_at(line, line.ref_offset, look) + _bias_at(line, sk.line_bias[k], look), lo, hi)
+        look = s + preview(v)
+        lo = sk.margin - at(line, line.width_right, look)  # never aim outside the line's own margin
+        hi = at(line, line.width_left, look) - sk.margin
+        line_n = clamp(at(line, line.ref_offset, look) + bias_at(line, sk.line_bias[k], look), lo, hi)
         target_n = line_n
         decel_need = 0.0
         lane_lo, lane_hi = -np.inf, np.inf
@@ -51,35 +51,35 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
             # Nor in a bend: off the line at speed in a curve or chicane the car cannot hold it.
             straight_ahead = True
             for q in range(STRAIGHT_SAMPLES):
-                straight_ahead = straight_ahead and abs(_at(line, line.curvature, s + v5 * (0.5 * q))) < PASS_MAX_CURVATURE
-            free_ahead = straight_ahead and pace * _at(line, speeds, s + v5 * 2.0) >= v - 0.5
+                straight_ahead = straight_ahead and abs(at(line, line.curvature, s + v5 * (0.5 * q))) < PASS_MAX_CURVATURE
+            free_ahead = straight_ahead and pace * at(line, speeds, s + v5 * 2.0) >= v - 0.5
             base = (k // n_cars) * n_cars
-            target_n, target_v, decel_need = _pass_or_follow(k, base, n_cars, st, line, sk, target_n, target_v,
+            target_n, target_v, decel_need = pass_or_follow(k, base, n_cars, st, line, sk, target_n, target_v,
                                                              free_ahead)
-            target_n, target_v, lane_lo, lane_hi = _hold_lane(k, base, n_cars, st, line, sk, target_n, target_v,
+            target_n, target_v, lane_lo, lane_hi = hold_lane(k, base, n_cars, st, line, sk, target_n, target_v,
                                                               straight_ahead)
         target_n = clamp(target_n, lo, hi)
         # Traffic that slows the car sets its own speed: the profile's acceleration is not fed then.
-        pedal = _speed_law(k, st, ck, target_v, accel_ff if target_v >= profile_v else min(accel_ff, 0.0),
+        pedal = speed_law(k, st, ck, target_v, accel_ff if target_v >= profile_v else min(accel_ff, 0.0),
                            max(FEEDBACK_DECEL, CLOSING_MARGIN * decel_need))
         # Traffic (passing, holding a lane) moves the whole line sideways by what it moved the
         # look-ahead point; the line tracker rejoins it at no more than REJOIN_MPS across.
-        here_lo = sk.margin - _at(line, line.width_right, s)
-        here_hi = _at(line, line.width_left, s) - sk.margin
-        moved_n = _at(line, line.ref_offset, s) + _bias_at(line, sk.line_bias[k], s) + (target_n - line_n)
+        here_lo = sk.margin - at(line, line.width_right, s)
+        here_hi = at(line, line.width_left, s) - sk.margin
+        moved_n = at(line, line.ref_offset, s) + bias_at(line, sk.line_bias[k], s) + (target_n - line_n)
         # The lane a car alongside leaves holds here too, not only at the look-ahead point; the
-        # track's edges hold over it (a car squeezed there lifts, in _hold_lane, rather than leave).
+        # track's edges hold over it (a car squeezed there lifts, in hold_lane, rather than leave).
         path_n = clamp(moved_n, lane_lo, lane_hi) if lane_lo <= lane_hi else st.lateral[k]
         held = abs(path_n - moved_n) > 0.05
         path_n = clamp(path_n, here_lo, here_hi)
         if held:
             # A path held off a car alongside runs along the track, not across it with the racing
             # line, at a curvature of k / (1 - k n) at ``n`` m off the centre line (tighter inside).
-            centre = _at(line, line.curvature, s + 0.1 * v5)
-            heading, kappa = _angle_at(line, line.heading, s), centre / max(1.0 - centre * path_n, 0.2)
+            centre = at(line, line.curvature, s + 0.1 * v5)
+            heading, kappa = angle_at(line, line.heading, s), centre / max(1.0 - centre * path_n, 0.2)
         else:
-            heading, kappa = _angle_at(line, line.ref_heading, s), _at(line, line.ref_curvature, s + 0.1 * v5)
-        _follow_line(k, st, ck, path_n, heading, kappa, st.step_yaw_rate[k], pedal, out)
+            heading, kappa = angle_at(line, line.ref_heading, s), at(line, line.ref_curvature, s + 0.1 * v5)
+        follow_line(k, st, ck, path_n, heading, kappa, st.step_yaw_rate[k], pedal, out)
 
 
 #: The limit profile a :class:`BuiltinAI` drives when given none, per (track, car): the package

@@ -42,23 +42,23 @@ Skill = namedtuple("Skill", "pace line_bias pass_side margin length width ghost 
 
 # ---------------------------------------------------------------------- the line, sampled
 @njit(inline="always", **JIT)
-def _at(line, field, s):
+def at(line, field, s):
     return interp_at(field, s, line.length_m, line.ds_m)
 
 
 @njit(inline="always", **JIT)
-def _angle_at(line, field, s):
+def angle_at(line, field, s):
     return interp_at(field, s, line.length_m, line.ds_m, True)
 
 
 @njit(inline="always", **JIT)
-def _preview(speed):
+def preview(speed):
     """Pure-pursuit preview distance: short in hairpins, long at speed."""
     return clamp(0.45 * speed + 3.0, 6.0, 60.0)
 
 
 @njit(inline="always", **JIT)
-def _bias_at(line, bias, s):
+def bias_at(line, bias, s):
     """A car's own line: its lateral bias off the racing line on the straights, none where the
     line bends (a line moved sideways through a corner at the limit's speed leaves the track)."""
-    return bias * clamp(1.0 - abs(_at(line, line.ref_curvature, s)) * BIAS_FADE_RADIUS_M, 0.0, 1.0)
+    return bias * clamp(1.0 - abs(at(line, line.ref_curvature, s)) * BIAS_FADE_RADIUS_M, 0.0, 1.0)

@@ -15,7 +15,7 @@ SPEED_LEAD_S = 0.1  # the AI reads its speed target this far ahead: its pedal ho
 
 
 @njit(inline="always", **JIT)
-def _speed_law(k, st, ck, target_speed, accel_ff, max_decel):
+def speed_law(k, st, ck, target_speed, accel_ff, max_decel):
     """The AI's pedal: the acceleration its speed profile asks for (``accel_ff``, m/s^2, fed
     forward) plus ``ACCEL_GAIN`` per m/s of speed error, turned into a pedal by the car's own
     forces: drive ``min(F_max, P / v)``, brake ``F_brake``, less drag and rolling resistance. Far

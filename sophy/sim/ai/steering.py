@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sophy.sim.ai.line import _angle_at, _at, _preview
+from sophy.sim.ai.line import angle_at, at, preview
 from sophy.sim.car import GRAVITY
 from sophy.sim.kernel import JIT, clamp, peak_friction
 
@@ -68,9 +68,9 @@ def _follow_path(k, st, line, ck, target_s, target_offset, pedal, out):
     """Car ``k``'s actions: pure pursuit of the path point at ``target_s``, ``target_offset`` (a
     preview ahead of the car), and ``pedal`` (the PID drivers' law)."""
     v = max(math.hypot(st.vx[k], st.vy[k]), 1.0)
-    psi = _angle_at(line, line.heading, target_s)
-    px = _at(line, line.x, target_s) - math.sin(psi) * target_offset
-    py = _at(line, line.y, target_s) + math.cos(psi) * target_offset
+    psi = angle_at(line, line.heading, target_s)
+    px = at(line, line.x, target_s) - math.sin(psi) * target_offset
+    py = at(line, line.y, target_s) + math.cos(psi) * target_offset
     dx, dy = px - st.x[k], py - st.y[k]
     c, s = math.cos(st.yaw[k]), math.sin(st.yaw[k])
     ahead = max(dx * c - dy * -s, 1.0)  # the target in the car's frame
@@ -85,7 +85,7 @@ def _follow_path(k, st, line, ck, target_s, target_offset, pedal, out):
 
 
 @njit(inline="always", **JIT)
-def _follow_line(k, st, ck, path_offset, path_heading, path_curvature, yaw_rate, pedal, out):
+def follow_line(k, st, ck, path_offset, path_heading, path_curvature, yaw_rate, pedal, out):
     """Car ``k``'s actions tracking a line known at its own place: ``path_offset`` (m, + left) and
     ``path_heading`` (world, rad) at its arc length, ``path_curvature`` a little ahead.
 
@@ -129,5 +129,5 @@ def _follow_line(k, st, ck, path_offset, path_heading, path_curvature, yaw_rate,
 def pid_actions(st, line, ck, cars, offset, speed, out):
     """The PID drivers' actions for ``cars``: pursue ``offset`` a preview ahead at ``speed``."""
     for k in cars:
-        _follow_path(k, st, line, ck, st.s[k] + _preview(math.hypot(st.vx[k], st.vy[k])), offset[k],
+        _follow_path(k, st, line, ck, st.s[k] + preview(math.hypot(st.vx[k], st.vy[k])), offset[k],
                      _hold_speed(k, st, speed[k]), out)

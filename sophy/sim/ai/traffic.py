@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sophy.sim.ai.line import _at
+from sophy.sim.ai.line import at
 from sophy.sim.kernel import JIT, along_gap, wrap
 
 ALONGSIDE_M = 1.0  # a car whose centre is within a car length plus this is alongside
@@ -48,7 +48,7 @@ def _nearest_ahead(gi, base, n_cars, st, line, sk, lateral, behind_m):
 
 
 @njit(inline="always", **JIT)
-def _pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahead):
+def pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahead):
     """Brake for a slower car ahead, or pull out to pass it when there is room: car ``gi``'s
     target offset and speed, and the deceleration (m/s^2) it needs to match the speed of the
     car ahead before closing on it to FOLLOW_GAP_M (0 if none).
@@ -72,8 +72,8 @@ def _pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahe
     elif held_up and PULL_OUT_M[0] < best < PULL_OUT_M[1] and v_i > PASS_FROM_MPS:
         jp, passing = jn, True
     lane = sk.width + PASS_LANE_GAP_M
-    wl = _at(line, line.width_left, st.s[gi]) - sk.width / 2 - 1.0
-    wr = _at(line, line.width_right, st.s[gi]) - sk.width / 2 - 1.0
+    wl = at(line, line.width_left, st.s[gi]) - sk.width / 2 - 1.0
+    wr = at(line, line.width_right, st.s[gi]) - sk.width / 2 - 1.0
     if passing and sk.pass_side[gi] == 0:
         # The side is chosen once per pass (the one with more room), so the line does not
         # flick, and only into a lane free from alongside to the car passed and beyond.
@@ -109,7 +109,7 @@ def _pass_or_follow(gi, base, n_cars, st, line, sk, target_n, target_v, free_ahe
 
 
 @njit(inline="always", **JIT)
-def _hold_lane(gi, base, n_cars, st, line, sk, tn, tv, straight_ahead):
+def hold_lane(gi, base, n_cars, st, line, sk, tn, tv, straight_ahead):
     """Never steer into a car alongside: with a car overlapping (centres within a car length
     plus ALONGSIDE_M), keep the target at least a car width plus LANE_GAP_M off its side (the
     lane's bounds are returned with the target and the speed). On a straight the two run side
