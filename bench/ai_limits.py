@@ -22,10 +22,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.scenarios.ai_check import check_ai_laps  # noqa: E402
-from sophy.scenarios.teacher import PACES  # noqa: E402
 from sophy.sim.ai import limits  # noqa: E402
+from sophy.sim.ai.limits import PACES  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
-from sophy.sim.reference import cache_key, reference_lap  # noqa: E402
+from sophy.sim.reference import reference_lap  # noqa: E402
 from sophy.sim.track_io import get_track  # noqa: E402
 
 SHIPPED = "maggiore,seaside,sarthe,oval,monza,suzuka,spa,silverstone"
@@ -33,9 +33,8 @@ SHIPPED = "maggiore,seaside,sarthe,oval,monza,suzuka,spa,silverstone"
 
 def teacher_lap(track, car, limit) -> dict:
     """The fastest clean pace of PACES driving ``limit``'s profile, and its lap over the reference."""
-    limits._MEMO[f"{cache_key(track, car)}_v{limits.VERSION}"] = limit
     for pace in PACES:
-        check = check_ai_laps(track, car, pace=pace)
+        check = check_ai_laps(track, car, pace=pace, speed=limit.speed)
         if check.ok:
             return {"pace": pace, "ratio": round(check.pace_ratio, 4)}
     return {"pace": None, "ratio": None}

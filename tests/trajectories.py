@@ -49,6 +49,7 @@ def record(track_name: str, driver: str, seed: int = 0, start_ulps: int = 0, car
     """
     from sophy.sim.car import get_car
     from sophy.sim.ai import BuiltinAI
+    from sophy.sim.ai.limits import ai_limit
     from sophy.sim.track_io import get_track
     from sophy.sim.world import World
 
@@ -63,7 +64,10 @@ def record(track_name: str, driver: str, seed: int = 0, start_ulps: int = 0, car
         s, lateral, speed = (np.nextafter(a, np.inf) for a in (s, lateral, speed))
     world.ghost[1] = True
     world.reset(np.ones((2, 20), bool), s, lateral, speed)
-    ai = BuiltinAI(world, skill_std=0.08 if driver == "ai_mixed" else 0.015, seed=seed)
+    # The AI drives the track's own car's limit (the one the repository ships) whatever ``car``
+    # is: a changed constant then moves the physics alone, and needs no limit learned for it.
+    limit = ai_limit(track, get_car(track.default_car))
+    ai = BuiltinAI(world, skill_std=0.08 if driver == "ai_mixed" else 0.015, seed=seed, speed=limit.speed)
     out: dict[str, np.ndarray] = {}
     actions_seen = []
     held = np.zeros((2, 20, 2))

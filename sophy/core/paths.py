@@ -19,6 +19,20 @@ def runs_dir() -> Path:
     return root.resolve()
 
 
+def write_cache_text(path: Path, text: str) -> bool:
+    """Write a cache file whole or not at all (a temporary file of this process, then a rename,
+    so that a reader or a second writer never sees half of it); whether it was written. A
+    read-only folder is no error: the cache is rebuilt next time."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+        return True
+    except OSError:
+        return False
+
+
 def writable_runs_dir() -> Path:
     """:func:`runs_dir`, checked: it exists or can be made, and files can be written in it.
 

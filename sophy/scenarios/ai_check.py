@@ -46,14 +46,15 @@ class AILapCheck:
 
 def check_ai_laps(track: Track, car: CarParams | None = None, cars: int = 4, laps: int = 2,
                   seed: int = 1, pace: float | None = None, skill_std: float = 0.015,
-                  line_std_m: float = 0.3) -> AILapCheck:
-    """``pace`` (default: the track's ``ai_pace``) and the skill noise are :class:`BuiltinAI`'s."""
+                  line_std_m: float = 0.3, speed: np.ndarray | None = None) -> AILapCheck:
+    """``pace`` (default: the track's ``ai_pace``), the skill noise and the limit profile
+    ``speed`` (default: the AI's own) are :class:`BuiltinAI`'s."""
     car = car or get_car(track.default_car)
     ref = reference_lap(track, car)
     world = World(track, car, 1, cars)
     s, lateral = staggered_grid(track, cars, car_width_m=car.width_m)
     world.reset(np.ones((1, cars), bool), s=s[None], lateral=lateral[None], speed=0.0)
-    ai = BuiltinAI(world, pace=pace, skill_std=skill_std, line_std_m=line_std_m, seed=seed, ref=ref)
+    ai = BuiltinAI(world, pace=pace, skill_std=skill_std, line_std_m=line_std_m, seed=seed, ref=ref, speed=speed)
     pace = ai.base_pace
     invalid = 0
     # The grid sits behind the line: the first crossing starts the clock, then `laps` more.

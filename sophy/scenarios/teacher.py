@@ -19,9 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
 
-from sophy.core.paths import runs_dir
+from sophy.core.paths import runs_dir, write_cache_text
 from sophy.scenarios.ai_check import check_ai_laps
 from sophy.sim.car import CarParams
 from sophy.sim.ai import BuiltinAI
@@ -68,7 +67,7 @@ def fastest_clean_pace(track: Track, car: CarParams, use_disk: bool = True) -> T
     if found is None:
         found = TeacherPace(track.name, car.name, PACES[-1], float("nan"), check.reference_lap_s)
     if use_disk:
-        _write(path, {"version": _VERSION, **dataclasses.asdict(found)})
+        write_cache_text(path, json.dumps({"version": _VERSION, **dataclasses.asdict(found)}))
     return found
 
 
@@ -78,13 +77,3 @@ def make_teacher(world: World, ref: ReferenceLap, pace: float | None = None) -> 
     if pace is None:
         pace = fastest_clean_pace(world.track, world.car).pace
     return BuiltinAI(world, pace=pace, skill_std=0.0, line_std_m=0.0, ref=ref)
-
-
-def _write(path: Path, entry: dict) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(entry))
-        tmp.replace(path)
-    except OSError:
-        pass  # a read-only runs folder: found again next time

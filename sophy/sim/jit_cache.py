@@ -14,6 +14,8 @@ import hashlib
 import os
 from pathlib import Path
 
+from sophy.core.paths import write_cache_text
+
 
 def drop_stale(cache_owner: Path, sources: list[Path]) -> bool:
     """Drop the numba cache entries of the modules in ``cache_owner``'s folder when any of
@@ -35,14 +37,11 @@ def drop_stale(cache_owner: Path, sources: list[Path]) -> bool:
         pass
     dropped = False
     try:
-        cache.mkdir(exist_ok=True)
-        for entry in cache.iterdir():
+        for entry in cache.iterdir() if cache.is_dir() else ():
             if entry.suffix in (".nbi", ".nbc"):
                 entry.unlink(missing_ok=True)
                 dropped = True
-        tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(digest.hexdigest())
-        tmp.replace(stamp)
     except OSError:
         pass  # a read-only install: numba then keeps no cache there either
+    write_cache_text(stamp, digest.hexdigest())
     return dropped

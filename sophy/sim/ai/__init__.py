@@ -4,13 +4,15 @@
 Both emit actions in the agent's own action space, ``[worlds, cars, 2]`` of (steering,
 throttle/brake) in [-1, 1], so any car can be handed between a driver and a policy.
 
-- :class:`BuiltinAI` races the reference racing line at ``pace``, a fraction of the reference
-  speed profile (the track's ``ai_pace`` by default, 0.88: about 1.13x the reference lap; at
-  1.0 it laps within 2-4 % of the reference), with per-car skill noise. It is the teacher, the
+- :class:`BuiltinAI` races the reference racing line at ``pace``, a fraction of its own limit
+  profile: the reference speed profile with each sector's corner speed scaled by a factor it
+  learned on its own laps (:mod:`.limits`). Its pace is the track's ``ai_pace`` by default (0.88:
+  about 1.13x the reference lap; at 1.0 it laps within 1.5-3.5 % of the reference), with per-car
+  skill noise. It is the teacher, the
   field and the bar, so it drives as a racer:
 
-  - *its speed law* (:func:`~sophy.sim.ai.speed.speed_law`) follows the profile, not a point ahead of it: full
-    throttle below it, braking at the profile's own deceleration (fed forward) from the
+  - *its speed law* (:func:`~sophy.sim.ai.speed.speed_law`) follows the profile, not a point
+    ahead of it: full throttle below it, braking at the profile's own deceleration (fed forward) from the
     profile's braking point, so it reaches each corner at the corner's speed, with a feedback of
     ACCEL_GAIN per m/s that never brakes harder than a car closing on the one ahead needs;
   - *its line* is the racing line with the line's own margins, a car's line bias only on the
@@ -31,7 +33,8 @@ kernels' conventions as :mod:`sophy.sim.kernel`): it reads the other cars of its
 nothing another car decided this step. ``NUMBA_DISABLE_JIT=1`` runs them as plain Python.
 
 Modules: :mod:`.line` (the line and the skill), :mod:`.speed` (the speed law), :mod:`.steering`,
-:mod:`.traffic` (the racecraft) and :mod:`.driver` (the drivers themselves).
+:mod:`.traffic` (the racecraft), :mod:`.driver` (the drivers themselves) and :mod:`.limits`
+(the AI's learned limit).
 """
 
 from pathlib import Path

@@ -55,13 +55,13 @@ def ai_actions(st, line, ck, sk, n_worlds, n_cars, cars, out):
             free_ahead = straight_ahead and pace * at(line, speeds, s + v5 * 2.0) >= v - 0.5
             base = (k // n_cars) * n_cars
             target_n, target_v, decel_need = pass_or_follow(k, base, n_cars, st, line, sk, target_n, target_v,
-                                                             free_ahead)
+                                                            free_ahead)
             target_n, target_v, lane_lo, lane_hi = hold_lane(k, base, n_cars, st, line, sk, target_n, target_v,
-                                                              straight_ahead)
+                                                             straight_ahead)
         target_n = clamp(target_n, lo, hi)
         # Traffic that slows the car sets its own speed: the profile's acceleration is not fed then.
         pedal = speed_law(k, st, ck, target_v, accel_ff if target_v >= profile_v else min(accel_ff, 0.0),
-                           max(FEEDBACK_DECEL, CLOSING_MARGIN * decel_need))
+                          max(FEEDBACK_DECEL, CLOSING_MARGIN * decel_need))
         # Traffic (passing, holding a lane) moves the whole line sideways by what it moved the
         # look-ahead point; the line tracker rejoins it at no more than REJOIN_MPS across.
         here_lo = sk.margin - at(line, line.width_right, s)

@@ -34,12 +34,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from sophy.core.paths import CONF_DIR, runs_dir
+from sophy.core.paths import CONF_DIR, runs_dir, write_cache_text
 from sophy.sim.ai.driver import BuiltinAI
 from sophy.sim.car import CarParams
 from sophy.sim.reference import ReferenceLap, cache_key, reference_lap, speed_profile
@@ -59,8 +58,8 @@ SLIDE_RAD = math.radians(8.0)  # side-slip past this is a slide
 FAULT_S = 5.0  # a fault costs this many seconds in a sector's score
 MIN_SECTOR_M = 80.0
 RUN_UP_M = 400.0  # the practice cars launch up to this far before the timed lap
-MIN_GAIN_S = 0.005
-LOST_S = 60.0  # the score of a sector a practice car never finished  # a move must gain this much (summed over the practice cars) to be kept
+MIN_GAIN_S = 0.005  # a move must gain this much (summed over the practice cars) to be kept
+LOST_S = 60.0  # the score of a sector a practice car never finished
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,11 +73,6 @@ class AILimit:
     factors: np.ndarray  # per sector
     speed: np.ndarray  # per track point
     history: tuple[dict, ...] = ()
-
-    @property
-    def lap_s(self) -> float:
-        """The last practice lap's mean over its cars (s; nan if it has not been driven)."""
-        return float(self.history[-1]["lap_s"]) if self.history else float("nan")
 
 
 def sectors(track: Track, ref: ReferenceLap) -> np.ndarray:
@@ -96,12 +90,15 @@ def sectors(track: Track, ref: ReferenceLap) -> np.ndarray:
             cuts.append(p)
     if len(cuts) > 1 and (n - cuts[-1]) * track.ds_m < MIN_SECTOR_M:
         cuts.pop()  # the last sector is too short: it joins the one before
-    sid_ordered = np.zeros(n, np.int64)
-    for k, c in enumerate(cuts):
-        sid_ordered[c:] = k
     sid = np.empty(n, np.int64)
-    sid[order] = sid_ordered
+    sid[order] = np.searchsorted(cuts, np.arange(n), side="right") - 1
     return sid
+
+
+def sector_starts(sector: np.ndarray) -> np.ndarray:
+    """Each sector's first track point, in sector order."""
+    first = np.flatnonzero(sector != np.roll(sector, 1))
+    return first[np.argsort(sector[first])] if len(first) else np.zeros(1, np.int64)
 
 
 def limit_speed(track: Track, car: CarParams, ref: ReferenceLap, sector: np.ndarray,
@@ -140,9 +137,7 @@ def practice(track: Track, car: CarParams, ref: ReferenceLap, profiles: np.ndarr
     ai.pace[:] = np.clip(np.repeat(paces, cars) + np.tile(ai.skill_std * noise.standard_normal(cars), n_prof), 0.1, 1.05)
     ai.line_bias[:] = np.tile(ai.line_std_m * noise.standard_normal(cars), n_prof)
     # Stations: each sector's start, as a distance from the fastest point, and the lap's end.
-    first = np.flatnonzero(sector != np.roll(sector, 1))
-    first = first[np.argsort(sector[first])] if len(first) else np.array([i0])
-    starts = (track.s[first] - s0) % track.length_m
+    starts = (track.s[sector_starts(sector)] - s0) % track.length_m
     starts[0] = 0.0
     order = np.argsort(starts)
     stations = np.append(starts[order], track.length_m)
@@ -275,11 +270,9 @@ def shipped_path(track: Track, car: CarParams) -> Path:
 
 
 def to_entry(limit: AILimit, track: Track, car: CarParams) -> dict:
-    """A limit as JSON: the sectors by their first points (in sector order), the factors, the practice history,
-    and the key and version it holds for."""
-    first = np.flatnonzero(limit.sector != np.roll(limit.sector, 1))
-    starts = first[np.argsort(limit.sector[first])] if len(first) else np.zeros(1, np.int64)
-    return {"key": cache_key(track, car), "version": VERSION, "starts": [int(i) for i in starts],
+    """A limit as JSON: the sectors by their first points (in sector order), the factors, the
+    practice history, and the key and version it holds for."""
+    return {"key": cache_key(track, car), "version": VERSION, "starts": [int(i) for i in sector_starts(limit.sector)],
             "factors": [float(f) for f in limit.factors], "history": list(limit.history)}
 
 
@@ -289,13 +282,13 @@ def from_entry(entry: dict, track: Track, car: CarParams, ref: ReferenceLap) -> 
         return None
     starts = np.asarray(entry["starts"], np.int64)
     factors = np.asarray(entry["factors"], np.float64)
+    if len(factors) != len(starts):
+        return None
     ids = np.empty(track.n_points, np.int64)
     for i, s in enumerate(starts):
         end = starts[(i + 1) % len(starts)]
         span = np.arange(s, end if end > s else end + track.n_points) % track.n_points
         ids[span] = i
-    if len(factors) != len(starts):
-        return None
     return AILimit(track.name, car.name, ids, factors, limit_speed(track, car, ref, ids, factors),
                    tuple(entry.get("history", ())))
 
@@ -321,12 +314,6 @@ def ai_limit(track: Track, car: CarParams, use_disk: bool = True) -> AILimit:
     if limit is None:
         limit = learn_limit(track, car, ref)
         if use_disk:
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps(to_entry(limit, track, car)))
-                tmp.replace(path)
-            except OSError:
-                pass  # a read-only runs folder: learned again next time
+            write_cache_text(path, json.dumps(to_entry(limit, track, car)))
     _MEMO[key] = limit
     return limit
