@@ -17,7 +17,7 @@ Usage: ``python bench/ai_racecraft.py [--tracks maggiore,seaside,sarthe] [--race
   than 20 m) in the first 10 s, the slowest car's distance then, retirements and the field's
   at-fault collisions and penalties.
 
-The statistics are :mod:`sophy.env.race_stats`'s and the stewards' (:mod:`sophy.selection.stewards`).
+The statistics are :mod:`sophy.env.race_stats`'s and the stewards' (:mod:`sophy.race.stewards`).
 Prints one JSON line last.
 """
 
@@ -35,8 +35,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sophy.scenarios.teacher import fastest_clean_pace  # noqa: E402
-from sophy.selection.race import Entry, follow_share, grid_positions, run_race  # noqa: E402
-from sophy.selection.stewards import StewardsConfig  # noqa: E402
+from sophy.race import Entry, follow_share, grid_positions, run_race  # noqa: E402
+from sophy.race import StewardsConfig  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.track_io import get_track  # noqa: E402
 from sophy.sim.world import STEP_DT  # noqa: E402

@@ -7,7 +7,7 @@ model URI, or ``champion`` (the track's ``models:/sophy-<track>@champion``).
 The 4 v 4 races alternate the grid: in even races the agents take the odd slots (1, 3, 5, 7),
 in odd races the even ones. The AI drives at the track's pace unless ``--pace`` says otherwise.
 Team points are 10-8-6-5-4-3-2-1 (double at Sarthe), by the places after the stewards'
-penalties (:mod:`sophy.selection.stewards`, the defaults of ``conf/select.yaml``; ``--no-stewards``
+penalties (:mod:`sophy.race.stewards`, the defaults of ``conf/select.yaml``; ``--no-stewards``
 races without). Per race it reports the places, collisions and at-fault collisions of the agent
 team, its penalties and warnings, how many of its at-fault collisions were on team-mates (from
 the stewards' log), clean passes, off-course seconds and unfinished cars, where each agent car
@@ -16,7 +16,7 @@ within 1 s behind a slower car (a car whose mean speed over the race was under t
 over the same laps alone from the grid); then the totals, with the places gained and lost per
 section. The 1 v 7 races start the agent last on the grid and report the same for it. Statistics are
 :mod:`sophy.env.race_stats`'s. Race k takes seed ``--seed + k`` (the 1 v 7 races ``--seed + 100 + k``),
-and every race draws its own AI skill and launch from it (:mod:`sophy.selection.race`), so no two
+and every race draws its own AI skill and launch from it (:mod:`sophy.race.run`), so no two
 races repeat; ``spread`` gives each headline figure's mean, sd, least and most over the races.
 Prints one JSON line last.
 """
@@ -37,9 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sophy.core.errors import SophyInputError  # noqa: E402
 from sophy.env.rewards import load_reward  # noqa: E402
 from sophy.reports.run_store import local_path  # noqa: E402
-from sophy.selection.race import Entry, follow_share, load_racer, run_race  # noqa: E402
+from sophy.race import Entry, follow_share, load_racer, run_race  # noqa: E402
 from sophy.selection.scoring import place_points  # noqa: E402
-from sophy.selection.stewards import COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, StewardsConfig  # noqa: E402
+from sophy.race.stewards import COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, StewardsConfig  # noqa: E402
 from sophy.sim.car import get_car  # noqa: E402
 from sophy.sim.track_io import get_track, load_track_spec, track_names  # noqa: E402
 

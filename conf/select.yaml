@@ -33,7 +33,7 @@ select:
   double_points: null       # null: the track decides (Sarthe counts double)
   starter: {checkpoint: null, switch_m: 2100.0}
   start: {rolling: 0.0, retire_after_s: 20.0}   # rolling 0: a standing start from the staggered grid
-  stewards:                 # penalties served as added race time (sophy.selection.stewards)
+  stewards:                 # penalties served as added race time (sophy.race.stewards)
     enabled: true
     collision_penalty_s: 2.0  # an at-fault collision...
     heavy_penalty_s: 5.0      # ...closing at heavy_mps or more

@@ -224,7 +224,7 @@ def test_an_eval_reports_the_hybrid_and_the_actor_alone_with_the_rl_share():
 
 def test_a_hybrid_driver_with_teacher_rating_critics_races_as_the_teacher(tracks):
     from sophy.env.features import FeatureConfig, FeatureSpec
-    from sophy.selection.race import Entry, run_race
+    from sophy.race.run import Entry, run_race
 
     track, car = tracks["oval"], get_car("gt3")
     features = FeatureConfig(n_course_points=10, max_nearby=2)
@@ -320,7 +320,7 @@ def test_a_hybrid_drives_the_pettingzoo_and_gymnasium_envs_as_it_races():
 def test_a_proposal_checkpoint_races_as_its_hybrid_and_as_its_actor_alone(tmp_path, monkeypatch):
     from sophy.cli.main import main
     from sophy.env.features import FeatureConfig, FeatureSpec
-    from sophy.selection.race import load_racer
+    from sophy.race.run import load_racer
 
     monkeypatch.setenv("SOPHY_RUNS_DIR", str(tmp_path / "runs"))
     features = {"n_course_points": 10, "max_nearby": 2}

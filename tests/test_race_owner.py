@@ -5,7 +5,7 @@ import numpy as np
 
 from sophy.env.rewards import load_reward
 from sophy.scenarios.opponents import KIND_AI, KIND_NONE, KIND_PID
-from sophy.scenarios.race import Lineup, Race
+from sophy.race.lineup import Lineup, Race
 from sophy.sim.car import get_car
 from sophy.sim.reference import reference_lap
 

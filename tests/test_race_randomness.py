@@ -14,8 +14,8 @@ from sophy.env.batched_race import BatchedRace, IdleDriver
 from sophy.env.features import FeatureComputer, FeatureConfig
 from sophy.env.race_stats import COLLISION, HEAVY_COLLISION, LIGHT_CONTACT, FoulPrice
 from sophy.env.rewards import load_reward
-from sophy.selection.race import Entry, run_race
-from sophy.selection.stewards import Stewards, StewardsConfig
+from sophy.race.run import Entry, run_race
+from sophy.race.stewards import Stewards, StewardsConfig
 from sophy.sim.car import get_car
 from sophy.sim.ai import PIDDriver
 from sophy.sim.reference import reference_lap

@@ -5,8 +5,8 @@ at the flag, and stuck cars that retire."""
 import numpy as np
 import pytest
 
-from sophy.env.race_stats import RaceStats, gaps_s, standings
-from sophy.selection.race import Entry, grid_positions, run_race
+from sophy.env.race_stats import RaceStats
+from sophy.race import Entry, Launch, LeaderClock, grid_positions, run_race, standings
 from sophy.sim.car import get_car
 from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.track_io import get_track, track_names
@@ -93,10 +93,43 @@ def test_at_fault_never_exceeds_collisions_in_a_random_pack(tracks):
     assert touched > 0 and stats.collisions.sum() > 0  # the pack did collide
 
 
-def test_standings_and_gaps():
+def test_standings():
     place = standings(np.array([100.0, 300.0, 250.0, 90.0]), np.array([np.nan, 61.0, 60.0, np.nan]))
     assert place.tolist() == [3, 2, 1, 4]
-    np.testing.assert_allclose(gaps_s(np.array([100.0, 150.0, 120.0]), np.array([20.0, 25.0, 0.0])), [2.0, 0.0, 1.2])
+
+
+def test_the_leader_clock_gives_the_time_since_the_front_passed_the_same_distance():
+    # A car at 20 m/s from 100 m, one at 25 m/s from 50 m, and one at 10 m/s from 110 m that
+    # leaves the race at t = 2 s (it led until the first car passed it at t = 1 s).
+    clock = LeaderClock(np.array([100.0, 50.0, 110.0]), 20)
+    for k in range(1, 11):
+        t = 0.5 * k
+        dist = np.array([100.0 + 20.0 * t, 50.0 + 25.0 * t, 110.0 + 10.0 * min(t, 2.0)])
+        gap = clock.update(t, dist, np.array([True, True, k <= 4]))
+        if k == 1:
+            np.testing.assert_allclose(gap, [0.5, 0.5, 0.0], atol=1e-9)  # behind where the front began: the race's age
+    # t = 5: the first car leads at 200 m; the second is at 175 m, which the front passed at
+    # t = 3.75; the third stopped at 130 m, passed at t = 1.5, 0.5 s behind, and keeps that gap.
+    np.testing.assert_allclose(gap, [0.0, 1.25, 0.5], atol=1e-9)
+
+
+def test_a_gap_is_steady_through_the_race_and_the_flag(tracks):
+    # Two PID cars at one speed in one lane, 30 m apart: 1.0 s behind all race long, and still 1.0 s when
+    # the leader has taken the flag and stopped (a gap over the leader's speed jumped there).
+    oval = tracks["oval"]
+    car = get_car("gt3")
+    entries = [Entry("lead", pid_offset_m=0.0, pid_speed_mps=30.0), Entry("second", pid_offset_m=0.0, pid_speed_mps=30.0)]
+    launch = Launch(s=np.array([60.0, 30.0]), lateral=np.zeros(2), speed=np.array([30.0, 30.0]))
+    res = run_race(oval, car, entries, laps=1, launch=launch, time_limit_s=400.0)
+    cars = res.cars
+    assert cars["finished"].all() and cars["collisions"].sum() == 0, cars
+    gap = res.gap_s
+    np.testing.assert_allclose(gap[:, 0], 0.0)
+    flag_step = int(round(cars.loc[0, "race_time_s"] / 0.1)) - 1
+    assert flag_step < len(gap) - 5  # the second car ran on after the leader's flag
+    np.testing.assert_allclose(gap[10:, 1], 1.0, atol=0.03)
+    assert np.abs(np.diff(gap[10:, 1])).max() < 0.02
+    assert gap[-1, 1] == pytest.approx(cars.loc[1, "race_time_s"] - cars.loc[0, "race_time_s"], abs=0.11)
 
 
 @pytest.mark.parametrize("name", track_names())
@@ -185,7 +218,7 @@ def test_the_unsporting_rule_against_its_slow_reference():
 
 
 def test_the_car_ahead_within_a_second_is_the_nearest_in_front_at_the_follower_s_speed(tracks):
-    from sophy.selection.race import NONE_AHEAD, car_ahead_within
+    from sophy.race.run import NONE_AHEAD, car_ahead_within
 
     oval = tracks["oval"]
     L = oval.length_m
@@ -206,12 +239,11 @@ def test_the_car_ahead_within_a_second_is_the_nearest_in_front_at_the_follower_s
 
 
 def test_a_race_logs_each_change_of_order_and_how_long_a_faster_car_followed(tracks):
-    from sophy.selection.race import follow_share
+    from sophy.race.run import follow_share
 
     oval = tracks["oval"]
     car = get_car("gt3")
     # the slow car starts 20 m ahead, on the left; the fast one behind it, on the right, passes it
-    from sophy.selection.race import Launch
 
     entries = [Entry("slow", pid_offset_m=2.5, pid_speed_mps=20.0), Entry("fast", pid_offset_m=-2.5, pid_speed_mps=32.0)]
     launch = Launch(s=np.array([30.0, 10.0]), lateral=np.array([2.5, -2.5]), speed=np.array([20.0, 32.0]))

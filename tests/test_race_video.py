@@ -5,7 +5,7 @@ import pytest
 
 from sophy.reports.race_render import (BOARD_AT_PX, BOARD_EVERY_STEPS, BOARD_MAX_PX, CLASSIFICATION_S, INSET_AT_PX, MAIN_W_PX, SIZE_PX,
                                        TITLE_S, _Scene, parse_follow, render_race, short_name)
-from sophy.selection.race import Entry, run_race
+from sophy.race.run import Entry, run_race
 from sophy.sim.car import get_car
 from sophy.sim.track_io import get_track
 

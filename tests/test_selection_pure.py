@@ -98,7 +98,7 @@ def test_the_stewards_yaml_holds_the_defaults():
 
     import yaml
 
-    from sophy.selection.stewards import StewardsConfig
+    from sophy.race.stewards import StewardsConfig
 
     conf = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf" / "select.yaml").read_text())
     assert StewardsConfig(**conf["select"]["stewards"]) == StewardsConfig()

@@ -8,8 +8,8 @@ import pytest
 
 from sophy.core.errors import SophyInputError
 from sophy.env.race_stats import RaceStats
-from sophy.selection.race import Entry, run_race
-from sophy.selection.stewards import (CUT, HEAVY_COLLISION, PUSHED_OFF, TRACK_LIMITS, Stewards, StewardsConfig,
+from sophy.race.run import Entry, run_race
+from sophy.race.stewards import (CUT, HEAVY_COLLISION, PUSHED_OFF, TRACK_LIMITS, Stewards, StewardsConfig,
                                       adjusted_standings, reference_clock)
 from sophy.sim.car import get_car
 from sophy.sim.ai import BuiltinAI, PIDDriver

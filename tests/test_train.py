@@ -333,6 +333,13 @@ def test_multirun_gives_nested_runs_under_one_parent_and_compare_reads_them(tmp_
     assert (frame["updates_per_s"] > 0).all()
     logged = {a.path for a in client.list_artifacts(parent, "compare")}
     assert {"compare/compare.csv", "compare/compare.png", "compare/compare.md"} <= logged
+    # the README's form, `sophy compare runs/multirun/<stamp>`: the sweep's folder, as a relative path
+    folder = next((tmp_path / "multirun").iterdir())
+    proc = sophy(["compare", os.path.relpath(folder), "--at", "1,2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.splitlines()[0].split() == header and f"logged to the parent run {parent}" in proc.stdout
+    proc = sophy(["compare", str(tmp_path)], tmp_path)  # a folder no sweep ran in
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "no one sweep" in proc.stderr, proc.stderr
     # the same two runs given by id; a bad id is a one-line error with exit code 2 (in this
     # process, through the script's own main)
     from sophy.cli.main import main

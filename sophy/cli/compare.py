@@ -1,4 +1,4 @@
-"""``sophy compare PARENT | RUN RUN...``: training runs side by side, from MLflow.
+"""``sophy compare SWEEP_FOLDER | PARENT | RUN RUN...``: training runs side by side, from MLflow.
 
 Prints the runs' differing params against their eval figures (first clean lap, best ratio at
 fixed minutes, consistency, updates/s), then the medians per setting over seeds; overlays the
@@ -28,7 +28,7 @@ def _minutes(text: str) -> tuple[float, ...]:
 
 def run(argv: list[str]) -> int:
     parser = Parser(prog="sophy compare", description="compare MLflow training runs side by side")
-    parser.add_argument("runs", nargs="+", help="a multirun parent run id, or two or more run ids")
+    parser.add_argument("runs", nargs="+", help="a sweep's folder (runs/multirun/<stamp>), its parent run id, or two or more run ids")
     parser.add_argument("--at", default="10,20,30", help="minutes at which to read the best ratio (default 10,20,30)")
     parser.add_argument("--tracking-uri", default=None, help="default: sqlite under runs/")
     args = parser.parse_args(argv)

@@ -26,8 +26,8 @@ def run(argv: list[str]) -> int:
     from sophy.reports.race_render import FORMATS, parse_follow
     from sophy.reports.race_video import save_replay
     from sophy.reports.selection_report import gap_to_leader
-    from sophy.selection.race import run_race
-    from sophy.selection.stewards import StewardsConfig
+    from sophy.race import run_race
+    from sophy.race import StewardsConfig
     from sophy.sim.reference import reference_lap
     from sophy.sim.car import get_car
     from sophy.sim.track_io import get_track
@@ -140,7 +140,7 @@ def _entries(names: list[str], track, actor_only: bool = False) -> tuple[list, o
     """One race entry per name ('ai', 'champion', a checkpoint path or MLflow URI; a checkpoint
     named twice is loaded once), and the features the policies were trained with."""
     from sophy.reports.run_store import local_path
-    from sophy.selection.race import Entry, load_racer
+    from sophy.race import Entry, load_racer
 
     entries, features, cache = [], None, {}
 

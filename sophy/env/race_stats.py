@@ -25,9 +25,7 @@ they touched) and the car it is with, and when the collision becomes the car's f
 ``last_fault_charge_s`` holds what :class:`FoulPrice` charges for it, once.
 
 Cars that are not active (parked, finished, retired) and cars of ghost worlds (time trials)
-take no part in passes. :func:`standings`
-ranks a race (finishers by time, then the rest by distance) and :func:`gaps_s` gives each car's
-time behind the leader.
+take no part in passes. A race's places and gaps are :mod:`sophy.race.standings`'s.
 """
 
 from __future__ import annotations
@@ -302,17 +300,3 @@ class RaceStats:
         idx = np.arange(self.world.n) if cars is None else np.asarray(cars)
         return {name: getattr(self, name)[idx].copy() for name in self.FIELDS}
 
-
-def standings(distance_m: np.ndarray, finish_time_s: np.ndarray) -> np.ndarray:
-    """Places (1 = winner) of one race: finishers by finish time, then the rest by distance."""
-    finished = np.isfinite(finish_time_s)
-    key = np.where(finished, finish_time_s, 1e12 - distance_m)
-    place = np.empty(len(key), np.int64)
-    place[np.argsort(key, kind="stable")] = np.arange(1, len(key) + 1)
-    return place
-
-
-def gaps_s(distance_m: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
-    """Each car's time behind the leader of one race: the distance gap over the leader's speed."""
-    lead = int(np.argmax(distance_m))
-    return (distance_m[lead] - distance_m) / max(float(speed_mps[lead]), 5.0)

@@ -51,10 +51,30 @@ class Comparison:
     labels: dict[str, str] = field(default_factory=dict)
 
 
+def sweep_parent_of(client, folder: str) -> str:
+    """The parent run of the sweep whose Hydra folder is ``folder`` (``runs/multirun/<stamp>``),
+    found by the folder the parent was tagged with (``run_store.create_sweep_parent``): the same
+    folder once both are resolved, or else the one parent whose folder has the same stamp."""
+    want = Path(folder).resolve()
+    tagged = []
+    for exp in client.search_experiments():
+        tagged += client.search_runs([exp.experiment_id], f"tags.`sophy.sweep` LIKE '%{want.name}'")
+    same = [r for r in tagged if Path(r.data.tags["sophy.sweep"]).resolve() == want]
+    named = [r for r in tagged if Path(r.data.tags["sophy.sweep"]).name == want.name]
+    found = same or (named if len(named) == 1 else [])
+    if len(found) != 1:
+        why = "no sweep ran there" if not tagged else f"{len(found) or len(named)} sweeps match it"
+        raise SophyInputError(f"compare: {folder!r} is a folder, but no one sweep's parent run names it ({why})")
+    return found[0].info.run_id
+
+
 def resolve(client, ids: list[str]):
-    """(parent id or None, runs): one id with children gives its children; else the ids' runs."""
+    """(parent id or None, runs): one id with children, or a sweep's folder, gives its children;
+    else the ids' runs."""
     if not ids:
-        raise SophyInputError("compare: give a multirun parent run id or two or more run ids")
+        raise SophyInputError("compare: give a sweep's folder, a multirun parent run id or two or more run ids")
+    if len(ids) == 1 and Path(ids[0]).is_dir():
+        ids = [sweep_parent_of(client, ids[0])]
     runs = []
     for run_id in ids:
         from mlflow.exceptions import MlflowException

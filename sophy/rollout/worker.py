@@ -29,7 +29,7 @@ from sophy.env.rewards import COMPONENTS, RewardConfig
 from sophy.replay.nstep import NStepWriter
 from sophy.scenarios.launch import WorldLaunch, plan_demo, plan_eval, plan_from_points, plan_scenario, plan_warmup
 from sophy.scenarios.opponents import Population
-from sophy.scenarios.race import Lineup, Race
+from sophy.race import Lineup, Race
 from sophy.scenarios.spec import ScenarioMix
 from sophy.scenarios.tasks import DEMO, EVAL, MISTAKE, TRAIN, WARMUP, Task
 from sophy.scenarios.hybrid import Proposer

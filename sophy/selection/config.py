@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from sophy.core.errors import SophyInputError
-from sophy.selection.stewards import StewardsConfig
+from sophy.race import StewardsConfig
 
 TEST_KINDS = ("time_trial", "grid_start", "slipstream_pass", "chicane_traffic", "defend")
 

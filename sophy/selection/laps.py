@@ -22,7 +22,7 @@ from sophy.core.errors import CheckpointError
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.hybrid import bind, drive
-from sophy.scenarios.race import Lineup, Race
+from sophy.race import Lineup, Race
 from sophy.scenarios.teacher import fastest_clean_pace
 from sophy.sim.car import CarParams
 from sophy.sim.reference import ReferenceLap, reference_lap
@@ -164,7 +164,7 @@ def checkpoint_laps(path: str, track: Track | None = None, actor_only: bool = Fa
     ``track`` (None: the one the checkpoint trained on) with the checkpoint's car."""
     from sophy.agent.qr_sac import load_checkpoint
     from sophy.scenarios.hybrid import HybridDriver
-    from sophy.selection.race import load_racer
+    from sophy.race import load_racer
     from sophy.sim.car import get_car
     from sophy.sim.track_io import get_track
 

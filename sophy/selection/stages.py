@@ -31,10 +31,10 @@ from sophy.env.rewards import RewardConfig
 from sophy.selection.candidates import Candidate
 from sophy.selection.config import SelectConfig, SkillTest
 from sophy.selection.pareto import pareto_front
-from sophy.selection.race import Entry, Launch, RaceResult, run_race
+from sophy.race import Entry, Launch, RaceResult, run_race
 from sophy.selection.round_robin import schedule
 from sophy.selection.scoring import team_points
-from sophy.selection.stewards import StewardsConfig
+from sophy.race import StewardsConfig
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track

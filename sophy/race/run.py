@@ -5,7 +5,7 @@ the second column half a row back) for a standing start, or roll off it at ``rol
 times the reference speed. A car leaves the field when it takes the flag (``laps`` laps after
 its first line crossing) and retires (DNF) when it has gained less than ``RETIRE_M`` in
 ``retire_after_s``: it is parked out of contacts either way. The race ends when every car has
-finished or retired, or at ``time_limit_s``. The stewards (:mod:`sophy.selection.stewards`)
+finished or retired, or at ``time_limit_s``. The stewards (:mod:`sophy.race.stewards`)
 judge every step; the places are after their penalties (finishers by race time plus penalties,
 the rest by distance), and ``road_place`` is the order as driven. Every policy drives its own
 cars with one batched exploit pass per step; AI entries use the built-in AI at its track pace.
@@ -27,12 +27,13 @@ import pandas as pd
 
 from sophy.agent.policy import Policy
 from sophy.scenarios.hybrid import HybridDriver, bind, drive, load_driver
-from sophy.env.race_stats import RaceStats, gaps_s, standings
+from sophy.env.race_stats import RaceStats
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
-from sophy.scenarios.race import Lineup, Race
-from sophy.selection.stewards import Stewards, StewardsConfig, adjusted_standings
+from sophy.race.lineup import Lineup, Race
+from sophy.race.standings import LeaderClock, standings
+from sophy.race.stewards import Stewards, StewardsConfig, adjusted_standings
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
 from sophy.sim.track import Track
@@ -60,7 +61,7 @@ class Launch:
 @dataclass
 class RaceResult:
     cars: pd.DataFrame  # one row per car: entry, grid, place, laps, best_lap_s, ...
-    gap_s: np.ndarray  # [steps, cars] time behind the leader (s)
+    gap_s: np.ndarray  # [steps, cars] time behind the leader (s): since it passed the same distance
     passes_by_section: dict[str, int]
     trace: dict[str, np.ndarray] = field(default_factory=dict)  # x, y, yaw per step for replays
     incidents: pd.DataFrame = field(default_factory=pd.DataFrame)  # the stewards' decisions, in order
@@ -137,16 +138,18 @@ def run_race(
     gaps, trace = [], {key: [] for key in TRACE_KEYS}
     holders = {"state": world.state, "world": world, "stewards": judges}
     road = _RoadLog(track, world.distance_m, laps, car.length_m)
-    for t in range(int(limit / STEP_DT)):
+    clock = LeaderClock(start_dist, steps := int(limit / STEP_DT))
+    for t in range(steps):
         obs = race.step(drive.actions(obs)).obs
         judges.update()
         road.count_passes(stats.passes, world.section)
         dist = world.distance_m.copy()
-        speed = race.speed()
-        road.follow(world.state.s, speed, flag.racing())
+        racing = flag.racing()  # before this step's flag: a car's gap counts up to its finish
+        road.follow(world.state.s, race.speed(), racing)
         flag.update(t, dist)
         road.update(t, dist, flag.finished_at, world.section)
-        gaps.append(gaps_s(dist, np.where(world.active, speed, 0.0)))
+        # at the line, every finisher counts as on it: its gap is the time it took the flag after the leader
+        gaps.append(clock.update((t + 1) * STEP_DT, np.minimum(dist, flag.finish_m), racing))
         if record:
             for key, (holder, attr) in TRACE_KEYS.items():
                 trace[key].append(getattr(holders[holder], attr).copy())
