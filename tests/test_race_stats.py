@@ -5,8 +5,8 @@ at the flag, and stuck cars that retire."""
 import numpy as np
 import pytest
 
-from sophy.env.race_stats import RaceStats
-from sophy.race import Entry, Launch, LeaderClock, grid_positions, run_race, standings
+from sophy.env.race_stats import LeaderClock, RaceStats, standings
+from sophy.race import Entry, Launch, grid_positions, run_race
 from sophy.sim.car import get_car
 from sophy.sim.ai import BuiltinAI, PIDDriver
 from sophy.sim.track_io import get_track, track_names

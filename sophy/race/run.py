@@ -27,12 +27,11 @@ import pandas as pd
 
 from sophy.agent.policy import Policy
 from sophy.scenarios.hybrid import HybridDriver, bind, drive, load_driver
-from sophy.env.race_stats import RaceStats
 from sophy.env.features import FeatureConfig
 from sophy.env.rewards import RewardConfig
 from sophy.scenarios.launch import staggered_grid as grid_positions  # the race grid
 from sophy.race.lineup import Lineup, Race
-from sophy.race.standings import LeaderClock, standings
+from sophy.env.race_stats import LeaderClock, RaceStats, standings
 from sophy.race.stewards import Stewards, StewardsConfig, adjusted_standings
 from sophy.sim.car import CarParams
 from sophy.sim.reference import reference_lap
