@@ -245,3 +245,39 @@ def test_q_filter_keeps_only_rows_whose_demo_action_the_critics_prefer():
     assert m["bc_kept"] == pytest.approx(expected)
     with pytest.raises(SophyInputError, match="bc_weight"):
         tiny(bc_weight=-1.0)
+
+
+def test_the_direct_adam_step_is_adams_own_step():
+    from sophy.agent.qr_sac import adam, adam_step
+
+    torch.manual_seed(0)
+    a = torch.nn.Parameter(torch.randn(1000))
+    b = torch.nn.Parameter(a.detach().clone())
+    opt_a, opt_b = adam([a], 1e-2), adam([b], 1e-2)
+    for i in range(4):
+        grad = torch.randn(1000)
+        a.grad, b.grad = grad.clone(), grad.clone()
+        if i == 2:  # a new rate in the group (the hand-over's) is the one the kernel takes
+            for opt in (opt_a, opt_b):
+                opt.param_groups[0]["lr"] = 3e-3
+        opt_a.step()
+        adam_step(opt_b)
+        assert torch.equal(a, b)
+    for key in ("step", "exp_avg", "exp_avg_sq"):
+        assert torch.equal(opt_a.state[a][key], opt_b.state[b][key])
+    assert opt_b.state_dict()["state"][0]["step"].dtype == opt_a.state_dict()["state"][0]["step"].dtype
+
+
+def test_an_update_from_float16_observations_is_the_float32_one():
+    """A float16 replay hands its observations over as stored; the learner widens them exactly."""
+    b32 = batch()
+    b32 = b32.with_fields(obs=b32.obs.astype(np.float16).astype(np.float32),
+                          next_obs=b32.next_obs.astype(np.float16).astype(np.float32))
+    b16 = b32.with_fields(obs=b32.obs.astype(np.float16), next_obs=b32.next_obs.astype(np.float16))
+    one = QRSACLearner(5, 2, tiny(seed=3, auto_alpha=True))  # each seeds torch's generator: one at a time
+    m32 = [one.update(b32) for _ in range(2)][-1]
+    two = QRSACLearner(5, 2, tiny(seed=3, auto_alpha=True))
+    m16 = [two.update(b16) for _ in range(2)][-1]
+    assert m32["loss_critic"] == m16["loss_critic"] and m32["alpha"] == m16["alpha"]
+    for p, q in zip(one.critics.parameters(), two.critics.parameters()):
+        assert torch.equal(p, q)

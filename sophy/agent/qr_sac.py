@@ -63,6 +63,39 @@ def adam(params, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
+def adam_step(opt: torch.optim.Optimizer) -> None:
+    """``opt.step()`` for a fused Adam, without the optimiser's Python wrapper around the kernel
+    (its hooks, grouping and checks: about 0.1 ms a call on 2 cores, and an update makes three):
+    the same state, step count and fused kernel as ``torch.optim.Adam(fused=True)``. Any other
+    optimiser, or an option the kernel call here does not pass, goes through ``opt.step()``."""
+    group = opt.param_groups[0]
+    kernel = getattr(torch, "_fused_adam_", None)
+    plain = (isinstance(opt, torch.optim.Adam) and len(opt.param_groups) == 1 and group.get("fused")
+             and not any(group.get(k) for k in ("amsgrad", "maximize", "weight_decay", "decoupled_weight_decay",
+                                                 "differentiable", "capturable"))
+             and not isinstance(group["lr"], torch.Tensor))
+    if kernel is None or not plain:
+        opt.step()
+        return
+    params = [p for p in group["params"] if p.grad is not None]
+    states = []
+    for p in params:
+        state = opt.state[p]
+        if not state:  # as Adam's own first step lays it out (a float32 step for the fused kernel)
+            state["step"] = torch.zeros((), dtype=torch.float32)
+            state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        states.append(state)
+    if not params:
+        return
+    steps = [s["step"] for s in states]
+    torch._foreach_add_(steps, 1)
+    beta1, beta2 = group["betas"]
+    kernel(params, [p.grad for p in params], [s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states], [],
+           steps, amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2, weight_decay=0.0, eps=group["eps"],
+           maximize=False, grad_scale=None, found_inf=None)
+
+
 def _keep_kernel_flags(opt: torch.optim.Optimizer, flags: dict[str, Any]) -> None:
     """``load_state_dict`` restores a saved group's ``fused``/``foreach`` flags (an older
     checkpoint's None would bring back the slow per-tensor loop): keep this optimiser's."""
@@ -121,7 +154,7 @@ class QRSACLearner:
         self.policy_opt = adam([self.policy_flat.flat], config.policy_lr)
         self.critic_opt = adam([self.critic_flat.flat], config.critic_lr)
         self.log_alpha = torch.tensor(float(np.log(max(config.alpha, 1e-12))), requires_grad=config.auto_alpha)
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr) if config.auto_alpha else None
+        self.alpha_opt = adam([self.log_alpha], config.alpha_lr) if config.auto_alpha else None
         self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
         self.updates = 0
         self.samples_seen = 0
@@ -191,11 +224,12 @@ class QRSACLearner:
         imitation, only = self._imitation_terms(batch, demo_rows, obs, act, quantiles, metrics)
         loss_policy, policy_grad_norm, log_prob = self._actor_step(batch, obs, alpha, imitation, only, metrics)
         if self.alpha_opt is not None and not metrics.get("residual_critic_only"):
-            loss_alpha = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-            self.alpha_opt.zero_grad(set_to_none=True)
-            loss_alpha.backward()
-            self.alpha_opt.step()
-            metrics["loss_alpha"] = float(loss_alpha.detach())
+            # the temperature's loss -log_alpha (E[log pi] + target entropy) is linear in
+            # log_alpha: its gradient is written down, not traced (autograd cost 0.2 ms here)
+            drive = float(log_prob.detach().mean()) + self.target_entropy
+            metrics["loss_alpha"] = -float(self.log_alpha.detach()) * drive
+            self.log_alpha.grad = torch.tensor(-drive, dtype=self.log_alpha.dtype)
+            adam_step(self.alpha_opt)
 
         t2 = time.perf_counter()
         polyak_update(self.target_critics, self.critics, cfg.tau)
@@ -273,14 +307,15 @@ class QRSACLearner:
     def _tensors(self, batch: TransitionBatch) -> tuple[torch.Tensor, ...]:
         """obs, action, scaled reward, next obs, done, discount ([B, 1] for the scalars). The
         observations come in the networks' compute dtype, cast once for the update's five passes
-        (the networks' first matmuls would each cast them again)."""
+        (the networks' first matmuls would each cast them again), and from a float16 replay
+        widened here, in torch (the replay hands them over as stored: ``replay/table.py``)."""
         f32 = torch.float32
         low = compute_dtype(self.precision) or f32
         return (
-            torch.as_tensor(batch.obs, dtype=f32).to(low),
+            torch.as_tensor(batch.obs).to(low),
             torch.as_tensor(batch.action, dtype=f32),
             torch.as_tensor(batch.reward, dtype=f32).reshape(-1, 1) * self.config.reward_scale,
-            torch.as_tensor(batch.next_obs, dtype=f32).to(low),
+            torch.as_tensor(batch.next_obs).to(low),
             torch.as_tensor(batch.done, dtype=f32).reshape(-1, 1),
             torch.as_tensor(batch.discount, dtype=f32).reshape(-1, 1),
         )
@@ -320,7 +355,7 @@ class QRSACLearner:
             critic_grad_norm = _grad_norm(critic_params)
         self._guard(critic_loss=loss_critic, critic_grad_norm=critic_grad_norm,
                     q_abs_max=quantiles.detach().abs().max(), target_abs_max=target.abs().max())
-        self.critic_opt.step()
+        adam_step(self.critic_opt)
         self.critic_flat.refresh()
         return loss_critic, critic_grad_norm, quantiles, target
 
@@ -383,7 +418,7 @@ class QRSACLearner:
         self.critics.requires_grad_(True)
         policy_grad_norm = _grad_norm([self.policy_flat.flat])
         self._guard(policy_loss=loss_policy, policy_grad_norm=policy_grad_norm)
-        self.policy_opt.step()
+        adam_step(self.policy_opt)
         self.policy_flat.refresh()
         return loss_policy, policy_grad_norm, log_prob
 
@@ -423,7 +458,9 @@ class QRSACLearner:
             opt.load_state_dict(flatten_adam_state(state[key]))  # a checkpoint of one state per tensor too
             _keep_kernel_flags(opt, flags)
         if self.alpha_opt is not None and state.get("alpha_opt") is not None:
+            flags = {k: self.alpha_opt.param_groups[0][k] for k in ("fused", "foreach")}
             self.alpha_opt.load_state_dict(state["alpha_opt"])
+            _keep_kernel_flags(self.alpha_opt, flags)
         self.updates = int(state["counters"]["updates"])
         self.samples_seen = int(state["counters"]["samples_seen"])
         handover = state["counters"].get("handover_at")  # absent in checkpoints before the hand-over

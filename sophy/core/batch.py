@@ -10,6 +10,9 @@ import numpy as np
 class TransitionBatch(NamedTuple):
     """A batch of N-step transitions, as numpy arrays.
 
+    ``obs`` and ``next_obs`` come from the replay in its storage dtype (``replay.obs_dtype``:
+    float16 or float32); the learner widens them. Everything else is float32.
+
     ``reward``, ``done`` and ``discount`` are ``[B, 1]`` (never ``[B]``: a flat tensor broadcasts
     to ``[B, B]`` against ``[B, 1]`` log-probs). ``reward`` is the discounted N-step sum
     ``sum_i gamma^i r_{t+i}``; ``discount`` is ``gamma^k`` for the ``k`` steps the window really

@@ -2,7 +2,10 @@
 
 Observations may be stored as float16 (``obs_dtype="float16"``), which halves the dominant part of
 the memory: the features are standardised to roughly [-1.7, 1.7], where float16 keeps about three
-significant digits. Everything else is float32.
+significant digits. Everything else is float32. A sampled batch carries the observations in the
+table's own dtype, and the learner widens them in torch (``QRSACLearner._tensors``): numpy's
+float16 to float32 cast took 0.35 ms a ``[256, 626]`` array on an AVX2 host, torch's 0.02 ms, and
+a batch holds two.
 """
 
 from __future__ import annotations
@@ -72,10 +75,10 @@ class ReplayTable:
 
     def gather(self, idx: np.ndarray) -> TransitionBatch:
         return TransitionBatch(
-            obs=self.obs[idx].astype(np.float32, copy=False),  # a float32 table: no second copy
+            obs=self.obs[idx],  # in the table's dtype (float16 or float32): the learner widens it
             action=self.action[idx],
             reward=self.reward[idx],
-            next_obs=self.next_obs[idx].astype(np.float32, copy=False),
+            next_obs=self.next_obs[idx],
             done=self.done[idx],
             discount=self.discount[idx],
             teacher_action=None if self.teacher_action is None else self.teacher_action[idx],
