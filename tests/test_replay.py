@@ -92,6 +92,36 @@ def test_window_never_crosses_trajectory_boundary_and_truncation_bootstraps():
     assert w.pending()[0] == 1  # the new trajectory starts fresh
 
 
+def test_the_writer_given_rows_and_stream_indices_emits_what_full_arrays_do():
+    """A caller that steps some streams passes their rows and indices (``streams``), in any
+    order; the windows, labels and candidates are those of the same steps given as full arrays."""
+    rng = np.random.default_rng(3)
+    s, dim = 9, 4
+    full_w, rows_w = NStepWriter(s, dim, 2, 3, 0.9), NStepWriter(s, dim, 2, 3, 0.9)
+    emitted = 0
+    for _ in range(40):
+        obs, nxt = rng.normal(size=(s, dim)).astype(np.float32), rng.normal(size=(s, dim)).astype(np.float32)
+        act, rew = rng.uniform(-1, 1, (s, 2)).astype(np.float32), rng.normal(size=s)
+        term, trunc = rng.uniform(size=s) < 0.05, rng.uniform(size=s) < 0.1
+        label = np.where(rng.uniform(size=(s, 1)) < 0.5, rng.uniform(-1, 1, (s, 2)), np.nan).astype(np.float32)
+        props = rng.uniform(-1, 1, (s, 2, 2)).astype(np.float32)
+        stepped = rng.permutation(s)[: rng.integers(1, s + 1)]  # the streams stepped, in any order
+        learning = rng.uniform(size=stepped.size) < 0.8  # of those, the ones recorded
+        active = np.zeros(s, bool)
+        active[stepped[learning]] = True
+        a = full_w.add(obs, act, rew, nxt, term, trunc, active, teacher_action=label, next_proposals=props)
+        b = rows_w.add(obs[stepped], act[stepped], rew[stepped], nxt[stepped], term[stepped], trunc[stepped],
+                       learning, teacher_action=label[stepped], next_proposals=props[stepped], streams=stepped)
+        np.testing.assert_array_equal(full_w.last_streams, rows_w.last_streams)
+        for field in TransitionBatch._fields:
+            x, y = getattr(a, field), getattr(b, field)
+            assert (x is None) == (y is None), field
+            if x is not None:
+                np.testing.assert_array_equal(x, y, err_msg=field)
+        emitted += len(a)
+    assert emitted > 40
+
+
 def test_largest_remainder_rounding():
     np.testing.assert_array_equal(largest_remainder(10, [1, 1, 1]), [4, 3, 3])
     np.testing.assert_array_equal(largest_remainder(256, [0.5, 0.3, 0.2]), [128, 77, 51])
@@ -146,7 +176,9 @@ def test_table_ring_float16_and_unwritten_rows():
     fill(t, 7, 1.5)
     assert len(t) == 5 and t.inserted == 7 and t.obs.dtype == np.float16
     b = t.sample(8, np.random.default_rng(0))
-    assert b.obs.dtype == np.float32 and np.all(b.obs == 1.5)
+    # handed over as stored: the learner widens float16 in torch (numpy's cast is slow)
+    assert b.obs.dtype == b.next_obs.dtype == np.float16 and np.all(b.obs == 1.5)
+    assert b.action.dtype == b.reward.dtype == np.float32
     with pytest.raises(ValueError):
         ReplayTable("y", 5, 2, 1, obs_dtype="int8")
 

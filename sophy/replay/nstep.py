@@ -57,49 +57,67 @@ class NStepWriter:
         active: np.ndarray | None = None,
         teacher_action: np.ndarray | None = None,
         next_proposals: np.ndarray | None = None,
+        streams: np.ndarray | None = None,
     ) -> TransitionBatch:
         """Write one step for every active stream; return the transitions completed by it.
 
-        Arrays are ``[n_streams, ...]``; rows of inactive streams are ignored. ``teacher_action``
+        Row ``i`` of every array is stream ``streams[i]`` (default: all streams in order, the
+        arrays ``[n_streams, ...]``), so a caller that steps some streams passes their rows and
+        indices, never a full scatter; rows with ``active`` False are ignored. ``teacher_action``
         (NaN rows: no label) is the label of ``obs``; a window carries its first step's.
-        ``next_proposals`` ``[n_streams, P, act_dim]`` are the teacher's candidates at
-        ``next_obs``; a window carries those of the state it bootstraps from, its last step's.
+        ``next_proposals`` ``[rows, P, act_dim]`` are the teacher's candidates at ``next_obs``;
+        a window carries those of the state it bootstraps from, its last step's.
         """
         s, n = self.n_streams, self.n_step
-        active = np.ones(s, bool) if active is None else np.asarray(active, bool)
-        terminated = np.asarray(terminated, bool) & active
-        ended = (terminated | np.asarray(truncated, bool)) & active
-        rows = np.flatnonzero(active)
+        streams = np.arange(s) if streams is None else np.asarray(streams, np.int64)
+        given = np.ones(streams.size, bool) if active is None else np.asarray(active, bool)
+        sel = np.flatnonzero(given)
+        rows = streams[sel]
+        row_of = np.zeros(s, np.int64)  # each stream's row in the arrays given
+        row_of[streams] = np.arange(streams.size)
+        active = np.zeros(s, bool)
+        active[rows] = True
+        terminated_s = np.zeros(s, bool)
+        terminated_s[rows] = np.asarray(terminated, bool)[sel]
+        ended = terminated_s.copy()
+        ended[rows] |= np.asarray(truncated, bool)[sel]
         slot = self._head[rows]
-        self._obs[rows, slot] = obs[rows]
-        self._act[rows, slot] = action[rows]
-        self._rew[rows, slot] = reward[rows]
+        self._obs[rows, slot] = obs[sel]
+        self._act[rows, slot] = action[sel]
+        self._rew[rows, slot] = reward[sel]
         if teacher_action is not None and self._teacher is None:
             self._teacher = np.full(self._act.shape, np.nan, np.float32)
         if self._teacher is not None:
-            self._teacher[rows, slot] = np.nan if teacher_action is None else teacher_action[rows]
+            self._teacher[rows, slot] = np.nan if teacher_action is None else teacher_action[sel]
         self._head[rows] = (slot + 1) % n
         self._count[rows] = np.minimum(self._count[rows] + 1, n)
 
-        # Streams whose windows close now: (stream, window length k), oldest window first.
         full = active & ~ended & (self._count == n)
-        out_stream = [np.flatnonzero(full)]
-        out_len = [np.full(out_stream[0].size, n)]
-        for k in range(n, 0, -1):  # at an end, every open window of length k = count..1
-            rows_k = np.flatnonzero(ended & (self._count >= k))
-            out_stream.append(rows_k)
-            out_len.append(np.full(rows_k.size, k))
-        stream = np.concatenate(out_stream)
-        length = np.concatenate(out_len)
-        batch = self._windows(stream, length, next_obs, terminated)
+        stream, length = self._closing(full, ended)
+        at = row_of[stream]  # the emitted windows' rows in the arrays given
+        batch = self._windows(stream, length, np.asarray(next_obs, np.float32)[at], terminated_s[stream])
         if next_proposals is not None:
-            batch = batch.with_fields(next_proposals=np.asarray(next_proposals[stream], np.float32).copy())
+            batch = batch.with_fields(next_proposals=np.asarray(next_proposals, np.float32)[at])
         self.last_streams = stream  # the stream of each emitted row
         self._count[full] = n - 1  # the oldest step has left the window
         self._count[ended] = 0
         return batch
 
-    def _windows(self, stream: np.ndarray, length: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray) -> TransitionBatch:
+    def _closing(self, full: np.ndarray, ended: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The windows that close now, as (stream, length k), oldest window first: the full
+        streams' one window of N, and at an end every open window of length count..1."""
+        n = self.n_step
+        out_stream = [np.flatnonzero(full)]
+        out_len = [np.full(out_stream[0].size, n)]
+        for k in range(n, 0, -1):
+            rows_k = np.flatnonzero(ended & (self._count >= k))
+            out_stream.append(rows_k)
+            out_len.append(np.full(rows_k.size, k))
+        return np.concatenate(out_stream), np.concatenate(out_len)
+
+    def _windows(self, stream: np.ndarray, length: np.ndarray, next_obs: np.ndarray, done: np.ndarray) -> TransitionBatch:
+        """The windows of ``stream`` (``length`` steps each), ``next_obs`` and ``done`` already
+        one row per window."""
         n = self.n_step
         newest = (self._head[stream] - 1) % n
         start = (newest - length + 1) % n  # slot of s_t for each window
@@ -112,8 +130,8 @@ class NStepWriter:
             obs=self._obs[stream, start].copy(),
             action=self._act[stream, start].copy(),
             reward=ret.astype(np.float32)[:, None],
-            next_obs=np.asarray(next_obs[stream], np.float32).copy(),
-            done=terminated[stream].astype(np.float32)[:, None],
+            next_obs=next_obs,
+            done=done.astype(np.float32)[:, None],
             discount=self._powers[length].astype(np.float32)[:, None],
             teacher_action=None if self._teacher is None else self._teacher[stream, start].copy(),
         )

@@ -425,15 +425,15 @@ class RolloutWorker:
 
     def _propose_after_step(self, cars: np.ndarray, car_kind: np.ndarray) -> np.ndarray:
         """The teacher's candidates in the state each car reached: the learning cars' (the
-        candidates at their transitions' next state, ``[world.n, P, 2]``, NaN elsewhere) and the
-        hybrid eval cars' (kept for the next step's choice with the learning cars')."""
+        candidates at their transitions' next state, ``[cars, P, 2]``, NaN for other cars) and
+        the hybrid eval cars' (kept for the next step's choice with the learning cars')."""
         learning = np.isin(car_kind, LEARNING_KINDS)
         wanted = cars[learning | ((car_kind == EVAL) & ~self.actor_only[cars])]
         if wanted.size:
             self.proposals[wanted] = self._proposals_of(wanted)
             self.fresh[wanted] = True
-        out = np.full(self.proposals.shape, np.nan, np.float32)
-        out[cars[learning]] = self.proposals[cars[learning]]
+        out = np.full((cars.size, *self.proposals.shape[1:]), np.nan, np.float32)
+        out[learning] = self.proposals[cars[learning]]
         return out
 
     def _labels(self, cars: np.ndarray, exploit: np.ndarray) -> np.ndarray | None:
@@ -510,23 +510,15 @@ class RolloutWorker:
         training = np.isin(car_kind, LEARNING_KINDS)
         if not training.any():
             return
-        active = np.zeros(n, bool)
-        active[cars[training]] = True
-        delayed = np.zeros(n, bool)
-        delayed[cars] = step.info["delayed"]
+        active = training.copy()  # the writer takes the cars' rows and indices, not full scatters
+        delayed = np.asarray(step.info["delayed"], bool)
         if self.env.filter_delayed and delayed.any():
-            self.writer.clear(delayed)  # windows holding a delayed step are dropped
+            dropped = np.zeros(n, bool)
+            dropped[cars[delayed]] = True
+            self.writer.clear(dropped)  # windows holding a delayed step are dropped
             active &= ~delayed
-        full = lambda rows: _scatter_rows(n, cars, rows)  # noqa: E731
-        trunc = np.zeros(n, bool)
-        trunc[cars] = truncated
-        teacher = None
-        if labels is not None:
-            teacher = np.full((n, 2), np.nan, np.float32)
-            teacher[cars] = labels
-        batch = self.writer.add(full(self.obs[cars]), full(actions), _scatter(n, cars, step.reward),
-                                full(step.obs), np.zeros(n, bool), trunc, active, teacher_action=teacher,
-                                next_proposals=next_proposals)
+        batch = self.writer.add(self.obs[cars], actions, step.reward, step.obs, np.zeros(cars.size, bool), truncated,
+                                active, teacher_action=labels, next_proposals=next_proposals, streams=cars)
         if len(batch) == 0:
             return
         stream_world = self.writer.last_streams // world.n_cars
@@ -626,18 +618,6 @@ class RolloutWorker:
         mistakes = st.mistakes + self._actor_stats[w].mistakes
         return TaskReport(task.kind, task.scenario, task.epoch, st.version, int(self.task_steps[w] * max(len(in_world), 1)),
                           metrics, [dataclasses.asdict(m) for m in mistakes], task.eval_group, task.eval_parts)
-
-def _scatter(n: int, cars: np.ndarray, values: np.ndarray) -> np.ndarray:
-    out = np.zeros(n)
-    out[cars] = values
-    return out
-
-
-def _scatter_rows(n: int, cars: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    rows = np.asarray(rows, np.float32)
-    out = np.zeros((n, rows.shape[1]), np.float32)
-    out[cars] = rows
-    return out
 
 
 def clear_of_traffic(world, clear_m: float) -> np.ndarray:
