@@ -195,7 +195,7 @@ class MatmulRecord(TorchDispatchMode):
         return func(*args, **kwargs)
 
 
-def matmul_flops(func, layout) -> int:
+def matmul_flops(layout) -> int:
     """2 m k n (times the batch) for the product's two matrix operands (the last two)."""
     a, b = layout[-2], layout[-1]
     return 2 * int(np.prod(a.shape)) * int(b.shape[-1])
@@ -218,7 +218,7 @@ def replay_matmuls(calls, rounds: int = 5, repeats: int = 10) -> float:
 
 def efficiency(calls, update_s: float) -> dict:
     """The update's FLOPs in matmuls, their rate alone on this host, the update's, and the ratio."""
-    flops = sum(matmul_flops(f, layout) for f, layout, _ in calls)
+    flops = sum(matmul_flops(layout) for _, layout, _ in calls)
     alone = replay_matmuls(calls)
     return {"matmul_calls": len(calls), "gflop_per_update": round(flops / 1e9, 4),
             "host_matmul_gflops": round(flops / alone / 1e9, 1), "update_gflops": round(flops / update_s / 1e9, 1),

@@ -213,3 +213,17 @@ def test_new_shares_apply_from_the_next_batch_and_a_decayed_table_is_a_last_reso
     assert sampler.last_counts == {"demo": 10, "time_trial": 30}
     with pytest.raises(ValueError, match="do not match"):
         sampler.set_shares({"demo": 1.0})
+
+
+def test_the_writer_clears_streams_given_by_index_or_by_mask():
+    by_index, by_mask = NStepWriter(6, 3, 2, 3, 0.9), NStepWriter(6, 3, 2, 3, 0.9)
+    for w in (by_index, by_mask):
+        for _ in range(2):
+            w.add(np.ones((6, 3), np.float32), np.zeros((6, 2), np.float32), np.ones(6), np.ones((6, 3), np.float32),
+                  np.zeros(6, bool), np.zeros(6, bool))
+    by_index.clear(np.array([4, 1]))
+    by_mask.clear(np.isin(np.arange(6), [1, 4]))
+    np.testing.assert_array_equal(by_index.pending(), by_mask.pending())
+    assert by_index.pending()[1] == by_index.pending()[4] == 0 and by_index.pending()[0] == 2
+    by_index.clear()
+    assert not np.any(by_index.pending())

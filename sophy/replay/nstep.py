@@ -41,10 +41,10 @@ class NStepWriter:
         """Steps held per stream (windows not yet emitted)."""
         return self._count.copy()
 
-    def clear(self, mask: np.ndarray | None = None) -> None:
-        """Drop the open windows of the masked streams (e.g. a world reset without an end step)."""
-        mask = np.ones(self.n_streams, bool) if mask is None else np.asarray(mask, bool)
-        self._count[mask] = 0
+    def clear(self, streams: np.ndarray | None = None) -> None:
+        """Drop the open windows of ``streams`` (indices, as ``add`` takes them, or a boolean
+        mask; default: all), e.g. at a world reset without an end step."""
+        self._count[slice(None) if streams is None else np.asarray(streams)] = 0
 
     def add(
         self,

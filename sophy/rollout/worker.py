@@ -264,7 +264,7 @@ class RolloutWorker:
 
     def _apply(self, w: int, cars: np.ndarray, plan: WorldLaunch, spec, rng, task: Task, ghost: bool) -> None:
         world = self.world
-        self.writer.clear(np.isin(np.arange(world.n), cars))
+        self.writer.clear(cars)
         agent_obs = self.race.launch(cars, plan.s, plan.lateral, plan.speed, plan.heading, active=plan.active,
                                      agent=plan.agent, ghost=ghost)
         if task.kind == DEMO:
@@ -471,12 +471,10 @@ class RolloutWorker:
         world, k = self.world, cars.size
         s = self.rng.uniform(0, self.track.length_m, k)
         idx = (s / self.track.ds_m).astype(int) % self.track.n_points
-        mask = np.zeros(world.n, bool)
-        mask[cars] = True
         lateral = self.ref.offset[idx] + self.rng.uniform(-1, 1, k)
         speed = self.rng.uniform(0.3, 0.9, k) * self.ref.speed[idx]
         self.obs[cars] = self.race.launch(cars, s, lateral, speed, self.rng.normal(0, 0.02, k))
-        self.writer.clear(mask)
+        self.writer.clear(cars)
         self.fresh[cars] = False
         self.stuck_s[cars] = 0.0
         self.start_distance[cars] = world.distance_m[cars]
@@ -506,17 +504,14 @@ class RolloutWorker:
 
     def _record(self, cars, car_kind, actions, step, truncated, out_batches, labels=None, next_proposals=None) -> None:
         world = self.world
-        n = world.n
         training = np.isin(car_kind, LEARNING_KINDS)
         if not training.any():
             return
-        active = training.copy()  # the writer takes the cars' rows and indices, not full scatters
+        active = training  # the writer takes the cars' rows and indices, not full scatters
         delayed = np.asarray(step.info["delayed"], bool)
         if self.env.filter_delayed and delayed.any():
-            dropped = np.zeros(n, bool)
-            dropped[cars[delayed]] = True
-            self.writer.clear(dropped)  # windows holding a delayed step are dropped
-            active &= ~delayed
+            self.writer.clear(cars[delayed])  # windows holding a delayed step are dropped
+            active = training & ~delayed
         batch = self.writer.add(self.obs[cars], actions, step.reward, step.obs, np.zeros(cars.size, bool), truncated,
                                 active, teacher_action=labels, next_proposals=next_proposals, streams=cars)
         if len(batch) == 0:
